@@ -1,0 +1,37 @@
+//! Embeds the codebook data files (`codebook/`) and the shard schema (`schemas/`) into the library, so the
+//! binary works from any directory while the data stays in data files.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+fn main() {
+    let root = std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
+    let root = Path::new(&root);
+    println!("cargo:rerun-if-changed=codebook");
+    println!("cargo:rerun-if-changed=schemas");
+
+    let dir = root.join("codebook").join("embodiments");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .expect("codebook/embodiments exists")
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+
+    let mut out = String::from("/// Built-in embodiment files: (file name relative to the repository, contents).\n");
+    out.push_str("pub const BUILTIN_EMBODIMENTS: &[(&str, &str)] = &[\n");
+    for f in &files {
+        let name = f.file_name().expect("file name").to_string_lossy().to_string();
+        println!("cargo:rerun-if-changed={}", f.display());
+        writeln!(
+            out,
+            "    (\"codebook/embodiments/{name}\", include_str!({:?})),",
+            f.display().to_string()
+        )
+        .expect("write to string");
+    }
+    out.push_str("];\n");
+    let out_dir = std::env::var("OUT_DIR").expect("cargo sets OUT_DIR");
+    std::fs::write(Path::new(&out_dir).join("builtin_codebook.rs"), out).expect("write generated file");
+}

@@ -1,0 +1,244 @@
+//! `satdata ingest SOURCE ...`
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use satdata::chunk::ChunkOptions;
+use satdata::episode::Domain;
+use satdata::pipeline::{self, IngestOptions, RunSummary};
+use satdata::pointcloud::{CloudOptions, CropBox};
+use satdata::resample::ResampleOptions;
+use satdata::shard::ShardWriterOptions;
+use satdata::sources::Source;
+use satdata::sources::npy::NpySource;
+use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
+
+use super::{Cli, Output};
+
+/// Reads a source and writes a dataset: DIR/manifest.json, DIR/shards/shard-NNNNN.parquet, DIR/stats/.
+#[derive(Debug, Args)]
+pub struct IngestCommand {
+    #[command(subcommand)]
+    source: SourceCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum SourceCommand {
+    /// Deterministic generated episodes for any codebook embodiment (smooth joint motion within limits,
+    /// a simple table scene as point clouds).
+    Synthetic {
+        /// Embodiment names or @collections (repeatable, or comma-separated).
+        #[arg(long = "embodiment", short = 'e', required = true, value_delimiter = ',')]
+        embodiments: Vec<String>,
+        /// Episodes per embodiment.
+        #[arg(long, default_value_t = 2)]
+        episodes: usize,
+        /// Length of each episode in seconds.
+        #[arg(long, default_value_t = 4.0)]
+        seconds: f64,
+        /// Joint sample rate of the generated data (Hz); --fps sets the dataset rate.
+        #[arg(long, default_value_t = 30.0)]
+        rate: f64,
+        /// Point-cloud rate (Hz); 0 for no clouds.
+        #[arg(long, default_value_t = 15.0)]
+        cloud_rate: f64,
+        /// Points per generated cloud.
+        #[arg(long, default_value_t = 2048)]
+        cloud_points: usize,
+        /// Random seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Also generate mimic (coupled) joints.
+        #[arg(long)]
+        include_mimic: bool,
+        /// Domain to record: human, robot or sim (default: human for human hands, sim otherwise).
+        #[arg(long)]
+        domain: Option<Domain>,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+    /// Episode directories of NumPy arrays: episode.json, timestamps.npy (F,), positions.npy (F, D),
+    /// optional actions.npy, cloud_timestamps.npy (C,) and clouds.npy (C, P, 3|6). INPUT is one episode
+    /// directory or a directory of them.
+    Npy {
+        /// Episode directories, or directories holding them.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+}
+
+/// Dataset-shaping flags shared by all sources.
+#[derive(Debug, Args)]
+struct CommonArgs {
+    /// Output dataset directory.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// Replace an existing dataset in --out.
+    #[arg(long)]
+    overwrite: bool,
+    /// Dataset frame rate: episodes are resampled to it (Hz).
+    #[arg(long, default_value_t = 30.0)]
+    fps: f64,
+    /// Action horizon T: steps per joint trajectory.
+    #[arg(long, short = 'T', default_value_t = 16)]
+    horizon: usize,
+    /// Observation history T_o: point-cloud frames per sample.
+    #[arg(long, default_value_t = 2)]
+    obs_horizon: usize,
+    /// Frames between sample anchors.
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+    /// Most padded (masked) steps per sample [default: T-1].
+    #[arg(long)]
+    max_pad: Option<usize>,
+    /// Points per stored cloud N (farthest point sampling, FPS order).
+    #[arg(long, short = 'N', default_value_t = 1024)]
+    points: usize,
+    /// Crop box for clouds: xmin,ymin,zmin,xmax,ymax,zmax (metres).
+    #[arg(long, value_delimiter = ',', num_args = 6, allow_negative_numbers = true)]
+    crop: Option<Vec<f32>>,
+    /// Voxel size for downsampling clouds before FPS (metres).
+    #[arg(long)]
+    voxel: Option<f32>,
+    /// Longest gap between joint samples that is interpolated (s); longer gaps split the episode.
+    #[arg(long, default_value_t = 0.25)]
+    max_gap: f64,
+    /// Oldest a point cloud may be to serve a frame (s).
+    #[arg(long, default_value_t = 0.1)]
+    cloud_staleness: f64,
+    /// Rows per Parquet row group.
+    #[arg(long, default_value_t = 256)]
+    row_group_rows: usize,
+    /// Start a new shard after this many MiB.
+    #[arg(long, default_value_t = 512)]
+    shard_mib: u64,
+    /// zstd compression level.
+    #[arg(long, default_value_t = 3)]
+    zstd_level: i32,
+    /// Exit with an error if any episode is skipped.
+    #[arg(long)]
+    strict: bool,
+}
+
+impl CommonArgs {
+    fn options(&self) -> anyhow::Result<IngestOptions> {
+        let crop = match &self.crop {
+            None => None,
+            Some(v) if v.len() == 6 => Some(CropBox {
+                min: [v[0], v[1], v[2]],
+                max: [v[3], v[4], v[5]],
+            }),
+            Some(v) => anyhow::bail!("--crop takes 6 numbers, got {}", v.len()),
+        };
+        Ok(IngestOptions {
+            resample: ResampleOptions {
+                fps: self.fps,
+                max_gap: self.max_gap,
+                cloud_staleness: self.cloud_staleness,
+            },
+            chunk: ChunkOptions {
+                horizon: self.horizon,
+                obs_horizon: self.obs_horizon,
+                stride: self.stride,
+                max_pad: self.max_pad.unwrap_or(self.horizon.saturating_sub(1)),
+            },
+            clouds: CloudOptions {
+                points: self.points,
+                crop,
+                voxel: self.voxel,
+            },
+            writer: ShardWriterOptions {
+                row_group_rows: self.row_group_rows,
+                max_shard_bytes: self.shard_mib.max(1) << 20,
+                zstd_level: self.zstd_level,
+            },
+            overwrite: self.overwrite,
+        })
+    }
+}
+
+pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
+    let codebook = cli.codebook()?;
+    let (source, common): (Box<dyn Source>, &CommonArgs) = match &cmd.source {
+        SourceCommand::Synthetic {
+            embodiments,
+            episodes,
+            seconds,
+            rate,
+            cloud_rate,
+            cloud_points,
+            seed,
+            include_mimic,
+            domain,
+            common,
+        } => {
+            let opts = SyntheticOptions {
+                embodiments: embodiments.clone(),
+                episodes: *episodes,
+                seconds: *seconds,
+                fps: *rate,
+                cloud_fps: *cloud_rate,
+                cloud_points: *cloud_points,
+                seed: *seed,
+                include_mimic: *include_mimic,
+                domain: *domain,
+            };
+            (Box::new(SyntheticSource::new(opts, &codebook)?), common)
+        }
+        SourceCommand::Npy { inputs, common } => (Box::new(NpySource::new(inputs.clone())), common),
+    };
+    let options = common.options()?;
+    let progress = progress_bar(out);
+    let summary = pipeline::ingest(&[source.as_ref()], &codebook, &common.out, &options, &progress)
+        .with_context(|| format!("ingest into {}", common.out.display()))?;
+    progress.finish_and_clear();
+    report(&summary, out)?;
+    Ok(if summary.episodes == 0 || (common.strict && !summary.skipped.is_empty()) {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn progress_bar(out: &Output) -> ProgressBar {
+    if out.quiet || out.json {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} episodes, {msg} (eta {eta})")
+            .expect("valid template"),
+    );
+    bar
+}
+
+fn report(s: &RunSummary, out: &Output) -> anyhow::Result<()> {
+    if out.json {
+        return out.json(s);
+    }
+    for skip in &s.skipped {
+        eprintln!("satdata: skipped {} episode {}: {}", skip.source, skip.episode, skip.reason);
+    }
+    out.say(format!(
+        "wrote {}: {} episodes, {} samples in {} shard(s), {:.1} MiB; {} frames, {} gap(s), {} frame(s) without a fresh cloud; {} skipped; {:.2} s",
+        s.dataset.display(),
+        s.episodes,
+        s.samples,
+        s.shards,
+        s.bytes as f64 / (1 << 20) as f64,
+        s.frames,
+        s.gaps,
+        s.frames_without_cloud,
+        s.skipped.len(),
+        s.seconds
+    ));
+    if s.episodes == 0 {
+        eprintln!("satdata: error: no episode could be written");
+    }
+    Ok(())
+}

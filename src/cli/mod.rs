@@ -1,0 +1,96 @@
+//! Command-line interface: one module per subcommand.
+
+mod codebook;
+mod ingest;
+mod samples;
+mod stats;
+mod validate;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// satdata builds structural-action datasets for dexterous manipulation: robot, human and simulated
+/// demonstrations become (D_a, T) joint-wise action chunks, each joint tagged with its Embodied Joint
+/// Codebook triplet (embodiment, function, rotation axis), with point clouds and instructions, in Parquet
+/// shards.
+#[derive(Debug, Parser)]
+#[command(name = "satdata", version, propagate_version = true, max_term_width = 110)]
+pub struct Cli {
+    /// Extra directory of embodiment files (*.toml) to load besides the built-in codebook (repeatable).
+    #[arg(long = "embodiment-dir", global = true, value_name = "DIR")]
+    embodiment_dirs: Vec<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    /// Print machine-readable JSON on stdout instead of text.
+    #[arg(long, global = true)]
+    json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Turn a source into a dataset directory (manifest + Parquet shards).
+    Ingest(ingest::IngestCommand),
+    /// List, show and validate codebook embodiments.
+    #[command(subcommand)]
+    Codebook(codebook::CodebookCommand),
+    /// Joint-type frequency tables and charts.
+    Stats(stats::StatsCommand),
+    /// Check a dataset: schema, shapes, NaN/Inf, joint limits, masks, manifest checksums.
+    Validate(validate::ValidateCommand),
+    /// Regenerate the committed sample inputs in samples/.
+    #[command(subcommand)]
+    Samples(samples::SamplesCommand),
+}
+
+/// Output settings shared by all commands.
+pub struct Output {
+    pub quiet: bool,
+    pub json: bool,
+}
+
+impl Output {
+    /// Prints a line unless quiet or JSON.
+    pub fn say(&self, text: impl AsRef<str>) {
+        if !self.quiet && !self.json {
+            println!("{}", text.as_ref());
+        }
+    }
+    /// Prints a value as pretty JSON.
+    pub fn json(&self, value: &impl serde::Serialize) -> anyhow::Result<()> {
+        println!("{}", serde_json::to_string_pretty(value)?);
+        Ok(())
+    }
+}
+
+impl Cli {
+    fn codebook(&self) -> anyhow::Result<satdata::codebook::Codebook> {
+        Ok(satdata::codebook::Codebook::with_user_dirs_and_env(&self.embodiment_dirs)?)
+    }
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let out = Output {
+        quiet: cli.quiet,
+        json: cli.json,
+    };
+    let result = match &cli.command {
+        Command::Ingest(c) => ingest::run(&cli, c, &out),
+        Command::Codebook(c) => codebook::run(&cli, c, &out),
+        Command::Stats(c) => stats::run(&cli, c, &out),
+        Command::Validate(c) => validate::run(c, &out),
+        Command::Samples(c) => samples::run(&cli, c, &out),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("satdata: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

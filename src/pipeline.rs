@@ -1,0 +1,420 @@
+//! The one data flow: `Source -> Episode -> resample -> chunk (+ point clouds) -> ShardWriter`.
+//!
+//! Episodes are loaded and prepared in parallel (rayon) in windows, while a writer thread writes the previous
+//! window in order, so output order (and bytes) never depend on scheduling. An episode that fails is skipped
+//! and reported; the manifest is written last.
+
+use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::sync_channel;
+use std::time::Instant;
+
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::chunk::{self, ChunkOptions};
+use crate::codebook::Codebook;
+use crate::episode::{Episode, JointMatrix};
+use crate::pointcloud::{self, CloudOptions, PreparedCloud};
+use crate::resample::{self, Interp, ResampleOptions};
+use crate::shard::manifest::{self, DatasetParams, Manifest, SkippedEpisode, SourceEntry, Totals};
+use crate::shard::{JointTokens, Sample, ShapeParams, ShardError, ShardWriter, ShardWriterOptions};
+use crate::sources::{EpisodeKey, Source, SourceError};
+
+/// Everything that shapes a dataset.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IngestOptions {
+    /// Resampling (target fps, gap and staleness bounds).
+    pub resample: ResampleOptions,
+    /// Chunking (T, T_o, stride, padding).
+    pub chunk: ChunkOptions,
+    /// Point-cloud preparation (N, crop, voxel).
+    pub clouds: CloudOptions,
+    /// Shard sizes and compression.
+    pub writer: ShardWriterOptions,
+    /// Replace an existing dataset.
+    pub overwrite: bool,
+}
+
+impl Default for IngestOptions {
+    fn default() -> Self {
+        Self {
+            resample: ResampleOptions {
+                fps: 30.0,
+                max_gap: 0.25,
+                cloud_staleness: 0.1,
+            },
+            chunk: ChunkOptions {
+                horizon: 16,
+                obs_horizon: 2,
+                stride: 1,
+                max_pad: 15,
+            },
+            clouds: CloudOptions {
+                points: 1024,
+                crop: None,
+                voxel: None,
+            },
+            writer: ShardWriterOptions::default(),
+            overwrite: false,
+        }
+    }
+}
+
+/// Errors that stop a whole run (single episodes fail alone and are reported instead).
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// Reading or writing the dataset failed.
+    #[error(transparent)]
+    Shard(#[from] ShardError),
+    /// A source could not list its inputs.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// The options do not make sense.
+    #[error("{0}")]
+    Config(String),
+}
+
+/// What a run did, for the terminal summary and `--json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunSummary {
+    /// The dataset directory.
+    pub dataset: PathBuf,
+    /// Episodes written.
+    pub episodes: u64,
+    /// Episodes skipped, with reasons.
+    pub skipped: Vec<SkippedEpisode>,
+    /// Samples written.
+    pub samples: u64,
+    /// Shard files.
+    pub shards: usize,
+    /// Bytes of shard files.
+    pub bytes: u64,
+    /// Resampled frames.
+    pub frames: u64,
+    /// Gaps that split episodes.
+    pub gaps: u64,
+    /// Frames without a fresh point cloud.
+    pub frames_without_cloud: u64,
+    /// Wall time (seconds).
+    pub seconds: f64,
+    /// Per-source counts.
+    pub sources: Vec<SourceEntry>,
+}
+
+/// An episode turned into samples.
+struct PreparedEpisode {
+    id: String,
+    embodiment_id: u16,
+    samples: Vec<Sample>,
+    segments: u64,
+    frames: u64,
+    gaps: u64,
+    frames_without_cloud: u64,
+}
+
+type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
+
+/// Builds a dataset in `out` from `sources`.
+pub fn ingest(
+    sources: &[&dyn Source],
+    codebook: &Codebook,
+    out: &Path,
+    options: &IngestOptions,
+    progress: &ProgressBar,
+) -> Result<RunSummary, PipelineError> {
+    let started = Instant::now();
+    check_options(options)?;
+    let mut items: Vec<(usize, EpisodeKey)> = Vec::new();
+    for (s, source) in sources.iter().enumerate() {
+        items.extend(source.list()?.into_iter().map(|k| (s, k)));
+    }
+    manifest::prepare_dataset_dir(out, options.overwrite)?;
+    progress.set_length(items.len() as u64);
+
+    let params = ShapeParams {
+        horizon: options.chunk.horizon,
+        obs_horizon: options.chunk.obs_horizon,
+        points: options.clouds.points,
+    };
+    let mut writer = ShardWriter::create(out, params, options.writer)?;
+    let window = (rayon::current_num_threads() * 4).max(4);
+    let (tx, rx) = sync_channel::<Vec<(usize, Prepared)>>(1);
+
+    struct Collected {
+        totals: Totals,
+        skipped: Vec<SkippedEpisode>,
+        per_source: Vec<(usize, usize)>,
+        embodiments: BTreeSet<u16>,
+        shards: Vec<crate::shard::ShardEntry>,
+    }
+
+    let collected: Result<Collected, ShardError> = std::thread::scope(|scope| {
+        let names: Vec<String> = sources.iter().map(|s| s.name().to_string()).collect();
+        let handle = scope.spawn(move || -> Result<Collected, ShardError> {
+            let mut c = Collected {
+                totals: Totals::default(),
+                skipped: Vec::new(),
+                per_source: vec![(0, 0); names.len()],
+                embodiments: BTreeSet::new(),
+                shards: Vec::new(),
+            };
+            let mut seen: HashSet<(usize, String)> = HashSet::new();
+            for batch in rx {
+                for (s, results) in batch {
+                    for r in results {
+                        match r {
+                            Ok(ep) if !seen.insert((s, ep.id.clone())) => {
+                                c.per_source[s].1 += 1;
+                                c.skipped.push(SkippedEpisode {
+                                    source: names[s].clone(),
+                                    episode: ep.id,
+                                    reason: "duplicate episode id: an earlier episode of this source has it".into(),
+                                });
+                            }
+                            Ok(ep) => {
+                                c.per_source[s].0 += 1;
+                                c.totals.episodes += 1;
+                                c.totals.segments += ep.segments;
+                                c.totals.frames += ep.frames;
+                                c.totals.gaps += ep.gaps;
+                                c.totals.frames_without_cloud += ep.frames_without_cloud;
+                                c.totals.samples += ep.samples.len() as u64;
+                                c.embodiments.insert(ep.embodiment_id);
+                                for sample in ep.samples {
+                                    writer.write(sample)?;
+                                }
+                            }
+                            Err(skip) => {
+                                c.per_source[s].1 += 1;
+                                c.skipped.push(skip);
+                            }
+                        }
+                    }
+                    progress.inc(1);
+                    progress.set_message(format!("{} samples", c.totals.samples));
+                }
+            }
+            c.shards = writer.finish()?;
+            Ok(c)
+        });
+        for chunk in items.chunks(window) {
+            let prepared: Vec<(usize, Prepared)> = chunk
+                .par_iter()
+                .map(|(s, key)| (*s, load_and_prepare(sources[*s], key, codebook, options)))
+                .collect();
+            if tx.send(prepared).is_err() {
+                break; // the writer failed; its error is returned below
+            }
+        }
+        drop(tx);
+        handle.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
+    });
+    let c = collected?;
+
+    let mut manifest = Manifest::new(
+        DatasetParams {
+            horizon: options.chunk.horizon,
+            obs_horizon: options.chunk.obs_horizon,
+            stride: options.chunk.stride,
+            max_pad: options.chunk.max_pad,
+            fps: options.resample.fps,
+            points: options.clouds.points,
+            max_gap: options.resample.max_gap,
+            cloud_staleness: options.resample.cloud_staleness,
+            crop: options.clouds.crop,
+            voxel: options.clouds.voxel,
+        },
+        codebook.snapshot(&c.embodiments.iter().copied().collect::<Vec<_>>()),
+    );
+    manifest.sources = sources
+        .iter()
+        .zip(&c.per_source)
+        .map(|(s, (ok, failed))| SourceEntry {
+            name: s.name().to_string(),
+            inputs: s.inputs(),
+            options: s.options(),
+            episodes: *ok,
+            episodes_failed: *failed,
+        })
+        .collect();
+    manifest.totals = c.totals.clone();
+    manifest.shards = c.shards.clone();
+    manifest.skipped = c.skipped.clone();
+    manifest.write(out)?;
+
+    Ok(RunSummary {
+        dataset: out.to_path_buf(),
+        episodes: c.totals.episodes,
+        skipped: c.skipped,
+        samples: c.totals.samples,
+        shards: c.shards.len(),
+        bytes: c.shards.iter().map(|s| s.bytes).sum(),
+        frames: c.totals.frames,
+        gaps: c.totals.gaps,
+        frames_without_cloud: c.totals.frames_without_cloud,
+        seconds: started.elapsed().as_secs_f64(),
+        sources: manifest.sources,
+    })
+}
+
+fn check_options(o: &IngestOptions) -> Result<(), PipelineError> {
+    let bad = |m: String| Err(PipelineError::Config(m));
+    if !(o.resample.fps > 0.0 && o.resample.fps.is_finite()) {
+        return bad(format!("--fps must be positive, got {}", o.resample.fps));
+    }
+    if o.chunk.horizon == 0 || o.chunk.obs_horizon == 0 || o.chunk.stride == 0 {
+        return bad("--horizon, --obs-horizon and --stride must be at least 1".into());
+    }
+    if o.clouds.points == 0 {
+        return bad("--points must be at least 1".into());
+    }
+    if !(o.resample.max_gap > 0.0) || o.resample.cloud_staleness < 0.0 {
+        return bad("--max-gap must be positive and --cloud-staleness not negative".into());
+    }
+    Ok(())
+}
+
+fn load_and_prepare(source: &dyn Source, key: &EpisodeKey, codebook: &Codebook, options: &IngestOptions) -> Prepared {
+    let skip = |episode: &str, reason: String| SkippedEpisode {
+        source: source.name().to_string(),
+        episode: episode.to_string(),
+        reason,
+    };
+    match source.load(key) {
+        Err(e) => vec![Err(skip(&key.id, e.to_string()))],
+        Ok(episodes) => episodes
+            .into_iter()
+            .map(|ep| {
+                let id = ep.id.clone();
+                prepare_episode(ep, codebook, options).map_err(|reason| skip(&id, reason))
+            })
+            .collect(),
+    }
+}
+
+/// Resamples, chunks and prepares the point clouds of one episode.
+fn prepare_episode(ep: Episode, codebook: &Codebook, options: &IngestOptions) -> Result<PreparedEpisode, String> {
+    ep.check().map_err(|e| e.message)?;
+    let emb = codebook.embodiment(&ep.embodiment).map_err(|e| e.to_string())?;
+
+    // Columns in embodiment joint order.
+    let mut cols: Vec<(usize, usize)> = Vec::with_capacity(ep.joint_names.len());
+    for (c, name) in ep.joint_names.iter().enumerate() {
+        let j = emb.joint_index(name).ok_or_else(|| {
+            let known: Vec<&str> = emb.joints.iter().take(6).map(|j| j.name.as_str()).collect();
+            format!(
+                "joint `{name}` is not a joint of embodiment `{}` (its joints: {}{})",
+                emb.name,
+                known.join(", "),
+                if emb.joints.len() > 6 { ", ..." } else { "" }
+            )
+        })?;
+        cols.push((j, c));
+    }
+    cols.sort_unstable();
+    let reorder = |m: &JointMatrix| -> JointMatrix {
+        let mut out = JointMatrix::new(cols.len());
+        for k in 0..m.frames() {
+            let f = m.frame(k);
+            out.values.extend(cols.iter().map(|&(_, c)| f[c]));
+        }
+        out
+    };
+    let tokens = Arc::new(JointTokens {
+        index: cols.iter().map(|&(j, _)| j as u16).collect(),
+        embodiment: vec![emb.id; cols.len()],
+        function: cols.iter().map(|&(j, _)| emb.joints[j].function).collect(),
+        rotation: cols.iter().map(|&(j, _)| emb.joints[j].rotation).collect(),
+        side: cols.iter().map(|&(j, _)| emb.joints[j].side.code()).collect(),
+    });
+    let interp: Vec<Interp> = cols
+        .iter()
+        .map(|&(j, _)| if emb.joints[j].continuous { Interp::Angle } else { Interp::Linear })
+        .collect();
+    let groups = crate::codebook::rot6d_groups(&tokens.rotation, codebook.vocabulary());
+    let ordered = Episode {
+        joint_names: cols.iter().map(|&(j, _)| emb.joints[j].name.clone()).collect(),
+        positions: reorder(&ep.positions),
+        actions: ep.actions.as_ref().map(reorder),
+        ..ep
+    };
+    let resampled = resample::resample(&ordered, &interp, &groups, &options.resample);
+
+    let plans: Vec<Vec<chunk::ChunkPlan>> = resampled
+        .segments
+        .iter()
+        .map(|s| chunk::plan(s, &options.chunk))
+        .collect();
+    let needed: BTreeSet<usize> = resampled
+        .segments
+        .iter()
+        .zip(&plans)
+        .flat_map(|(s, ps)| ps.iter().flat_map(move |p| p.obs_frames.iter().filter_map(move |&f| s.cloud_index[f])))
+        .collect();
+    let prepared: BTreeMap<usize, Arc<PreparedCloud>> = needed
+        .into_par_iter()
+        .map(|ci| (ci, Arc::new(pointcloud::prepare(&ordered.clouds[ci].cloud, &options.clouds))))
+        .collect();
+
+    let id: Arc<str> = Arc::from(ordered.id.as_str());
+    let source: Arc<str> = Arc::from(ordered.source.as_str());
+    let embodiment: Arc<str> = Arc::from(emb.name.as_str());
+    let instruction: Option<Arc<str>> = ordered.instruction.as_deref().map(Arc::from);
+    let t = options.chunk.horizon;
+    let d = tokens.len();
+    let mut samples = Vec::new();
+    let mut frames = 0u64;
+    for (k, (segment, plans)) in resampled.segments.iter().zip(&plans).enumerate() {
+        frames += segment.frames() as u64;
+        let episode_id: Arc<str> = if k == 0 {
+            id.clone()
+        } else {
+            Arc::from(format!("{id}#seg{k}").as_str())
+        };
+        for plan in plans {
+            let mut actions = vec![0.0f32; d * t];
+            let mut mask = vec![false; t];
+            chunk::fill_actions(segment, plan, t, &mut actions, &mut mask);
+            let clouds = (!ordered.clouds.is_empty()).then(|| {
+                plan.obs_frames
+                    .iter()
+                    .map(|&f| segment.cloud_index[f].map(|ci| prepared[&ci].clone()))
+                    .collect()
+            });
+            samples.push(Sample {
+                episode_id: episode_id.clone(),
+                source: source.clone(),
+                domain: ordered.domain,
+                embodiment_id: emb.id,
+                embodiment: embodiment.clone(),
+                start_frame: plan.anchor as u32,
+                start_time: segment.start_time + plan.anchor as f64 / options.resample.fps,
+                fps: options.resample.fps as f32,
+                tokens: tokens.clone(),
+                actions,
+                action_mask: mask,
+                state: segment.positions.frame(plan.anchor).iter().map(|v| *v as f32).collect(),
+                clouds,
+                instruction: instruction.clone(),
+            });
+        }
+    }
+    if samples.is_empty() {
+        return Err(format!(
+            "too short: {frames} frames at {} fps give no sample with T={} and at most {} padded steps",
+            options.resample.fps, options.chunk.horizon, options.chunk.max_pad
+        ));
+    }
+    Ok(PreparedEpisode {
+        id: ordered.id,
+        embodiment_id: emb.id,
+        samples,
+        segments: resampled.segments.len() as u64,
+        frames,
+        gaps: resampled.gaps.len() as u64,
+        frames_without_cloud: resampled.frames_without_cloud as u64,
+    })
+}

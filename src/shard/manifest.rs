@@ -1,0 +1,230 @@
+//! The dataset manifest (`manifest.json`), written last: a dataset without one is incomplete.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::ShardError;
+use super::schema::{FORMAT, FORMAT_VERSION};
+use crate::codebook::CodebookSnapshot;
+use crate::pointcloud::CropBox;
+
+/// File name of the manifest inside a dataset directory.
+pub const MANIFEST_FILE: &str = "manifest.json";
+/// Directory (inside a dataset) for statistics files.
+pub const STATS_DIR: &str = "stats";
+
+/// One shard file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardEntry {
+    /// Path relative to the dataset directory.
+    pub file: String,
+    /// Rows.
+    pub rows: u64,
+    /// Parquet row groups.
+    pub row_groups: usize,
+    /// File size in bytes.
+    pub bytes: u64,
+    /// SHA-256 of the file (hex).
+    pub sha256: String,
+}
+
+/// Parameters the dataset was built with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetParams {
+    /// Action horizon T.
+    pub horizon: usize,
+    /// Observation history T_o.
+    pub obs_horizon: usize,
+    /// Anchor stride (frames).
+    pub stride: usize,
+    /// Most padded steps per sample.
+    pub max_pad: usize,
+    /// Frame rate (frames per second).
+    pub fps: f64,
+    /// Points per cloud N.
+    pub points: usize,
+    /// Longest joint-sample interval interpolated across (s).
+    pub max_gap: f64,
+    /// Oldest a cloud may be to serve a frame (s).
+    pub cloud_staleness: f64,
+    /// Crop box applied to clouds.
+    pub crop: Option<CropBox>,
+    /// Voxel size applied to clouds (m).
+    pub voxel: Option<f32>,
+}
+
+/// One source that contributed to the dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SourceEntry {
+    /// Source name (`synthetic`, `npy`, ...).
+    pub name: String,
+    /// Inputs as given on the command line.
+    pub inputs: Vec<String>,
+    /// Source options.
+    pub options: serde_json::Value,
+    /// Episodes written.
+    pub episodes: usize,
+    /// Episodes skipped because of errors.
+    pub episodes_failed: usize,
+}
+
+/// An episode that was not written, and why.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SkippedEpisode {
+    /// Source name.
+    pub source: String,
+    /// Episode id (or the input that failed to open).
+    pub episode: String,
+    /// The error.
+    pub reason: String,
+}
+
+/// Dataset-wide counts.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct Totals {
+    /// Samples (rows).
+    pub samples: u64,
+    /// Episodes written.
+    pub episodes: u64,
+    /// Gap-free segments.
+    pub segments: u64,
+    /// Resampled frames.
+    pub frames: u64,
+    /// Gaps that split episodes.
+    pub gaps: u64,
+    /// Frames that had no fresh point cloud.
+    pub frames_without_cloud: u64,
+}
+
+/// The manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Always `satdata-shard`.
+    pub format: String,
+    /// Format version.
+    pub format_version: u32,
+    /// satdata version that wrote the dataset.
+    pub satdata_version: String,
+    /// Build parameters.
+    pub params: DatasetParams,
+    /// Contributing sources.
+    pub sources: Vec<SourceEntry>,
+    /// Counts.
+    pub totals: Totals,
+    /// Shards in sample order.
+    pub shards: Vec<ShardEntry>,
+    /// Episodes that failed.
+    pub skipped: Vec<SkippedEpisode>,
+    /// Directory for statistics, relative to the dataset.
+    pub statistics_dir: String,
+    /// SHA-256 of the codebook snapshot.
+    pub codebook_hash: String,
+    /// The codebook the dataset was tagged with (vocabulary + its embodiments).
+    pub codebook: CodebookSnapshot,
+}
+
+impl Manifest {
+    /// A manifest for the current format.
+    pub fn new(params: DatasetParams, codebook: CodebookSnapshot) -> Manifest {
+        Manifest {
+            format: FORMAT.to_string(),
+            format_version: FORMAT_VERSION,
+            satdata_version: env!("CARGO_PKG_VERSION").to_string(),
+            params,
+            sources: Vec::new(),
+            totals: Totals::default(),
+            shards: Vec::new(),
+            skipped: Vec::new(),
+            statistics_dir: STATS_DIR.to_string(),
+            codebook_hash: codebook.hash(),
+            codebook,
+        }
+    }
+
+    /// Reads and checks `dataset_dir/manifest.json`.
+    pub fn read(dataset_dir: &Path) -> Result<Manifest, ShardError> {
+        let path = dataset_dir.join(MANIFEST_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| ShardError::Manifest {
+            path: path.clone(),
+            message: if e.kind() == std::io::ErrorKind::NotFound {
+                "no manifest: not a satdata dataset, or its writing did not finish".to_string()
+            } else {
+                e.to_string()
+            },
+        })?;
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| ShardError::Manifest {
+            path: path.clone(),
+            message: format!("not valid JSON: {e}"),
+        })?;
+        let format = value.get("format").and_then(|v| v.as_str()).unwrap_or("");
+        let version = value.get("format_version").and_then(|v| v.as_u64());
+        if format != FORMAT {
+            return Err(ShardError::Manifest {
+                path,
+                message: format!("format is `{format}`, expected `{FORMAT}`"),
+            });
+        }
+        if version != Some(u64::from(FORMAT_VERSION)) {
+            return Err(ShardError::Manifest {
+                path,
+                message: format!(
+                    "format version {}, this satdata reads version {FORMAT_VERSION}",
+                    version.map_or("missing".to_string(), |v| v.to_string())
+                ),
+            });
+        }
+        serde_json::from_value(value).map_err(|e| ShardError::Manifest {
+            path,
+            message: e.to_string(),
+        })
+    }
+
+    /// Writes `dataset_dir/manifest.json` atomically (temporary file, sync, rename).
+    pub fn write(&self, dataset_dir: &Path) -> Result<PathBuf, ShardError> {
+        let path = dataset_dir.join(MANIFEST_FILE);
+        let tmp = dataset_dir.join(format!(".{MANIFEST_FILE}.tmp"));
+        let mut text = serde_json::to_string_pretty(self).map_err(|e| ShardError::Manifest {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        text.push('\n');
+        let mut f = std::fs::File::create(&tmp).map_err(ShardError::io(&tmp))?;
+        f.write_all(text.as_bytes()).map_err(ShardError::io(&tmp))?;
+        f.sync_all().map_err(ShardError::io(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(ShardError::io(&path))?;
+        Ok(path)
+    }
+}
+
+/// Prepares `dir` for a new dataset: refuses an existing dataset unless `overwrite`, then removes the old
+/// manifest first (so a half-rewritten dataset never looks complete), old shards and temporary files.
+pub fn prepare_dataset_dir(dir: &Path, overwrite: bool) -> Result<(), ShardError> {
+    let manifest = dir.join(MANIFEST_FILE);
+    if manifest.exists() {
+        if !overwrite {
+            return Err(ShardError::Manifest {
+                path: manifest,
+                message: "a dataset already exists here; pass --overwrite to replace it".to_string(),
+            });
+        }
+        std::fs::remove_file(&manifest).map_err(ShardError::io(&manifest))?;
+    }
+    let shards = dir.join("shards");
+    if shards.exists() {
+        let has_files = std::fs::read_dir(&shards)
+            .map_err(ShardError::io(&shards))?
+            .next()
+            .is_some();
+        if has_files && !overwrite {
+            return Err(ShardError::Manifest {
+                path: shards,
+                message: "holds shards of an unfinished dataset; pass --overwrite to replace them".to_string(),
+            });
+        }
+        std::fs::remove_dir_all(&shards).map_err(ShardError::io(&shards))?;
+    }
+    std::fs::create_dir_all(dir.join(STATS_DIR)).map_err(ShardError::io(dir))?;
+    Ok(())
+}

@@ -1,0 +1,428 @@
+//! [`ShardWriter`]: samples in, zstd Parquet shards out.
+//!
+//! Samples are buffered into row groups of `row_group_rows`; a shard is closed after the row group that
+//! brings it to `max_shard_bytes`. Each shard is written as `shards/.NAME.tmp`, hashed while it is written,
+//! synced and renamed to `shards/NAME` only when complete. Nothing in the output depends on time, thread
+//! scheduling or hash-map order, so the same samples give byte-identical shards.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::builder::StringDictionaryBuilder;
+use arrow_array::types::Int32Type;
+use arrow_array::{
+    ArrayRef, BooleanArray, FixedSizeBinaryArray, FixedSizeListArray, Float32Array, Float64Array, ListArray,
+    RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array, UInt64Array,
+};
+use arrow_buffer::{Buffer, NullBuffer, OffsetBuffer, ScalarBuffer};
+use arrow_schema::{DataType, FieldRef, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::schema::types::ColumnPath;
+use sha2::{Digest, Sha256};
+
+use super::manifest::ShardEntry;
+use super::schema::{SchemaDef, ShapeParams};
+use super::{Sample, ShardError};
+
+/// Shard writer settings.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ShardWriterOptions {
+    /// Rows per Parquet row group (the unit a streaming reader fetches).
+    pub row_group_rows: usize,
+    /// A shard is closed once it holds at least this many bytes.
+    pub max_shard_bytes: u64,
+    /// zstd level (1-22).
+    pub zstd_level: i32,
+}
+
+impl Default for ShardWriterOptions {
+    fn default() -> Self {
+        Self {
+            row_group_rows: 256,
+            max_shard_bytes: 512 << 20,
+            zstd_level: 3,
+        }
+    }
+}
+
+/// A `Write` that hashes what passes through it.
+struct HashingWriter<W: Write> {
+    inner: W,
+    hasher: Sha256,
+    bytes: u64,
+}
+
+impl<W: Write> Write for HashingWriter<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.hasher.update(&buf[..n]);
+        self.bytes += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+struct OpenShard {
+    name: String,
+    tmp: PathBuf,
+    writer: ArrowWriter<HashingWriter<BufWriter<File>>>,
+    rows: u64,
+    row_groups: usize,
+}
+
+/// Writes samples into rolling Parquet shards under `DATASET/shards/`.
+pub struct ShardWriter {
+    shards_dir: PathBuf,
+    schema: SchemaRef,
+    params: ShapeParams,
+    options: ShardWriterOptions,
+    properties: WriterProperties,
+    current: Option<OpenShard>,
+    finished: Vec<ShardEntry>,
+    pending: Vec<Sample>,
+    next_sample_id: u64,
+}
+
+impl ShardWriter {
+    /// Starts writing into `dataset_dir/shards/` (created if missing).
+    pub fn create(dataset_dir: &Path, params: ShapeParams, options: ShardWriterOptions) -> Result<Self, ShardError> {
+        let shards_dir = dataset_dir.join("shards");
+        std::fs::create_dir_all(&shards_dir).map_err(ShardError::io(&shards_dir))?;
+        let schema = SchemaDef::builtin().arrow_schema(&params)?;
+        let level = ZstdLevel::try_new(options.zstd_level).map_err(ShardError::parquet(&shards_dir))?;
+        let mut props = WriterProperties::builder()
+            .set_compression(Compression::ZSTD(level))
+            .set_max_row_group_row_count(Some(options.row_group_rows.max(1)))
+            .set_dictionary_enabled(false)
+            .set_statistics_enabled(EnabledStatistics::Chunk);
+        for column in ["episode_id", "source", "domain", "embodiment", "instruction"] {
+            props = props.set_column_dictionary_enabled(ColumnPath::from(column), true);
+        }
+        for column in ["points", "colors"] {
+            props = props.set_column_statistics_enabled(ColumnPath::from(column), EnabledStatistics::None);
+        }
+        Ok(Self {
+            shards_dir,
+            schema,
+            params,
+            options,
+            properties: props.build(),
+            current: None,
+            finished: Vec::new(),
+            pending: Vec::new(),
+            next_sample_id: 0,
+        })
+    }
+
+    /// The Arrow schema of the rows.
+    pub fn schema(&self) -> &SchemaRef {
+        &self.schema
+    }
+
+    /// Number of samples accepted so far.
+    pub fn samples_written(&self) -> u64 {
+        self.next_sample_id + self.pending.len() as u64
+    }
+
+    /// Queues one sample; writes a row group when enough are queued.
+    pub fn write(&mut self, sample: Sample) -> Result<(), ShardError> {
+        check_sample(&sample, &self.params)?;
+        self.pending.push(sample);
+        if self.pending.len() >= self.options.row_group_rows.max(1) {
+            self.flush_row_group()?;
+        }
+        Ok(())
+    }
+
+    /// Writes what is queued, closes the last shard and returns all shards.
+    pub fn finish(mut self) -> Result<Vec<ShardEntry>, ShardError> {
+        if !self.pending.is_empty() {
+            self.flush_row_group()?;
+        }
+        self.close_shard()?;
+        Ok(self.finished)
+    }
+
+    fn flush_row_group(&mut self) -> Result<(), ShardError> {
+        let samples = std::mem::take(&mut self.pending);
+        let first_id = self.next_sample_id;
+        self.next_sample_id += samples.len() as u64;
+        let batch = build_batch(&self.schema, &self.params, first_id, &samples)
+            .map_err(ShardError::arrow(&self.shards_dir))?;
+        if self.current.is_none() {
+            self.open_shard()?;
+        }
+        let shard = self.current.as_mut().expect("opened above");
+        shard.writer.write(&batch).map_err(ShardError::parquet(&shard.tmp))?;
+        shard.writer.flush().map_err(ShardError::parquet(&shard.tmp))?;
+        shard.rows += samples.len() as u64;
+        shard.row_groups += 1;
+        if shard.writer.bytes_written() as u64 >= self.options.max_shard_bytes {
+            self.close_shard()?;
+        }
+        Ok(())
+    }
+
+    fn open_shard(&mut self) -> Result<(), ShardError> {
+        let name = format!("shard-{:05}.parquet", self.finished.len());
+        let tmp = self.shards_dir.join(format!(".{name}.tmp"));
+        let file = File::create(&tmp).map_err(ShardError::io(&tmp))?;
+        let sink = HashingWriter {
+            inner: BufWriter::with_capacity(1 << 20, file),
+            hasher: Sha256::new(),
+            bytes: 0,
+        };
+        let writer = ArrowWriter::try_new(sink, self.schema.clone(), Some(self.properties.clone()))
+            .map_err(ShardError::parquet(&tmp))?;
+        self.current = Some(OpenShard {
+            name,
+            tmp,
+            writer,
+            rows: 0,
+            row_groups: 0,
+        });
+        Ok(())
+    }
+
+    fn close_shard(&mut self) -> Result<(), ShardError> {
+        let Some(shard) = self.current.take() else {
+            return Ok(());
+        };
+        let mut sink = shard.writer.into_inner().map_err(ShardError::parquet(&shard.tmp))?;
+        sink.flush().map_err(ShardError::io(&shard.tmp))?;
+        let HashingWriter { inner, hasher, bytes } = sink;
+        let file = inner
+            .into_inner()
+            .map_err(|e| ShardError::Io {
+                path: shard.tmp.clone(),
+                source: e.into_error(),
+            })?;
+        file.sync_all().map_err(ShardError::io(&shard.tmp))?;
+        drop(file);
+        let path = self.shards_dir.join(&shard.name);
+        std::fs::rename(&shard.tmp, &path).map_err(ShardError::io(&path))?;
+        self.finished.push(ShardEntry {
+            file: format!("shards/{}", shard.name),
+            rows: shard.rows,
+            row_groups: shard.row_groups,
+            bytes,
+            sha256: crate::codebook::hex(&hasher.finalize()),
+        });
+        Ok(())
+    }
+}
+
+fn check_sample(s: &Sample, p: &ShapeParams) -> Result<(), ShardError> {
+    let d = s.tokens.len();
+    let bad = |message: String| ShardError::Sample {
+        episode: s.episode_id.to_string(),
+        message,
+    };
+    if d == 0 || d > usize::from(u16::MAX) {
+        return Err(bad(format!("{d} joint tokens: expected 1..=65535")));
+    }
+    if s.actions.len() != d * p.horizon {
+        return Err(bad(format!(
+            "{} action values, expected {d} joints x T={}",
+            s.actions.len(),
+            p.horizon
+        )));
+    }
+    if s.action_mask.len() != p.horizon || s.state.len() != d {
+        return Err(bad(format!(
+            "mask has {} steps (expected {}), state {} values (expected {d})",
+            s.action_mask.len(),
+            p.horizon,
+            s.state.len()
+        )));
+    }
+    if let Some(clouds) = &s.clouds {
+        if clouds.len() != p.obs_horizon {
+            return Err(bad(format!(
+                "{} observation frames, expected T_o={}",
+                clouds.len(),
+                p.obs_horizon
+            )));
+        }
+        for c in clouds.iter().flatten() {
+            if c.xyz.len() != p.points || c.rgb.as_ref().is_some_and(|r| r.len() != p.points) {
+                return Err(bad(format!("a cloud has {} points, expected N={}", c.xyz.len(), p.points)));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn child(dt: &DataType) -> FieldRef {
+    match dt {
+        DataType::List(f) | DataType::FixedSizeList(f, _) => f.clone(),
+        other => unreachable!("schema type {other} has no child"),
+    }
+}
+
+fn dictionary<'a>(values: impl Iterator<Item = Option<&'a str>>) -> ArrayRef {
+    let mut b = StringDictionaryBuilder::<Int32Type>::new();
+    for v in values {
+        match v {
+            Some(v) => {
+                b.append_value(v);
+            }
+            None => b.append_null(),
+        }
+    }
+    Arc::new(b.finish())
+}
+
+/// Builds the record batch of `samples`, numbered from `first_id`.
+pub(crate) fn build_batch(
+    schema: &SchemaRef,
+    p: &ShapeParams,
+    first_id: u64,
+    samples: &[Sample],
+) -> Result<RecordBatch, arrow_schema::ArrowError> {
+    let rows = samples.len();
+    let field = |name: &str| -> DataType {
+        schema
+            .field_with_name(name)
+            .map(|f| f.data_type().clone())
+            .expect("column defined in schema")
+    };
+    let t = p.horizon;
+    let frame_bytes = p.points * 12;
+
+    let mut offsets = Vec::with_capacity(rows + 1);
+    offsets.push(0i32);
+    for s in samples {
+        offsets.push(offsets[offsets.len() - 1] + s.tokens.len() as i32);
+    }
+    let offsets = OffsetBuffer::new(ScalarBuffer::from(offsets));
+    let list_of = |name: &str, values: ArrayRef| -> ArrayRef {
+        Arc::new(ListArray::new(child(&field(name)), offsets.clone(), values, None))
+    };
+
+    let actions_dt = field("actions");
+    let inner = child(&actions_dt);
+    let action_values = Float32Array::from_iter_values(samples.iter().flat_map(|s| s.actions.iter().copied()));
+    let per_joint = FixedSizeListArray::try_new(child(inner.data_type()), t as i32, Arc::new(action_values), None)?;
+    let actions = list_of("actions", Arc::new(per_joint));
+
+    let mask_values = BooleanArray::from_iter(samples.iter().flat_map(|s| s.action_mask.iter().map(|&m| Some(m))));
+    let action_mask = Arc::new(FixedSizeListArray::try_new(
+        child(&field("action_mask")),
+        t as i32,
+        Arc::new(mask_values),
+        None,
+    )?);
+
+    let state = list_of(
+        "state",
+        Arc::new(Float32Array::from_iter_values(samples.iter().flat_map(|s| s.state.iter().copied()))),
+    );
+    let u16s = |f: fn(&Sample) -> &[u16]| -> ArrayRef {
+        Arc::new(UInt16Array::from_iter_values(samples.iter().flat_map(|s| f(s).iter().copied())))
+    };
+    let joint_index = list_of("joint_index", u16s(|s| &s.tokens.index));
+    let joint_embodiment = list_of("joint_embodiment", u16s(|s| &s.tokens.embodiment));
+    let joint_function = list_of("joint_function", u16s(|s| &s.tokens.function));
+    let joint_rotation = list_of("joint_rotation", u16s(|s| &s.tokens.rotation));
+    let joint_side = list_of(
+        "joint_side",
+        Arc::new(UInt8Array::from_iter_values(samples.iter().flat_map(|s| s.tokens.side.iter().copied()))),
+    );
+
+    // Point clouds: counts, raw little-endian xyz, rgb.
+    let has_cloud: Vec<bool> = samples.iter().map(|s| s.clouds.is_some()).collect();
+    let has_color: Vec<bool> = samples
+        .iter()
+        .map(|s| s.clouds.as_ref().is_some_and(|c| c.iter().flatten().any(|c| c.rgb.is_some())))
+        .collect();
+    let cloud_nulls = has_cloud.iter().any(|h| !h).then(|| NullBuffer::from(has_cloud.clone()));
+    let color_nulls = has_color.iter().any(|h| !h).then(|| NullBuffer::from(has_color.clone()));
+    let mut counts = Vec::with_capacity(rows * p.obs_horizon);
+    let mut xyz = Vec::with_capacity(rows * p.obs_horizon * frame_bytes);
+    let mut rgb = Vec::with_capacity(rows * p.obs_horizon * p.points * 3);
+    for (s, colored) in samples.iter().zip(&has_color) {
+        for k in 0..p.obs_horizon {
+            let frame = s.clouds.as_ref().and_then(|c| c[k].as_ref());
+            counts.push(frame.map_or(0, |c| c.count as u32));
+            match frame {
+                Some(c) => {
+                    for q in &c.xyz {
+                        for v in q {
+                            xyz.extend_from_slice(&v.to_le_bytes());
+                        }
+                    }
+                }
+                None => xyz.resize(xyz.len() + frame_bytes, 0),
+            }
+            match frame.and_then(|c| c.rgb.as_ref()) {
+                Some(c) if *colored => c.iter().for_each(|q| rgb.extend_from_slice(q)),
+                _ => rgb.resize(rgb.len() + p.points * 3, 0),
+            }
+        }
+    }
+    let point_counts = Arc::new(FixedSizeListArray::try_new(
+        child(&field("point_counts")),
+        p.obs_horizon as i32,
+        Arc::new(UInt32Array::from(counts)),
+        cloud_nulls.clone(),
+    )?);
+    let points = Arc::new(FixedSizeBinaryArray::try_new(
+        (p.obs_horizon * frame_bytes) as i32,
+        Buffer::from_vec(xyz),
+        cloud_nulls,
+    )?);
+    let colors = Arc::new(FixedSizeBinaryArray::try_new(
+        (p.obs_horizon * p.points * 3) as i32,
+        Buffer::from_vec(rgb),
+        color_nulls,
+    )?);
+
+    let mut columns: Vec<(&str, ArrayRef)> = vec![
+        ("sample_id", Arc::new(UInt64Array::from_iter_values(first_id..first_id + rows as u64))),
+        ("episode_id", Arc::new(StringArray::from_iter_values(samples.iter().map(|s| &*s.episode_id)))),
+        ("source", dictionary(samples.iter().map(|s| Some(&*s.source)))),
+        ("domain", dictionary(samples.iter().map(|s| Some(s.domain.as_str())))),
+        ("embodiment_id", Arc::new(UInt16Array::from_iter_values(samples.iter().map(|s| s.embodiment_id)))),
+        ("embodiment", dictionary(samples.iter().map(|s| Some(&*s.embodiment)))),
+        ("start_frame", Arc::new(UInt32Array::from_iter_values(samples.iter().map(|s| s.start_frame)))),
+        ("start_time", Arc::new(Float64Array::from_iter_values(samples.iter().map(|s| s.start_time)))),
+        ("fps", Arc::new(Float32Array::from_iter_values(samples.iter().map(|s| s.fps)))),
+        ("num_joints", Arc::new(UInt16Array::from_iter_values(samples.iter().map(|s| s.tokens.len() as u16)))),
+        ("actions", actions),
+        ("action_mask", action_mask),
+        ("state", state),
+        ("joint_index", joint_index),
+        ("joint_embodiment", joint_embodiment),
+        ("joint_function", joint_function),
+        ("joint_rotation", joint_rotation),
+        ("joint_side", joint_side),
+        ("point_counts", point_counts),
+        ("points", points),
+        ("colors", colors),
+        ("instruction", dictionary(samples.iter().map(|s| s.instruction.as_deref()))),
+    ];
+    // Columns in the order of the schema definition; a column the writer does not produce is an error.
+    let ordered = schema
+        .fields()
+        .iter()
+        .map(|f| {
+            let at = columns.iter().position(|(n, _)| *n == f.name()).ok_or_else(|| {
+                arrow_schema::ArrowError::SchemaError(format!("the writer has no column `{}`", f.name()))
+            })?;
+            Ok(columns.swap_remove(at).1)
+        })
+        .collect::<Result<Vec<_>, arrow_schema::ArrowError>>()?;
+    if let Some((extra, _)) = columns.first() {
+        return Err(arrow_schema::ArrowError::SchemaError(format!(
+            "the writer produces `{extra}`, which the schema does not define"
+        )));
+    }
+    RecordBatch::try_new(schema.clone(), ordered)
+}

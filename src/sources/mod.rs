@@ -1,0 +1,78 @@
+//! Sources: each turns some input (files, a generator) into [`Episode`]s. A source never writes shards.
+//!
+//! A source first lists its episodes cheaply ([`Source::list`]); the pipeline then loads them in parallel
+//! ([`Source::load`]), so one bad episode fails alone.
+
+pub mod npy;
+pub mod synthetic;
+
+use std::path::PathBuf;
+
+use crate::episode::Episode;
+
+/// A handle to one loadable unit of a source (a file, a directory, an episode index).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EpisodeKey {
+    /// Identifier used in reports until the episode itself is loaded.
+    pub id: String,
+    /// Source-specific position.
+    pub index: usize,
+    /// The input file or directory, where there is one.
+    pub path: Option<PathBuf>,
+}
+
+/// Errors of reading source data; each names the file (and the episode, key or field) at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceError {
+    /// A file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A file's content is not what was expected.
+    #[error("{path}: {message}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What was found and what was expected.
+        message: String,
+    },
+    /// The source was configured wrongly.
+    #[error("{0}")]
+    Config(String),
+    /// A codebook lookup failed.
+    #[error(transparent)]
+    Codebook(#[from] crate::codebook::CodebookError),
+}
+
+impl SourceError {
+    /// A format error for `path`.
+    pub fn format(path: impl Into<PathBuf>, message: impl Into<String>) -> SourceError {
+        SourceError::Format {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+    /// An adapter for I/O errors on `path`.
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> SourceError {
+        let path = path.into();
+        move |source| SourceError::Io { path, source }
+    }
+}
+
+/// A producer of episodes.
+pub trait Source: Send + Sync {
+    /// Short source name, stored in the `source` column.
+    fn name(&self) -> &str;
+    /// The inputs, as the user named them (for the manifest).
+    fn inputs(&self) -> Vec<String>;
+    /// Source options (for the manifest).
+    fn options(&self) -> serde_json::Value;
+    /// Lists the loadable units, in a deterministic order.
+    fn list(&self) -> Result<Vec<EpisodeKey>, SourceError>;
+    /// Loads one unit (which may hold several episodes).
+    fn load(&self, key: &EpisodeKey) -> Result<Vec<Episode>, SourceError>;
+}

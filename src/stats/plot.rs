@@ -1,0 +1,166 @@
+//! Bar charts (SVG or PNG, chosen by the file extension) drawn with plotters.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// Environment variable naming a TrueType font file for chart text.
+pub const FONT_ENV: &str = "SATDATA_FONT";
+
+/// Errors of drawing charts.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// No usable font.
+    #[error("charts need a TrueType font for their text: set {FONT_ENV} to a .ttf file, or install fontconfig and a font (e.g. the Debian packages fontconfig and fonts-dejavu-core): {0}")]
+    Font(String),
+    /// The file name has no supported extension.
+    #[error("{0}: unsupported chart file type, expected .svg or .png")]
+    Extension(String),
+    /// Drawing or writing failed.
+    #[error("{path}: {message}")]
+    Draw {
+        /// The chart file.
+        path: String,
+        /// What failed.
+        message: String,
+    },
+}
+
+/// One bar: a label, its total and the part of it drawn darker (e.g. independent joints).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bar {
+    /// Category label.
+    pub label: String,
+    /// Full length.
+    pub total: f64,
+    /// Highlighted part (at most `total`).
+    pub part: f64,
+}
+
+/// A horizontal bar chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BarChart {
+    /// Title.
+    pub title: String,
+    /// Axis caption of the values.
+    pub value_label: String,
+    /// Legend text of the highlighted part.
+    pub part_legend: String,
+    /// Legend text of the rest.
+    pub rest_legend: String,
+    /// Bars from top to bottom.
+    pub bars: Vec<Bar>,
+}
+
+static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+
+/// Registers a system font with plotters once (from `SATDATA_FONT`, else asks fontconfig's `fc-match`).
+fn ensure_font() -> Result<(), PlotError> {
+    FONT.get_or_init(|| {
+        let path = match std::env::var_os(FONT_ENV) {
+            Some(p) => std::path::PathBuf::from(p),
+            None => {
+                let out = std::process::Command::new("fc-match")
+                    .args(["-f", "%{file}", "sans-serif:style=Regular"])
+                    .output()
+                    .map_err(|e| format!("fc-match: {e}"))?;
+                let file = String::from_utf8_lossy(&out.stdout).trim().to_string();
+                if !out.status.success() || file.is_empty() {
+                    return Err("fc-match found no sans-serif font".to_string());
+                }
+                std::path::PathBuf::from(file)
+            }
+        };
+        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .map_err(|_| format!("{}: not a TrueType/OpenType font", path.display()))
+    })
+    .clone()
+    .map_err(PlotError::Font)
+}
+
+impl BarChart {
+    /// Writes the chart to `path` (`.svg` or `.png`).
+    pub fn write(&self, path: &Path) -> Result<(), PlotError> {
+        ensure_font()?;
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        let height = (120 + 26 * self.bars.len()).max(240) as u32;
+        let size = (960, height);
+        let draw_err = |e: String| PlotError::Draw {
+            path: path.display().to_string(),
+            message: e,
+        };
+        match ext.as_str() {
+            "svg" => {
+                let root = SVGBackend::new(path, size).into_drawing_area();
+                self.draw(&root).map_err(draw_err)?;
+                root.present().map_err(|e| draw_err(e.to_string()))
+            }
+            "png" => {
+                let root = BitMapBackend::new(path, size).into_drawing_area();
+                self.draw(&root).map_err(draw_err)?;
+                root.present().map_err(|e| draw_err(e.to_string()))
+            }
+            _ => Err(PlotError::Extension(path.display().to_string())),
+        }
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let n = self.bars.len().max(1);
+        let max = self.bars.iter().map(|b| b.total).fold(0.0, f64::max).max(1.0) * 1.08;
+        let label_width = self.bars.iter().map(|b| b.label.len()).max().unwrap_or(8) as u32 * 8 + 20;
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 22))
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(label_width)
+            .build_cartesian_2d(0f64..max, (0..n).into_segmented())
+            .map_err(e)?;
+        let labels: Vec<String> = self.bars.iter().map(|b| b.label.clone()).collect();
+        chart
+            .configure_mesh()
+            .disable_y_mesh()
+            .y_labels(n)
+            .y_label_formatter(&|v| match v {
+                SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => labels.get(n - 1 - *i).cloned().unwrap_or_default(),
+                SegmentValue::Last => String::new(),
+            })
+            .x_desc(self.value_label.as_str())
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(e)?;
+        let rest = RGBColor(160, 190, 230);
+        let part = RGBColor(40, 90, 170);
+        let rect = |i: usize, v: f64, color: RGBColor| {
+            let y = n - 1 - i;
+            Rectangle::new([(0.0, SegmentValue::Exact(y)), (v, SegmentValue::Exact(y + 1))], color.filled())
+        };
+        chart
+            .draw_series(self.bars.iter().enumerate().map(|(i, b)| rect(i, b.total, rest)))
+            .map_err(e)?
+            .label(self.rest_legend.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], rest.filled()));
+        chart
+            .draw_series(self.bars.iter().enumerate().map(|(i, b)| rect(i, b.part.min(b.total), part)))
+            .map_err(e)?
+            .label(self.part_legend.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], part.filled()));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(e)?;
+        Ok(())
+    }
+}
