@@ -19,10 +19,16 @@ fn main() {
         .collect();
     files.sort();
 
-    let mut out = String::from("/// Built-in embodiment files: (file name relative to the repository, contents).\n");
+    let mut out = String::from(
+        "/// Built-in embodiment files: (file name relative to the repository, contents).\n",
+    );
     out.push_str("pub const BUILTIN_EMBODIMENTS: &[(&str, &str)] = &[\n");
     for f in &files {
-        let name = f.file_name().expect("file name").to_string_lossy().to_string();
+        let name = f
+            .file_name()
+            .expect("file name")
+            .to_string_lossy()
+            .to_string();
         println!("cargo:rerun-if-changed={}", f.display());
         writeln!(
             out,
@@ -33,5 +39,6 @@ fn main() {
     }
     out.push_str("];\n");
     let out_dir = std::env::var("OUT_DIR").expect("cargo sets OUT_DIR");
-    std::fs::write(Path::new(&out_dir).join("builtin_codebook.rs"), out).expect("write generated file");
+    std::fs::write(Path::new(&out_dir).join("builtin_codebook.rs"), out)
+        .expect("write generated file");
 }

@@ -68,7 +68,13 @@ pub fn plan(segment: &Segment, options: &ChunkOptions) -> Vec<ChunkPlan> {
 }
 
 /// Fills `actions` (joint-major, `D * T`) and `mask` (`T`) for one planned sample.
-pub fn fill_actions(segment: &Segment, plan: &ChunkPlan, horizon: usize, actions: &mut [f32], mask: &mut [bool]) {
+pub fn fill_actions(
+    segment: &Segment,
+    plan: &ChunkPlan,
+    horizon: usize,
+    actions: &mut [f32],
+    mask: &mut [bool],
+) {
     let d = segment.positions.joints;
     debug_assert_eq!(actions.len(), d * horizon);
     debug_assert_eq!(mask.len(), horizon);
@@ -96,7 +102,8 @@ mod tests {
         Segment {
             start_time: 0.0,
             positions: JointMatrix::from_values(2, pos.clone()),
-            actions: with_actions.then(|| JointMatrix::from_values(2, pos.iter().map(|v| v + 0.5).collect())),
+            actions: with_actions
+                .then(|| JointMatrix::from_values(2, pos.iter().map(|v| v + 0.5).collect())),
             cloud_index: vec![None; n],
         }
     }

@@ -41,7 +41,9 @@ impl std::str::FromStr for Domain {
             "human" => Ok(Domain::Human),
             "robot" => Ok(Domain::Robot),
             "sim" => Ok(Domain::Sim),
-            other => Err(format!("unknown domain `{other}`: expected human, robot or sim")),
+            other => Err(format!(
+                "unknown domain `{other}`: expected human, robot or sim"
+            )),
         }
     }
 }
@@ -206,7 +208,10 @@ impl Episode {
                 )));
             }
         }
-        for (name, m) in [("positions", Some(&self.positions)), ("actions", self.actions.as_ref())] {
+        for (name, m) in [
+            ("positions", Some(&self.positions)),
+            ("actions", self.actions.as_ref()),
+        ] {
             let Some(m) = m else { continue };
             if let Some(i) = m.values.iter().position(|v| !v.is_finite()) {
                 return Err(self.err(format!(
@@ -236,7 +241,12 @@ impl Episode {
                     c.cloud.xyz.len()
                 )));
             }
-            if let Some(p) = c.cloud.xyz.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+            if let Some(p) = c
+                .cloud
+                .xyz
+                .iter()
+                .position(|p| p.iter().any(|v| !v.is_finite()))
+            {
                 return Err(self.err(format!("point cloud {k}: point {p} is not finite")));
             }
         }

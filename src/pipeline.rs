@@ -210,7 +210,9 @@ pub fn ingest(
             }
         }
         drop(tx);
-        handle.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
+        handle
+            .join()
+            .unwrap_or_else(|p| std::panic::resume_unwind(p))
     });
     let c = collected?;
 
@@ -271,13 +273,19 @@ fn check_options(o: &IngestOptions) -> Result<(), PipelineError> {
     if o.clouds.points == 0 {
         return bad("--points must be at least 1".into());
     }
-    if !(o.resample.max_gap > 0.0) || o.resample.cloud_staleness < 0.0 {
+    if o.resample.max_gap.is_nan() || o.resample.max_gap <= 0.0 || o.resample.cloud_staleness < 0.0
+    {
         return bad("--max-gap must be positive and --cloud-staleness not negative".into());
     }
     Ok(())
 }
 
-fn load_and_prepare(source: &dyn Source, key: &EpisodeKey, codebook: &Codebook, options: &IngestOptions) -> Prepared {
+fn load_and_prepare(
+    source: &dyn Source,
+    key: &EpisodeKey,
+    codebook: &Codebook,
+    options: &IngestOptions,
+) -> Prepared {
     let skip = |episode: &str, reason: String| SkippedEpisode {
         source: source.name().to_string(),
         episode: episode.to_string(),
@@ -296,9 +304,15 @@ fn load_and_prepare(source: &dyn Source, key: &EpisodeKey, codebook: &Codebook, 
 }
 
 /// Resamples, chunks and prepares the point clouds of one episode.
-fn prepare_episode(ep: Episode, codebook: &Codebook, options: &IngestOptions) -> Result<PreparedEpisode, String> {
+fn prepare_episode(
+    ep: Episode,
+    codebook: &Codebook,
+    options: &IngestOptions,
+) -> Result<PreparedEpisode, String> {
     ep.check().map_err(|e| e.message)?;
-    let emb = codebook.embodiment(&ep.embodiment).map_err(|e| e.to_string())?;
+    let emb = codebook
+        .embodiment(&ep.embodiment)
+        .map_err(|e| e.to_string())?;
 
     // Columns in embodiment joint order.
     let mut cols: Vec<(usize, usize)> = Vec::with_capacity(ep.joint_names.len());
@@ -328,15 +342,27 @@ fn prepare_episode(ep: Episode, codebook: &Codebook, options: &IngestOptions) ->
         embodiment: vec![emb.id; cols.len()],
         function: cols.iter().map(|&(j, _)| emb.joints[j].function).collect(),
         rotation: cols.iter().map(|&(j, _)| emb.joints[j].rotation).collect(),
-        side: cols.iter().map(|&(j, _)| emb.joints[j].side.code()).collect(),
+        side: cols
+            .iter()
+            .map(|&(j, _)| emb.joints[j].side.code())
+            .collect(),
     });
     let interp: Vec<Interp> = cols
         .iter()
-        .map(|&(j, _)| if emb.joints[j].continuous { Interp::Angle } else { Interp::Linear })
+        .map(|&(j, _)| {
+            if emb.joints[j].continuous {
+                Interp::Angle
+            } else {
+                Interp::Linear
+            }
+        })
         .collect();
     let groups = crate::codebook::rot6d_groups(&tokens.rotation, codebook.vocabulary());
     let ordered = Episode {
-        joint_names: cols.iter().map(|&(j, _)| emb.joints[j].name.clone()).collect(),
+        joint_names: cols
+            .iter()
+            .map(|&(j, _)| emb.joints[j].name.clone())
+            .collect(),
         positions: reorder(&ep.positions),
         actions: ep.actions.as_ref().map(reorder),
         ..ep
@@ -352,11 +378,22 @@ fn prepare_episode(ep: Episode, codebook: &Codebook, options: &IngestOptions) ->
         .segments
         .iter()
         .zip(&plans)
-        .flat_map(|(s, ps)| ps.iter().flat_map(move |p| p.obs_frames.iter().filter_map(move |&f| s.cloud_index[f])))
+        .flat_map(|(s, ps)| {
+            ps.iter()
+                .flat_map(move |p| p.obs_frames.iter().filter_map(move |&f| s.cloud_index[f]))
+        })
         .collect();
     let prepared: BTreeMap<usize, Arc<PreparedCloud>> = needed
         .into_par_iter()
-        .map(|ci| (ci, Arc::new(pointcloud::prepare(&ordered.clouds[ci].cloud, &options.clouds))))
+        .map(|ci| {
+            (
+                ci,
+                Arc::new(pointcloud::prepare(
+                    &ordered.clouds[ci].cloud,
+                    &options.clouds,
+                )),
+            )
+        })
         .collect();
 
     let id: Arc<str> = Arc::from(ordered.id.as_str());
@@ -396,7 +433,12 @@ fn prepare_episode(ep: Episode, codebook: &Codebook, options: &IngestOptions) ->
                 tokens: tokens.clone(),
                 actions,
                 action_mask: mask,
-                state: segment.positions.frame(plan.anchor).iter().map(|v| *v as f32).collect(),
+                state: segment
+                    .positions
+                    .frame(plan.anchor)
+                    .iter()
+                    .map(|v| *v as f32)
+                    .collect(),
                 clouds,
                 instruction: instruction.clone(),
             });

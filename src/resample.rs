@@ -143,7 +143,9 @@ pub fn resample(
             }
             let served = clouds
                 .get(cloud)
-                .filter(|c| c.timestamp <= t + EPS && t - c.timestamp <= options.cloud_staleness + EPS)
+                .filter(|c| {
+                    c.timestamp <= t + EPS && t - c.timestamp <= options.cloud_staleness + EPS
+                })
                 .map(|_| cloud);
             if served.is_none() && !clouds.is_empty() {
                 frames_without_cloud += 1;
@@ -277,8 +279,24 @@ mod tests {
     fn angles_interpolate_across_the_wrap() {
         use std::f64::consts::PI;
         let e = episode(vec![0.0, 1.0], vec![PI - 0.1, -PI + 0.1], 1);
-        let lin = resample(&e, &[Interp::Linear], &[], &ResampleOptions { max_gap: 2.0, ..opts(2.0) });
-        let ang = resample(&e, &[Interp::Angle], &[], &ResampleOptions { max_gap: 2.0, ..opts(2.0) });
+        let lin = resample(
+            &e,
+            &[Interp::Linear],
+            &[],
+            &ResampleOptions {
+                max_gap: 2.0,
+                ..opts(2.0)
+            },
+        );
+        let ang = resample(
+            &e,
+            &[Interp::Angle],
+            &[],
+            &ResampleOptions {
+                max_gap: 2.0,
+                ..opts(2.0)
+            },
+        );
         // Linear goes through 0; angle-aware goes through pi.
         assert!(lin.segments[0].positions.values[1].abs() < 1e-12);
         assert!((ang.segments[0].positions.values[1] - PI).abs() < 1e-12);
@@ -287,7 +305,11 @@ mod tests {
 
     #[test]
     fn gaps_split_and_are_reported() {
-        let e = episode(vec![0.0, 0.1, 0.2, 1.0, 1.1], vec![0.0, 1.0, 2.0, 3.0, 4.0], 1);
+        let e = episode(
+            vec![0.0, 0.1, 0.2, 1.0, 1.1],
+            vec![0.0, 1.0, 2.0, 3.0, 4.0],
+            1,
+        );
         let r = resample(&e, &[Interp::Linear], &[], &opts(10.0));
         assert_eq!(r.gaps, vec![Gap { from: 0.2, to: 1.0 }]);
         assert_eq!(r.segments.len(), 2);
@@ -308,7 +330,10 @@ mod tests {
         let r = resample(&e, &[Interp::Linear], &[], &opts(10.0));
         // t=0.0: none yet; 0.1: cloud 0 is 0.08 old (> 0.05) -> none; 0.2: cloud 1 (0.01 old);
         // 0.3: cloud 2 is 0.09 old -> none; 0.4 none.
-        assert_eq!(r.segments[0].cloud_index, vec![None, None, Some(1), None, None]);
+        assert_eq!(
+            r.segments[0].cloud_index,
+            vec![None, None, Some(1), None, None]
+        );
         assert_eq!(r.frames_without_cloud, 4);
     }
 
@@ -322,7 +347,10 @@ mod tests {
             &e,
             &[Interp::Linear; 6],
             &[[0, 1, 2, 3, 4, 5]],
-            &ResampleOptions { max_gap: 2.0, ..opts(2.0) },
+            &ResampleOptions {
+                max_gap: 2.0,
+                ..opts(2.0)
+            },
         );
         let mid = r.segments[0].positions.frame(1);
         let h = std::f64::consts::FRAC_1_SQRT_2;

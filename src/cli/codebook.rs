@@ -60,7 +60,19 @@ pub fn run(cli: &Cli, cmd: &CodebookCommand, out: &Output) -> anyhow::Result<Exi
             if out.json {
                 out.json(&rows)?;
             } else if !out.quiet {
-                let mut table = vec![["id", "name", "kind", "side", "joints", "independent", "description"].map(String::from).to_vec()];
+                let mut table = vec![
+                    [
+                        "id",
+                        "name",
+                        "kind",
+                        "side",
+                        "joints",
+                        "independent",
+                        "description",
+                    ]
+                    .map(String::from)
+                    .to_vec(),
+                ];
                 for r in &rows {
                     table.push(vec![
                         r.id.to_string(),
@@ -69,7 +81,11 @@ pub fn run(cli: &Cli, cmd: &CodebookCommand, out: &Output) -> anyhow::Result<Exi
                         r.side.to_string(),
                         r.joints.to_string(),
                         r.independent.to_string(),
-                        format!("{}{}", r.display_name, if r.builtin { "" } else { " (user)" }),
+                        format!(
+                            "{}{}",
+                            r.display_name,
+                            if r.builtin { "" } else { " (user)" }
+                        ),
                     ]);
                 }
                 print!("{}", render_rows(&table, Format::Table));
@@ -86,11 +102,16 @@ pub fn run(cli: &Cli, cmd: &CodebookCommand, out: &Output) -> anyhow::Result<Exi
         }
         CodebookCommand::Validate { dir } => {
             let (cb, what) = match dir {
-                Some(d) if d.join("vocabulary.toml").is_file() => (Codebook::from_dir(d)?, format!("codebook {}", d.display())),
+                Some(d) if d.join("vocabulary.toml").is_file() => {
+                    (Codebook::from_dir(d)?, format!("codebook {}", d.display()))
+                }
                 Some(d) => {
                     let mut dirs = cli.embodiment_dirs.clone();
                     dirs.push(d.clone());
-                    (Codebook::with_user_dirs_and_env(&dirs)?, format!("built-in codebook + {}", d.display()))
+                    (
+                        Codebook::with_user_dirs_and_env(&dirs)?,
+                        format!("built-in codebook + {}", d.display()),
+                    )
                 }
                 None => (cli.codebook()?, "built-in codebook".to_string()),
             };
@@ -118,7 +139,10 @@ pub fn run(cli: &Cli, cmd: &CodebookCommand, out: &Output) -> anyhow::Result<Exi
 
 fn show(cb: &Codebook, e: &Embodiment) -> String {
     let v = cb.vocabulary();
-    let origin = cb.origin(&e.name).map(|o| o.file.clone()).unwrap_or_default();
+    let origin = cb
+        .origin(&e.name)
+        .map(|o| o.file.clone())
+        .unwrap_or_default();
     let mut s = format!(
         "{} (id {}): {}\nkind {}, side {}, {} joints ({} independent)\nvendor: {}\nfacts: {}\nfile: {origin}\n\n",
         e.name,
@@ -131,13 +155,23 @@ fn show(cb: &Codebook, e: &Embodiment) -> String {
         if e.vendor.is_empty() { "-" } else { &e.vendor },
         if e.facts.is_empty() { "-" } else { &e.facts },
     );
-    let mut rows = vec![["#", "joint", "function", "rotation", "(e,f,r)", "lower", "upper", "side", "mimic"].map(String::from).to_vec()];
+    let mut rows = vec![
+        [
+            "#", "joint", "function", "rotation", "(e,f,r)", "lower", "upper", "side", "mimic",
+        ]
+        .map(String::from)
+        .to_vec(),
+    ];
     for (i, j) in e.joints.iter().enumerate() {
         rows.push(vec![
             i.to_string(),
             j.name.clone(),
-            v.function(j.function).map(|f| f.name.clone()).unwrap_or_default(),
-            v.rotation(j.rotation).map(|r| r.name.clone()).unwrap_or_default(),
+            v.function(j.function)
+                .map(|f| f.name.clone())
+                .unwrap_or_default(),
+            v.rotation(j.rotation)
+                .map(|r| r.name.clone())
+                .unwrap_or_default(),
             format!("({},{},{})", e.id, j.function, j.rotation),
             format!("{:.4}", j.lower),
             format!("{:.4}", j.upper),

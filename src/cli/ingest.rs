@@ -31,7 +31,12 @@ enum SourceCommand {
     /// a simple table scene as point clouds).
     Synthetic {
         /// Embodiment names or @collections (repeatable, or comma-separated).
-        #[arg(long = "embodiment", short = 'e', required = true, value_delimiter = ',')]
+        #[arg(
+            long = "embodiment",
+            short = 'e',
+            required = true,
+            value_delimiter = ','
+        )]
         embodiments: Vec<String>,
         /// Episodes per embodiment.
         #[arg(long, default_value_t = 2)]
@@ -100,7 +105,12 @@ struct CommonArgs {
     #[arg(long, short = 'N', default_value_t = 1024)]
     points: usize,
     /// Crop box for clouds: xmin,ymin,zmin,xmax,ymax,zmax (metres).
-    #[arg(long, value_delimiter = ',', num_args = 6, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        num_args = 6,
+        allow_negative_numbers = true
+    )]
     crop: Option<Vec<f32>>,
     /// Voxel size for downsampling clouds before FPS (metres).
     #[arg(long)]
@@ -194,15 +204,23 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     };
     let options = common.options()?;
     let progress = progress_bar(out);
-    let summary = pipeline::ingest(&[source.as_ref()], &codebook, &common.out, &options, &progress)
-        .with_context(|| format!("ingest into {}", common.out.display()))?;
+    let summary = pipeline::ingest(
+        &[source.as_ref()],
+        &codebook,
+        &common.out,
+        &options,
+        &progress,
+    )
+    .with_context(|| format!("ingest into {}", common.out.display()))?;
     progress.finish_and_clear();
     report(&summary, out)?;
-    Ok(if summary.episodes == 0 || (common.strict && !summary.skipped.is_empty()) {
-        ExitCode::FAILURE
-    } else {
-        ExitCode::SUCCESS
-    })
+    Ok(
+        if summary.episodes == 0 || (common.strict && !summary.skipped.is_empty()) {
+            ExitCode::FAILURE
+        } else {
+            ExitCode::SUCCESS
+        },
+    )
 }
 
 fn progress_bar(out: &Output) -> ProgressBar {
@@ -211,8 +229,10 @@ fn progress_bar(out: &Output) -> ProgressBar {
     }
     let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} episodes, {msg} (eta {eta})")
-            .expect("valid template"),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} episodes, {msg} (eta {eta})",
+        )
+        .expect("valid template"),
     );
     bar
 }
@@ -222,7 +242,10 @@ fn report(s: &RunSummary, out: &Output) -> anyhow::Result<()> {
         return out.json(s);
     }
     for skip in &s.skipped {
-        eprintln!("satdata: skipped {} episode {}: {}", skip.source, skip.episode, skip.reason);
+        eprintln!(
+            "satdata: skipped {} episode {}: {}",
+            skip.source, skip.episode, skip.reason
+        );
     }
     out.say(format!(
         "wrote {}: {} episodes, {} samples in {} shard(s), {:.1} MiB; {} frames, {} gap(s), {} frame(s) without a fresh cloud; {} skipped; {:.2} s",

@@ -16,7 +16,12 @@ use clap::{Parser, Subcommand};
 /// Codebook triplet (embodiment, function, rotation axis), with point clouds and instructions, in Parquet
 /// shards.
 #[derive(Debug, Parser)]
-#[command(name = "satdata", version, propagate_version = true, max_term_width = 110)]
+#[command(
+    name = "satdata",
+    version,
+    propagate_version = true,
+    max_term_width = 110
+)]
 pub struct Cli {
     /// Extra directory of embodiment files (*.toml) to load besides the built-in codebook (repeatable).
     #[arg(long = "embodiment-dir", global = true, value_name = "DIR")]
@@ -69,7 +74,9 @@ impl Output {
 
 impl Cli {
     fn codebook(&self) -> anyhow::Result<satdata::codebook::Codebook> {
-        Ok(satdata::codebook::Codebook::with_user_dirs_and_env(&self.embodiment_dirs)?)
+        Ok(satdata::codebook::Codebook::with_user_dirs_and_env(
+            &self.embodiment_dirs,
+        )?)
     }
 }
 

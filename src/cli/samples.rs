@@ -22,10 +22,31 @@ pub enum SamplesCommand {
 
 /// One sample episode: (directory name, embodiment, seconds, sample rate, cloud rate, domain).
 const EPISODES: [(&str, &str, f64, f64, f64, Domain); 4] = [
-    ("xhand_right_pick", "xhand_right", 2.0, 30.0, 10.0, Domain::Robot),
+    (
+        "xhand_right_pick",
+        "xhand_right",
+        2.0,
+        30.0,
+        10.0,
+        Domain::Robot,
+    ),
     ("sat_rig_wave", "sat_rig", 2.0, 50.0, 0.0, Domain::Robot),
-    ("mano_right_gap", "mano_right", 3.0, 30.0, 0.0, Domain::Human),
-    ("allegro_right_actions", "allegro_right", 2.0, 30.0, 10.0, Domain::Sim),
+    (
+        "mano_right_gap",
+        "mano_right",
+        3.0,
+        30.0,
+        0.0,
+        Domain::Human,
+    ),
+    (
+        "allegro_right_actions",
+        "allegro_right",
+        2.0,
+        30.0,
+        10.0,
+        Domain::Sim,
+    ),
 ];
 
 pub fn run(cli: &Cli, cmd: &SamplesCommand, out: &Output) -> anyhow::Result<ExitCode> {
@@ -64,17 +85,27 @@ pub fn run(cli: &Cli, cmd: &SamplesCommand, out: &Output) -> anyhow::Result<Exit
 
 /// Drops the joint samples strictly between `from` and `to` seconds (a tracking dropout).
 fn cut_gap(e: &mut Episode, from: f64, to: f64) {
-    let keep: Vec<usize> = (0..e.frames()).filter(|&k| e.timestamps[k] <= from || e.timestamps[k] >= to).collect();
+    let keep: Vec<usize> = (0..e.frames())
+        .filter(|&k| e.timestamps[k] <= from || e.timestamps[k] >= to)
+        .collect();
     let d = e.positions.joints;
     e.timestamps = keep.iter().map(|&k| e.timestamps[k]).collect();
-    e.positions = JointMatrix::from_values(d, keep.iter().flat_map(|&k| e.positions.frame(k).to_vec()).collect());
-    e.metadata.insert("gap".into(), format!("{from}..{to} s removed"));
+    e.positions = JointMatrix::from_values(
+        d,
+        keep.iter()
+            .flat_map(|&k| e.positions.frame(k).to_vec())
+            .collect(),
+    );
+    e.metadata
+        .insert("gap".into(), format!("{from}..{to} s removed"));
 }
 
 /// Records commanded actions: each frame's target is the next frame's position (held at the end).
 fn add_next_position_actions(e: &mut Episode) {
     let n = e.frames();
     let d = e.positions.joints;
-    let values = (0..n).flat_map(|k| e.positions.frame((k + 1).min(n - 1)).to_vec()).collect();
+    let values = (0..n)
+        .flat_map(|k| e.positions.frame((k + 1).min(n - 1)).to_vec())
+        .collect();
     e.actions = Some(JointMatrix::from_values(d, values));
 }

@@ -40,7 +40,11 @@ pub fn run(cli: &Cli, cmd: &StatsCommand, out: &Output) -> anyhow::Result<ExitCo
         cmd.embodiments.clone()
     };
     let selected = cb.select(&names)?;
-    let grouping = if cmd.by == "function" { Grouping::Function } else { Grouping::JointType };
+    let grouping = if cmd.by == "function" {
+        Grouping::Function
+    } else {
+        Grouping::JointType
+    };
     let table = codebook_frequency(cb.vocabulary(), &selected, grouping);
     let format = if out.json { Format::Json } else { cmd.format };
     if !out.quiet || out.json {
@@ -48,7 +52,11 @@ pub fn run(cli: &Cli, cmd: &StatsCommand, out: &Output) -> anyhow::Result<ExitCo
     }
     if let Some(path) = &cmd.plot {
         let chart = BarChart {
-            title: format!("Joint types over {} embodiments ({} joints)", selected.len(), table.total_joints),
+            title: format!(
+                "Joint types over {} embodiments ({} joints)",
+                selected.len(),
+                table.total_joints
+            ),
             value_label: "joints".into(),
             part_legend: "independent joints".into(),
             rest_legend: "coupled (mimic) joints".into(),

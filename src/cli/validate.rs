@@ -38,5 +38,9 @@ pub fn run(cmd: &ValidateCommand, out: &Output) -> anyhow::Result<ExitCode> {
             out.say(format!("{}: valid", cmd.dataset.display()));
         }
     }
-    Ok(if problems.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    Ok(if problems.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

@@ -7,9 +7,7 @@ use std::path::Path;
 use serde::Deserialize;
 use toml::Spanned;
 
-use super::{
-    Codebook, Embodiment, EmbodimentKind, Joint, Mimic, Origin, Side, Vocabulary,
-};
+use super::{Codebook, Embodiment, EmbodimentKind, Joint, Mimic, Origin, Side, Vocabulary};
 
 /// A place in a codebook file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -86,7 +84,12 @@ impl SourceFile {
         }
     }
 
-    fn invalid(&self, offset: usize, subject: Option<&str>, message: impl Into<String>) -> CodebookError {
+    fn invalid(
+        &self,
+        offset: usize,
+        subject: Option<&str>,
+        message: impl Into<String>,
+    ) -> CodebookError {
         CodebookError::Invalid {
             location: self.location(offset),
             subject: subject.map(|s| format!("{s}: ")).unwrap_or_default(),
@@ -269,7 +272,9 @@ pub(crate) fn build(
                     return Err(files[i].invalid(
                         id.span().start,
                         Some(name),
-                        format!("embodiment id {v} out of range: expected 1..=65535 (0 is padding)"),
+                        format!(
+                            "embodiment id {v} out of range: expected 1..=65535 (0 is padding)"
+                        ),
                     ));
                 }
                 if let Some(&prev) = ids.get(&v) {
@@ -351,6 +356,11 @@ pub(crate) fn build(
             Origin {
                 file: files[i].path.clone(),
                 builtin: files[i].builtin,
+                joint_locations: r
+                    .joints
+                    .iter()
+                    .map(|j| files[j.at.0].location(j.at.1))
+                    .collect(),
             },
         ));
     }
@@ -383,7 +393,11 @@ fn check_vocabulary(file: &SourceFile, v: &Vocabulary) -> Result<(), CodebookErr
             return Err(file.invalid(at, Some(&f.name), "function id 0 is reserved for padding"));
         }
         if !seen_ids.insert(f.id) {
-            return Err(file.invalid(at, Some(&f.name), format!("function id {} used twice", f.id)));
+            return Err(file.invalid(
+                at,
+                Some(&f.name),
+                format!("function id {} used twice", f.id),
+            ));
         }
         if !seen_names.insert(f.name.clone()) {
             return Err(file.invalid(at, Some(&f.name), "function name used twice"));
@@ -400,7 +414,11 @@ fn check_vocabulary(file: &SourceFile, v: &Vocabulary) -> Result<(), CodebookErr
             return Err(file.invalid(at, Some(&r.name), "rotation id 0 is reserved for padding"));
         }
         if !seen_ids.insert(r.id) {
-            return Err(file.invalid(at, Some(&r.name), format!("rotation id {} used twice", r.id)));
+            return Err(file.invalid(
+                at,
+                Some(&r.name),
+                format!("rotation id {} used twice", r.id),
+            ));
         }
         if !seen_names.insert(r.name.clone()) {
             return Err(file.invalid(at, Some(&r.name), "rotation name used twice"));
@@ -443,10 +461,13 @@ impl Loader<'_> {
             }
         } else if let Some(base) = &raw.mirror_of {
             let base_name = base.get_ref().clone();
-            let rename = raw
-                .rename
-                .as_ref()
-                .map(|r| (r.get_ref().from.clone(), r.get_ref().to.clone(), r.span().start));
+            let rename = raw.rename.as_ref().map(|r| {
+                (
+                    r.get_ref().from.clone(),
+                    r.get_ref().to.clone(),
+                    r.span().start,
+                )
+            });
             let b = self.lookup(i, &base_name, base.span().start, &name)?;
             self.resolve(b, stack)?;
             let base_res = &self.resolved[&b];
@@ -457,11 +478,15 @@ impl Loader<'_> {
                         file.invalid(
                             at,
                             Some(&name),
-                            format!("rename: joint `{}` of `{base_name}` does not contain `{from}`", j.name),
+                            format!(
+                                "rename: joint `{}` of `{base_name}` does not contain `{from}`",
+                                j.name
+                            ),
                         )
                     })?;
                     if let Some(m) = &mut j.mimic {
-                        m.joint = rename_one(&m.joint, &from, &to).unwrap_or_else(|| m.joint.clone());
+                        m.joint =
+                            rename_one(&m.joint, &from, &to).unwrap_or_else(|| m.joint.clone());
                     }
                 }
             }
@@ -479,7 +504,12 @@ impl Loader<'_> {
                 .iter()
                 .map(|p| {
                     let r = p.get_ref();
-                    (r.embodiment.clone(), r.prefix.clone(), r.side, p.span().start)
+                    (
+                        r.embodiment.clone(),
+                        r.prefix.clone(),
+                        r.side,
+                        p.span().start,
+                    )
                 })
                 .collect();
             let mut joints = Vec::new();
@@ -510,7 +540,13 @@ impl Loader<'_> {
         Ok(())
     }
 
-    fn lookup(&self, i: usize, target: &str, at: usize, subject: &str) -> Result<usize, CodebookError> {
+    fn lookup(
+        &self,
+        i: usize,
+        target: &str,
+        at: usize,
+        subject: &str,
+    ) -> Result<usize, CodebookError> {
         self.by_name.get(target).copied().ok_or_else(|| {
             self.files[i].invalid(
                 at,
@@ -520,11 +556,20 @@ impl Loader<'_> {
         })
     }
 
-    fn tag_joint(&self, i: usize, j: &Spanned<RawJoint>, side: Side) -> Result<PendingJoint, CodebookError> {
+    fn tag_joint(
+        &self,
+        i: usize,
+        j: &Spanned<RawJoint>,
+        side: Side,
+    ) -> Result<PendingJoint, CodebookError> {
         let file = &self.files[i];
         let at = j.span().start;
         let raw = j.get_ref();
-        let subject = if raw.name.is_empty() { "<unnamed joint>" } else { raw.name.as_str() };
+        let subject = if raw.name.is_empty() {
+            "<unnamed joint>"
+        } else {
+            raw.name.as_str()
+        };
         if raw.name.is_empty() {
             return Err(file.invalid(at, None, "joint with an empty name"));
         }
@@ -569,13 +614,20 @@ impl Loader<'_> {
             return Err(file.invalid(
                 at,
                 Some(subject),
-                format!("lower limit {} is greater than upper limit {}", raw.lower, raw.upper),
+                format!(
+                    "lower limit {} is greater than upper limit {}",
+                    raw.lower, raw.upper
+                ),
             ));
         }
         if let Some(m) = &raw.mimic
             && (!m.multiplier.is_finite() || !m.offset.is_finite())
         {
-            return Err(file.invalid(at, Some(subject), "mimic multiplier and offset must be finite"));
+            return Err(file.invalid(
+                at,
+                Some(subject),
+                "mimic multiplier and offset must be finite",
+            ));
         }
         Ok(PendingJoint {
             name: raw.name.clone(),
@@ -596,12 +648,15 @@ fn rename_one(name: &str, from: &str, to: &str) -> Option<String> {
     if from.is_empty() {
         return Some(format!("{to}{name}"));
     }
-    name.find(from)
-        .map(|_| name.replacen(from, to, 1))
+    name.find(from).map(|_| name.replacen(from, to, 1))
 }
 
 /// Checks duplicate names and mimic targets, and produces the final joints.
-fn finish_joints(files: &[SourceFile], embodiment: &str, joints: &[PendingJoint]) -> Result<Vec<Joint>, CodebookError> {
+fn finish_joints(
+    files: &[SourceFile],
+    embodiment: &str,
+    joints: &[PendingJoint],
+) -> Result<Vec<Joint>, CodebookError> {
     let mut index: BTreeMap<&str, usize> = BTreeMap::new();
     for (k, j) in joints.iter().enumerate() {
         if let Some(&prev) = index.get(j.name.as_str()) {
@@ -677,10 +732,18 @@ fn parse_collections(
         for m in &members {
             match by_name.get(m) {
                 None => {
-                    return Err(file.invalid(at, Some(&name), format!("unknown embodiment `{m}` in collection")));
+                    return Err(file.invalid(
+                        at,
+                        Some(&name),
+                        format!("unknown embodiment `{m}` in collection"),
+                    ));
                 }
                 Some(&i) if raws[i].part_only => {
-                    return Err(file.invalid(at, Some(&name), format!("`{m}` is a part, not an embodiment")));
+                    return Err(file.invalid(
+                        at,
+                        Some(&name),
+                        format!("`{m}` is a part, not an embodiment"),
+                    ));
                 }
                 Some(_) => {}
             }

@@ -108,7 +108,9 @@ impl Vocabulary {
 }
 
 /// Which side of the body a joint (or an embodiment) belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, Default,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Side {
     /// Not sided (an arm of a single-arm robot, a gripper).
@@ -267,7 +269,10 @@ impl Embodiment {
     }
     /// Groups of six consecutive joints that hold one 6D rotation (components 0..5 in order), by joint index.
     pub fn rot6d_groups(&self, vocabulary: &Vocabulary) -> Vec<[usize; 6]> {
-        rot6d_groups(&self.joints.iter().map(|j| j.rotation).collect::<Vec<_>>(), vocabulary)
+        rot6d_groups(
+            &self.joints.iter().map(|j| j.rotation).collect::<Vec<_>>(),
+            vocabulary,
+        )
     }
     /// Indices of the independent joints, in order.
     pub fn independent_joints(&self) -> Vec<usize> {
@@ -284,6 +289,9 @@ pub struct Origin {
     pub file: String,
     /// True for the files compiled into satdata.
     pub builtin: bool,
+    /// Where each joint was declared: its own line, the line of the composite part that brought it in,
+    /// or, for mirrored hands, the joint's line in the mirrored file.
+    pub joint_locations: Vec<Location>,
 }
 
 /// The loaded, validated codebook.
@@ -446,7 +454,12 @@ impl Codebook {
                     .get(group)
                     .ok_or_else(|| CodebookError::UnknownCollection {
                         name: group.to_string(),
-                        known: self.collections.keys().cloned().collect::<Vec<_>>().join(", "),
+                        known: self
+                            .collections
+                            .keys()
+                            .cloned()
+                            .collect::<Vec<_>>()
+                            .join(", "),
                     })?
                     .iter()
                     .map(String::as_str)
@@ -516,7 +529,10 @@ mod tests {
         assert_eq!(v.function_by_name("thumb_CMC").map(|f| f.id), Some(1));
         assert_eq!(v.function_by_name("index_MCP").map(|f| f.id), Some(7));
         assert_eq!(v.function_by_name("wrist").map(|f| f.id), Some(26));
-        assert_eq!(v.rotation_by_name("flexion_extension").map(|r| r.id), Some(1));
+        assert_eq!(
+            v.rotation_by_name("flexion_extension").map(|r| r.id),
+            Some(1)
+        );
         assert_eq!(v.rotation_by_name("rot6d_5").map(|r| r.id), Some(15));
         let x = cb.embodiment("xhand_right").expect("xhand_right");
         assert_eq!(x.id, 3);

@@ -5,20 +5,37 @@
 //! bounding boxes: after a new point is chosen, a bucket whose box is at least as far from it as the bucket's
 //! largest current distance cannot change and is skipped. That pruning is exact (floating-point subtraction,
 //! squaring and addition are monotone, so the box distance never exceeds a point's distance), so the result
-//! is identical to [`farthest_point_sampling_reference`], only faster.
+//! is identical to [`farthest_point_sampling_reference`], only faster. Buckets are stored as fixed-size
+//! structure-of-arrays blocks that the compiler vectorises (AVX2 when the CPU has it, chosen at run time),
+//! arranged in a binary tree of boxes so that whole regions far from the new point are skipped at once.
 
 /// Points per bucket (a multiple of the SIMD width).
 const BUCKET: usize = 64;
+const LANES: usize = 8;
 
+/// One bucket: coordinates and current distances, padded to `BUCKET` entries.
 struct Bucket {
-    /// Range in the bucket-ordered arrays.
-    start: usize,
-    end: usize,
+    xs: [f32; BUCKET],
+    ys: [f32; BUCKET],
+    zs: [f32; BUCKET],
+    dist: [f32; BUCKET],
+    /// Original index of each entry (ascending within the bucket).
+    orig: [u32; BUCKET],
+}
+
+/// A node of the bucket tree: a bounding box over its points and the largest current distance below it.
+struct Node {
     lo: [f32; 3],
     hi: [f32; 3],
-    /// Largest current distance in the bucket and its (original-index-smallest) position.
     best: f32,
-    best_at: usize,
+    best_orig: u32,
+    /// A leaf holds a bucket; an inner node two children.
+    kind: NodeKind,
+}
+
+enum NodeKind {
+    Leaf(usize),
+    Inner(usize, usize),
 }
 
 /// Indices (into `xyz`) of `k` points chosen by farthest point sampling from `start`, in FPS order.
@@ -34,90 +51,76 @@ pub fn farthest_point_sampling(xyz: &[[f32; 3]], k: usize, start: usize) -> Vec<
     if n <= 4 * BUCKET {
         return farthest_point_sampling_reference(xyz, k, start);
     }
-
-    // Order points into buckets by recursive median splits on the widest axis (deterministic).
     let mut perm: Vec<u32> = (0..n as u32).collect();
-    let mut ranges = Vec::new();
-    split(xyz, &mut perm, 0, n, &mut ranges);
-    ranges.sort_unstable();
-    let xs: Vec<f32> = perm.iter().map(|&i| xyz[i as usize][0]).collect();
-    let ys: Vec<f32> = perm.iter().map(|&i| xyz[i as usize][1]).collect();
-    let zs: Vec<f32> = perm.iter().map(|&i| xyz[i as usize][2]).collect();
-    let mut dist = vec![f32::INFINITY; n];
-    let mut buckets: Vec<Bucket> = ranges
-        .iter()
-        .map(|&(s, e)| {
-            let mut lo = [f32::INFINITY; 3];
-            let mut hi = [f32::NEG_INFINITY; 3];
-            for i in s..e {
-                for (a, v) in [xs[i], ys[i], zs[i]].into_iter().enumerate() {
-                    lo[a] = lo[a].min(v);
-                    hi[a] = hi[a].max(v);
-                }
-            }
-            Bucket {
-                start: s,
-                end: e,
-                lo,
-                hi,
-                best: f32::INFINITY,
-                best_at: s,
-            }
-        })
-        .collect();
-
+    let mut nodes = Vec::new();
+    let mut buckets = Vec::new();
+    let root = build(xyz, &mut perm, 0, n, &mut nodes, &mut buckets);
     let mut out = Vec::with_capacity(k);
     let mut cur = start;
     for _ in 0..k {
         out.push(cur as u32);
-        let p = xyz[cur];
-        for b in &mut buckets {
-            let mut gap = 0.0f32;
-            for a in 0..3 {
-                let d = if p[a] < b.lo[a] {
-                    b.lo[a] - p[a]
-                } else if p[a] > b.hi[a] {
-                    p[a] - b.hi[a]
-                } else {
-                    0.0
-                };
-                gap += d * d;
-            }
-            if gap >= b.best {
-                continue;
-            }
-            let (best, at) = update(
-                &xs[b.start..b.end],
-                &ys[b.start..b.end],
-                &zs[b.start..b.end],
-                &mut dist[b.start..b.end],
-                &perm[b.start..b.end],
-                p,
-            );
-            b.best = best;
-            b.best_at = b.start + at;
-        }
-        // The farthest point overall; ties go to the lowest original index.
-        let mut best = f32::NEG_INFINITY;
-        let mut best_orig = u32::MAX;
-        for b in &buckets {
-            let orig = perm[b.best_at];
-            if b.best > best || (b.best == best && orig < best_orig) {
-                best = b.best;
-                best_orig = orig;
-            }
-        }
-        cur = best_orig as usize;
+        visit(&mut nodes, &mut buckets, root, xyz[cur]);
+        cur = nodes[root].best_orig as usize;
     }
     out
 }
 
-/// Splits `perm[s..e]` until ranges hold at most `BUCKET` points.
-fn split(xyz: &[[f32; 3]], perm: &mut [u32], s: usize, e: usize, out: &mut Vec<(usize, usize)>) {
-    if e - s <= BUCKET {
-        out.push((s, e));
+/// Squared distance from `p` to the box `[lo, hi]` (0 inside).
+#[inline(always)]
+fn box_gap(lo: &[f32; 3], hi: &[f32; 3], p: &[f32; 3]) -> f32 {
+    let mut gap = 0.0f32;
+    for a in 0..3 {
+        let d = if p[a] < lo[a] {
+            lo[a] - p[a]
+        } else if p[a] > hi[a] {
+            p[a] - hi[a]
+        } else {
+            0.0
+        };
+        gap += d * d;
+    }
+    gap
+}
+
+/// Updates the distances below node `i` against the new sample `p`, skipping subtrees it cannot change.
+fn visit(nodes: &mut [Node], buckets: &mut [Bucket], i: usize, p: [f32; 3]) {
+    let node = &nodes[i];
+    if box_gap(&node.lo, &node.hi, &p) >= node.best {
         return;
     }
+    match node.kind {
+        NodeKind::Leaf(b) => {
+            let bucket = &mut buckets[b];
+            let (best, at) = update(bucket, p);
+            nodes[i].best = best;
+            nodes[i].best_orig = bucket.orig[at];
+        }
+        NodeKind::Inner(l, r) => {
+            visit(nodes, buckets, l, p);
+            visit(nodes, buckets, r, p);
+            let (a, b) = (&nodes[l], &nodes[r]);
+            // Ties go to the lowest original index.
+            let (best, orig) = if a.best > b.best || (a.best == b.best && a.best_orig < b.best_orig)
+            {
+                (a.best, a.best_orig)
+            } else {
+                (b.best, b.best_orig)
+            };
+            nodes[i].best = best;
+            nodes[i].best_orig = orig;
+        }
+    }
+}
+
+/// Builds the tree over `perm[s..e]` by recursive median splits on the widest axis; returns the node index.
+fn build(
+    xyz: &[[f32; 3]],
+    perm: &mut [u32],
+    s: usize,
+    e: usize,
+    nodes: &mut Vec<Node>,
+    buckets: &mut Vec<Bucket>,
+) -> usize {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
     for &i in &perm[s..e] {
@@ -126,64 +129,104 @@ fn split(xyz: &[[f32; 3]], perm: &mut [u32], s: usize, e: usize, out: &mut Vec<(
             hi[a] = hi[a].max(xyz[i as usize][a]);
         }
     }
-    let axis = (0..3)
-        .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
-        .unwrap_or(0);
-    // Split at a multiple of BUCKET so buckets stay full.
-    let half = (e - s).div_ceil(2).div_ceil(BUCKET) * BUCKET;
-    let mid = s + half.min(e - s - 1);
-    perm[s..e].select_nth_unstable_by(mid - s, |&a, &b| {
-        xyz[a as usize][axis]
-            .total_cmp(&xyz[b as usize][axis])
-            .then(a.cmp(&b))
+    let kind = if e - s <= BUCKET {
+        buckets.push(make_bucket(xyz, &mut perm[s..e]));
+        NodeKind::Leaf(buckets.len() - 1)
+    } else {
+        let axis = (0..3)
+            .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+            .unwrap_or(0);
+        // Split at a multiple of BUCKET so buckets stay full.
+        let half = (e - s).div_ceil(2).div_ceil(BUCKET) * BUCKET;
+        let mid = s + half.min(e - s - 1);
+        perm[s..e].select_nth_unstable_by(mid - s, |&a, &b| {
+            xyz[a as usize][axis]
+                .total_cmp(&xyz[b as usize][axis])
+                .then(a.cmp(&b))
+        });
+        let l = build(xyz, perm, s, mid, nodes, buckets);
+        let r = build(xyz, perm, mid, e, nodes, buckets);
+        NodeKind::Inner(l, r)
+    };
+    nodes.push(Node {
+        lo,
+        hi,
+        best: f32::INFINITY,
+        best_orig: 0,
+        kind,
     });
-    split(xyz, perm, s, mid, out);
-    split(xyz, perm, mid, e, out);
+    nodes.len() - 1
 }
 
-/// Updates distances of one bucket against `p`; returns the bucket's largest distance and its position
-/// (the lowest original index among equal largest values).
+/// A bucket of the given points (sorted by original index, so the first maximum is the lowest index).
+fn make_bucket(xyz: &[[f32; 3]], idx: &mut [u32]) -> Bucket {
+    idx.sort_unstable();
+    let mut b = Bucket {
+        xs: [0.0; BUCKET],
+        ys: [0.0; BUCKET],
+        zs: [0.0; BUCKET],
+        // Padding entries never win: their distance is -inf and `d < -inf` never holds.
+        dist: [f32::NEG_INFINITY; BUCKET],
+        orig: [u32::MAX; BUCKET],
+    };
+    for (i, &o) in idx.iter().enumerate() {
+        let q = xyz[o as usize];
+        b.xs[i] = q[0];
+        b.ys[i] = q[1];
+        b.zs[i] = q[2];
+        b.dist[i] = f32::INFINITY;
+        b.orig[i] = o;
+    }
+    b
+}
+
+/// Updates a bucket's distances against `p`; returns its largest distance and the entry holding it
+/// (the first, i.e. lowest original index, among equal largest values).
 #[inline]
-fn update(xs: &[f32], ys: &[f32], zs: &[f32], dist: &mut [f32], orig: &[u32], p: [f32; 3]) -> (f32, usize) {
+fn update(b: &mut Bucket, p: [f32; 3]) -> (f32, usize) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { update_avx2(xs, ys, zs, dist, orig, p) };
+            return unsafe { update_avx2(b, p) };
         }
     }
-    update_generic(xs, ys, zs, dist, orig, p)
+    update_generic(b, p)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn update_avx2(xs: &[f32], ys: &[f32], zs: &[f32], dist: &mut [f32], orig: &[u32], p: [f32; 3]) -> (f32, usize) {
-    update_generic(xs, ys, zs, dist, orig, p)
+unsafe fn update_avx2(b: &mut Bucket, p: [f32; 3]) -> (f32, usize) {
+    update_generic(b, p)
 }
 
 #[inline(always)]
-fn update_generic(xs: &[f32], ys: &[f32], zs: &[f32], dist: &mut [f32], orig: &[u32], p: [f32; 3]) -> (f32, usize) {
-    let n = dist.len();
-    let (xs, ys, zs) = (&xs[..n], &ys[..n], &zs[..n]);
-    for i in 0..n {
-        let dx = xs[i] - p[0];
-        let dy = ys[i] - p[1];
-        let dz = zs[i] - p[2];
-        let d = dx * dx + dy * dy + dz * dz;
-        if d < dist[i] {
-            dist[i] = d;
+fn update_generic(b: &mut Bucket, p: [f32; 3]) -> (f32, usize) {
+    let mut best = [f32::NEG_INFINITY; LANES];
+    let mut at = [0u32; LANES];
+    for c in 0..BUCKET / LANES {
+        for l in 0..LANES {
+            let i = c * LANES + l;
+            let dx = b.xs[i] - p[0];
+            let dy = b.ys[i] - p[1];
+            let dz = b.zs[i] - p[2];
+            let d = dx * dx + dy * dy + dz * dz;
+            let m = if d < b.dist[i] { d } else { b.dist[i] };
+            b.dist[i] = m;
+            let better = m > best[l];
+            best[l] = if better { m } else { best[l] };
+            at[l] = if better { i as u32 } else { at[l] };
         }
     }
-    let mut best = f32::NEG_INFINITY;
-    let mut at = 0;
-    for i in 0..n {
-        let d = dist[i];
-        if d > best || (d == best && orig[i] < orig[at]) {
-            best = d;
-            at = i;
+    let mut v = best[0];
+    let mut i = at[0];
+    for l in 1..LANES {
+        if best[l] > v || (best[l] == v && at[l] < i) {
+            v = best[l];
+            i = at[l];
         }
     }
-    (best, at)
+    (v, i as usize)
 }
 
 /// The textbook O(N*M) farthest point sampling; the definition the fast version must match.
@@ -233,12 +276,20 @@ mod tests {
             z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
             ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
         };
-        (0..n).map(|_| [next(), next() * 0.5, next() * 0.2]).collect()
+        (0..n)
+            .map(|_| [next(), next() * 0.5, next() * 0.2])
+            .collect()
     }
 
     #[test]
     fn matches_the_reference_exactly() {
-        for (n, k, seed) in [(3000, 256, 1), (10_000, 1024, 2), (257, 257, 3), (5000, 10, 4)] {
+        for (n, k, seed) in [
+            (3000, 256, 1),
+            (10_000, 1024, 2),
+            (257, 257, 3),
+            (5000, 10, 4),
+            (1001, 1001, 5),
+        ] {
             let c = cloud(n, seed);
             assert_eq!(
                 farthest_point_sampling(&c, k, 0),
@@ -251,11 +302,18 @@ mod tests {
     #[test]
     fn duplicates_and_ties_resolve_to_the_lowest_index() {
         // A grid with many equal distances and duplicated points.
-        let mut c: Vec<[f32; 3]> = (0..400).map(|i| [(i % 20) as f32, (i / 20) as f32, 0.0]).collect();
+        let mut c: Vec<[f32; 3]> = (0..400)
+            .map(|i| [(i % 20) as f32, (i / 20) as f32, 0.0])
+            .collect();
         c.extend_from_within(0..400);
         assert_eq!(
             farthest_point_sampling(&c, 300, 5),
             farthest_point_sampling_reference(&c, 300, 5)
+        );
+        // More samples than distinct points: the chosen set saturates the same way.
+        assert_eq!(
+            farthest_point_sampling(&c, 700, 0),
+            farthest_point_sampling_reference(&c, 700, 0)
         );
     }
 
@@ -274,7 +332,12 @@ mod tests {
 
     #[test]
     fn first_pick_is_the_start_and_second_the_farthest() {
-        let c = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [5.0, 0.0, 0.0], [2.0, 0.0, 0.0]];
+        let c = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [5.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+        ];
         assert_eq!(farthest_point_sampling(&c, 3, 1), vec![1, 2, 0]);
         assert!(farthest_point_sampling(&[], 3, 0).is_empty());
     }

@@ -52,11 +52,16 @@ pub struct PreparedCloud {
 /// Crops, downsamples and FPS-orders one cloud.
 pub fn prepare(cloud: &PointCloud, options: &CloudOptions) -> PreparedCloud {
     let keep: Vec<usize> = match &options.crop {
-        Some(b) => (0..cloud.len()).filter(|&i| b.contains(&cloud.xyz[i])).collect(),
+        Some(b) => (0..cloud.len())
+            .filter(|&i| b.contains(&cloud.xyz[i]))
+            .collect(),
         None => (0..cloud.len()).collect(),
     };
     let mut xyz: Vec<[f32; 3]> = keep.iter().map(|&i| cloud.xyz[i]).collect();
-    let mut rgb: Option<Vec<[u8; 3]>> = cloud.rgb.as_ref().map(|c| keep.iter().map(|&i| c[i]).collect());
+    let mut rgb: Option<Vec<[u8; 3]>> = cloud
+        .rgb
+        .as_ref()
+        .map(|c| keep.iter().map(|&i| c[i]).collect());
     if let Some(size) = options.voxel {
         let (x, c) = voxel_downsample(&xyz, rgb.as_deref(), size);
         xyz = x;
@@ -86,7 +91,13 @@ mod tests {
 
     fn grid(n: usize) -> PointCloud {
         let xyz = (0..n)
-            .map(|i| [(i % 10) as f32 * 0.1, ((i / 10) % 10) as f32 * 0.1, (i / 100) as f32 * 0.1])
+            .map(|i| {
+                [
+                    (i % 10) as f32 * 0.1,
+                    ((i / 10) % 10) as f32 * 0.1,
+                    (i / 100) as f32 * 0.1,
+                ]
+            })
             .collect();
         PointCloud { xyz, rgb: None }
     }

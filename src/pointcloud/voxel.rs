@@ -3,13 +3,19 @@
 /// Averages the points (and colours) of each occupied voxel of edge `size` metres.
 ///
 /// The output is ordered by voxel coordinates (x, then y, then z), so it is deterministic.
-pub fn voxel_downsample(xyz: &[[f32; 3]], rgb: Option<&[[u8; 3]]>, size: f32) -> (Vec<[f32; 3]>, Option<Vec<[u8; 3]>>) {
+pub fn voxel_downsample(
+    xyz: &[[f32; 3]],
+    rgb: Option<&[[u8; 3]]>,
+    size: f32,
+) -> (Vec<[f32; 3]>, Option<Vec<[u8; 3]>>) {
     if xyz.is_empty() || size <= 0.0 || !size.is_finite() {
         return (xyz.to_vec(), rgb.map(<[_]>::to_vec));
     }
     let inv = 1.0 / f64::from(size);
-    let key = |p: &[f32; 3]| -> [i64; 3] { [0, 1, 2].map(|k| (f64::from(p[k]) * inv).floor() as i64) };
-    let mut order: Vec<(usize, [i64; 3])> = xyz.iter().enumerate().map(|(i, p)| (i, key(p))).collect();
+    let key =
+        |p: &[f32; 3]| -> [i64; 3] { [0, 1, 2].map(|k| (f64::from(p[k]) * inv).floor() as i64) };
+    let mut order: Vec<(usize, [i64; 3])> =
+        xyz.iter().enumerate().map(|(i, p)| (i, key(p))).collect();
     order.sort_by_key(|&(i, k)| (k, i));
     let mut out = Vec::new();
     let mut colours = rgb.map(|_| Vec::new());

@@ -154,10 +154,11 @@ impl Manifest {
                 e.to_string()
             },
         })?;
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| ShardError::Manifest {
-            path: path.clone(),
-            message: format!("not valid JSON: {e}"),
-        })?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| ShardError::Manifest {
+                path: path.clone(),
+                message: format!("not valid JSON: {e}"),
+            })?;
         let format = value.get("format").and_then(|v| v.as_str()).unwrap_or("");
         let version = value.get("format_version").and_then(|v| v.as_u64());
         if format != FORMAT {
@@ -206,7 +207,8 @@ pub fn prepare_dataset_dir(dir: &Path, overwrite: bool) -> Result<(), ShardError
         if !overwrite {
             return Err(ShardError::Manifest {
                 path: manifest,
-                message: "a dataset already exists here; pass --overwrite to replace it".to_string(),
+                message: "a dataset already exists here; pass --overwrite to replace it"
+                    .to_string(),
             });
         }
         std::fs::remove_file(&manifest).map_err(ShardError::io(&manifest))?;
@@ -220,7 +222,8 @@ pub fn prepare_dataset_dir(dir: &Path, overwrite: bool) -> Result<(), ShardError
         if has_files && !overwrite {
             return Err(ShardError::Manifest {
                 path: shards,
-                message: "holds shards of an unfinished dataset; pass --overwrite to replace them".to_string(),
+                message: "holds shards of an unfinished dataset; pass --overwrite to replace them"
+                    .to_string(),
             });
         }
         std::fs::remove_dir_all(&shards).map_err(ShardError::io(&shards))?;

@@ -146,14 +146,18 @@ impl ShardError {
         let path = path.into();
         move |source| ShardError::Io { path, source }
     }
-    pub(crate) fn parquet(path: impl Into<PathBuf>) -> impl FnOnce(parquet::errors::ParquetError) -> ShardError {
+    pub(crate) fn parquet(
+        path: impl Into<PathBuf>,
+    ) -> impl FnOnce(parquet::errors::ParquetError) -> ShardError {
         let path = path.into();
         move |e| ShardError::Parquet {
             path,
             message: e.to_string(),
         }
     }
-    pub(crate) fn arrow(path: impl Into<PathBuf>) -> impl FnOnce(arrow_schema::ArrowError) -> ShardError {
+    pub(crate) fn arrow(
+        path: impl Into<PathBuf>,
+    ) -> impl FnOnce(arrow_schema::ArrowError) -> ShardError {
         let path = path.into();
         move |e| ShardError::Parquet {
             path,

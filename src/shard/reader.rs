@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use arrow_array::{RecordBatch, RecordBatchReader};
 use arrow_schema::SchemaRef;
 use parquet::arrow::ProjectionMask;
-use parquet::arrow::arrow_reader::{ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder};
+use parquet::arrow::arrow_reader::{
+    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
+};
 
 use super::ShardError;
 use super::manifest::Manifest;
@@ -32,12 +34,19 @@ impl Dataset {
 
     /// Paths of the shards, in sample order.
     pub fn shard_paths(&self) -> Vec<PathBuf> {
-        self.manifest.shards.iter().map(|s| self.dir.join(&s.file)).collect()
+        self.manifest
+            .shards
+            .iter()
+            .map(|s| self.dir.join(&s.file))
+            .collect()
     }
 
     /// Opens every shard.
     pub fn readers(&self) -> Result<Vec<ShardReader>, ShardError> {
-        self.shard_paths().iter().map(|p| ShardReader::open(p)).collect()
+        self.shard_paths()
+            .iter()
+            .map(|p| ShardReader::open(p))
+            .collect()
     }
 }
 
@@ -52,8 +61,8 @@ impl ShardReader {
     /// Opens a shard and reads its footer.
     pub fn open(path: &Path) -> Result<ShardReader, ShardError> {
         let file = File::open(path).map_err(ShardError::io(path))?;
-        let metadata =
-            ArrowReaderMetadata::load(&file, ArrowReaderOptions::new()).map_err(ShardError::parquet(path))?;
+        let metadata = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
+            .map_err(ShardError::parquet(path))?;
         Ok(ShardReader {
             path: path.to_path_buf(),
             file,
@@ -101,20 +110,33 @@ impl ShardReader {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(ProjectionMask::roots(self.metadata.metadata().file_metadata().schema_descr(), roots))
+        Ok(ProjectionMask::roots(
+            self.metadata.metadata().file_metadata().schema_descr(),
+            roots,
+        ))
     }
 
     fn builder(&self) -> Result<ParquetRecordBatchReaderBuilder<File>, ShardError> {
         let file = self.file.try_clone().map_err(ShardError::io(&self.path))?;
-        Ok(ParquetRecordBatchReaderBuilder::new_with_metadata(file, self.metadata.clone()))
+        Ok(ParquetRecordBatchReaderBuilder::new_with_metadata(
+            file,
+            self.metadata.clone(),
+        ))
     }
 
     /// Reads one row group as a single batch, optionally only the named columns.
-    pub fn read_row_group(&self, index: usize, columns: Option<&[&str]>) -> Result<RecordBatch, ShardError> {
+    pub fn read_row_group(
+        &self,
+        index: usize,
+        columns: Option<&[&str]>,
+    ) -> Result<RecordBatch, ShardError> {
         if index >= self.num_row_groups() {
             return Err(ShardError::Parquet {
                 path: self.path.clone(),
-                message: format!("row group {index} does not exist ({} row groups)", self.num_row_groups()),
+                message: format!(
+                    "row group {index} does not exist ({} row groups)",
+                    self.num_row_groups()
+                ),
             });
         }
         let rows = self.row_group_rows(index).max(1) as usize;

@@ -57,7 +57,8 @@ pub struct SchemaDef {
 impl SchemaDef {
     /// The built-in definition.
     pub fn builtin() -> SchemaDef {
-        serde_json::from_str(SCHEMA_JSON).expect("schemas/shard-v1.json is valid (checked by tests)")
+        serde_json::from_str(SCHEMA_JSON)
+            .expect("schemas/shard-v1.json is valid (checked by tests)")
     }
 
     /// The Arrow schema for these parameters, with format metadata.
@@ -66,10 +67,11 @@ impl SchemaDef {
             .fields
             .iter()
             .map(|f| {
-                let dt = parse_type(&f.type_expr, params).map_err(|message| ShardError::Schema {
-                    field: f.name.clone(),
-                    message,
-                })?;
+                let dt =
+                    parse_type(&f.type_expr, params).map_err(|message| ShardError::Schema {
+                        field: f.name.clone(),
+                        message,
+                    })?;
                 Ok(Field::new(&f.name, dt, f.nullable))
             })
             .collect::<Result<Vec<_>, ShardError>>()?;
@@ -144,9 +146,13 @@ fn size_expr(e: &str, p: &ShapeParams) -> Result<i32, String> {
             "T" => p.horizon as i64,
             "T_o" => p.obs_horizon as i64,
             "N" => p.points as i64,
-            n => n.parse().map_err(|_| format!("unknown size term `{n}` in `{e}`"))?,
+            n => n
+                .parse()
+                .map_err(|_| format!("unknown size term `{n}` in `{e}`"))?,
         };
-        v = v.checked_mul(t).ok_or_else(|| format!("size `{e}` overflows"))?;
+        v = v
+            .checked_mul(t)
+            .ok_or_else(|| format!("size `{e}` overflows"))?;
     }
     i32::try_from(v).map_err(|_| format!("size `{e}` = {v} is too large for an Arrow fixed size"))
 }

@@ -31,7 +31,13 @@ pub struct Problem {
 
 impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}: {}", self.file.display(), self.subject, self.message)
+        write!(
+            f,
+            "{}: {}: {}",
+            self.file.display(),
+            self.subject,
+            self.message
+        )
     }
 }
 
@@ -93,7 +99,12 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
     let manifest = match Manifest::read(dir) {
         Ok(m) => m,
         Err(e) => {
-            report.add(&manifest_path, "manifest", "manifest".into(), strip_path(&e, &manifest_path));
+            report.add(
+                &manifest_path,
+                "manifest",
+                "manifest".into(),
+                strip_path(&e, &manifest_path),
+            );
             return report.finish();
         }
     };
@@ -176,7 +187,11 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
                 &path,
                 "rows",
                 "rows".into(),
-                format!("{} rows, the manifest says {}", reader.num_rows(), entry.rows),
+                format!(
+                    "{} rows, the manifest says {}",
+                    reader.num_rows(),
+                    entry.rows
+                ),
             );
         }
         total_rows += reader.num_rows();
@@ -191,7 +206,13 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
                 &path,
                 "schema",
                 "schema".into(),
-                format!("does not match schemas/shard-v1.json for T={}, T_o={}, N={}: found [{}]", params.horizon, params.obs_horizon, params.points, got.join(", ")),
+                format!(
+                    "does not match schemas/shard-v1.json for T={}, T_o={}, N={}: found [{}]",
+                    params.horizon,
+                    params.obs_horizon,
+                    params.points,
+                    got.join(", ")
+                ),
             );
             continue;
         }
@@ -199,11 +220,23 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
             match reader.read_row_group(g, None) {
                 Ok(batch) => {
                     let view = SampleView::new(&batch, &path);
-                    if let Err(e) = check_rows(&view, &manifest, &params, &path, &mut next_id, &mut report) {
-                        report.add(&path, "columns", format!("row group {g}"), strip_path(&e, &path));
+                    if let Err(e) =
+                        check_rows(&view, &manifest, &params, &path, &mut next_id, &mut report)
+                    {
+                        report.add(
+                            &path,
+                            "columns",
+                            format!("row group {g}"),
+                            strip_path(&e, &path),
+                        );
                     }
                 }
-                Err(e) => report.add(&path, "parquet", format!("row group {g}"), strip_path(&e, &path)),
+                Err(e) => report.add(
+                    &path,
+                    "parquet",
+                    format!("row group {g}"),
+                    strip_path(&e, &path),
+                ),
             }
         }
     }
@@ -212,7 +245,10 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
             &manifest_path,
             "rows",
             "totals.samples".into(),
-            format!("{} samples, the shards hold {total_rows}", manifest.totals.samples),
+            format!(
+                "{} samples, the shards hold {total_rows}",
+                manifest.totals.samples
+            ),
         );
     }
     report.finish()
@@ -263,11 +299,16 @@ fn check_rows(
     let counts = view.point_counts()?;
     let points = view.binary("points")?;
 
-    for row in 0..view.rows() {
+    for (row, mask) in masks.iter().enumerate() {
         let id = ids.value(row);
         let at = |column: &str| format!("sample {id}: {column}");
         if id != *next_id {
-            report.add(path, "sample_id", at("sample_id"), format!("expected {next_id} (ids run 0, 1, 2, ... across shards)"));
+            report.add(
+                path,
+                "sample_id",
+                at("sample_id"),
+                format!("expected {next_id} (ids run 0, 1, 2, ... across shards)"),
+            );
         }
         *next_id = id + 1;
         let d = usize::from(num_joints.value(row));
@@ -281,7 +322,12 @@ fn check_rows(
             ("joint_side", side.len_of(row)),
         ] {
             if len != d {
-                report.add(path, "shape", at(name), format!("{len} joint entries, num_joints says {d}"));
+                report.add(
+                    path,
+                    "shape",
+                    at(name),
+                    format!("{len} joint entries, num_joints says {d}"),
+                );
             }
         }
         let a = actions.row(row);
@@ -290,21 +336,43 @@ fn check_rows(
             continue;
         }
         if let Some(j) = a.iter().position(|v| !v.is_finite()) {
-            report.add(path, "finite", at("actions"), format!("joint token {} step {} is {}", j / t, j % t, a[j]));
+            report.add(
+                path,
+                "finite",
+                at("actions"),
+                format!("joint token {} step {} is {}", j / t, j % t, a[j]),
+            );
         }
         if let Some(j) = s.iter().position(|v| !v.is_finite()) {
-            report.add(path, "finite", at("state"), format!("joint token {j} is {}", s[j]));
+            report.add(
+                path,
+                "finite",
+                at("state"),
+                format!("joint token {j} is {}", s[j]),
+            );
         }
         // Mask: a non-empty valid prefix, padded steps repeating the last valid value.
-        let mask = &masks[row];
         let valid = mask.iter().take_while(|m| **m).count();
         if valid == 0 || mask[valid..].iter().any(|m| *m) {
-            report.add(path, "mask", at("action_mask"), format!("expected true steps then false steps, found {mask:?}"));
+            report.add(
+                path,
+                "mask",
+                at("action_mask"),
+                format!("expected true steps then false steps, found {mask:?}"),
+            );
         } else {
             for j in 0..d {
                 let traj = &a[j * t..(j + 1) * t];
-                if traj[valid..].iter().any(|v| v.to_bits() != traj[valid - 1].to_bits()) {
-                    report.add(path, "mask", at("actions"), format!("joint token {j}: padded steps do not repeat the last valid value"));
+                if traj[valid..]
+                    .iter()
+                    .any(|v| v.to_bits() != traj[valid - 1].to_bits())
+                {
+                    report.add(
+                        path,
+                        "mask",
+                        at("actions"),
+                        format!("joint token {j}: padded steps do not repeat the last valid value"),
+                    );
                     break;
                 }
             }
@@ -312,15 +380,34 @@ fn check_rows(
         // Tags and limits against the codebook snapshot.
         let e = emb_ids.value(row);
         match manifest.codebook.embodiment(e) {
-            None => report.add(path, "codebook", at("embodiment_id"), format!("embodiment id {e} is not in the manifest's codebook")),
+            None => report.add(
+                path,
+                "codebook",
+                at("embodiment_id"),
+                format!("embodiment id {e} is not in the manifest's codebook"),
+            ),
             Some(emb) => {
                 for k in 0..d {
                     let ji = usize::from(index.row(row)[k]);
                     let Some(joint) = emb.joints.get(ji) else {
-                        report.add(path, "codebook", at("joint_index"), format!("joint index {ji} out of range for `{}` ({} joints)", emb.name, emb.joints.len()));
+                        report.add(
+                            path,
+                            "codebook",
+                            at("joint_index"),
+                            format!(
+                                "joint index {ji} out of range for `{}` ({} joints)",
+                                emb.name,
+                                emb.joints.len()
+                            ),
+                        );
                         continue;
                     };
-                    let tags = (e_col.row(row)[k], f_col.row(row)[k], r_col.row(row)[k], side.row(row)[k]);
+                    let tags = (
+                        e_col.row(row)[k],
+                        f_col.row(row)[k],
+                        r_col.row(row)[k],
+                        side.row(row)[k],
+                    );
                     if tags != (e, joint.function, joint.rotation, joint.side.code()) {
                         report.add(path, "codebook", at("joint tags"), format!("joint `{}`: (e,f,r,side) = {tags:?}, the codebook says ({e}, {}, {}, {})", joint.name, joint.function, joint.rotation, joint.side.code()));
                     }
@@ -331,7 +418,15 @@ fn check_rows(
                     let hi = joint.upper + LIMIT_TOLERANCE;
                     let values = a[k * t..(k + 1) * t].iter().chain(std::iter::once(&s[k]));
                     if let Some(v) = values.map(|v| f64::from(*v)).find(|v| *v < lo || *v > hi) {
-                        report.add(path, "limits", at("actions"), format!("joint `{}` = {v:.5} outside its limits [{}, {}]", joint.name, joint.lower, joint.upper));
+                        report.add(
+                            path,
+                            "limits",
+                            at("actions"),
+                            format!(
+                                "joint `{}` = {v:.5} outside its limits [{}, {}]",
+                                joint.name, joint.lower, joint.upper
+                            ),
+                        );
                     }
                 }
             }
@@ -341,14 +436,31 @@ fn check_rows(
             (None, true) => {}
             (Some(c), false) => {
                 if let Some(bad) = c.iter().find(|c| **c as usize > params.points) {
-                    report.add(path, "points", at("point_counts"), format!("{bad} points, more than N={}", params.points));
+                    report.add(
+                        path,
+                        "points",
+                        at("point_counts"),
+                        format!("{bad} points, more than N={}", params.points),
+                    );
                 }
                 let p = points.value(row);
-                if p.chunks_exact(4).any(|b| !f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite()) {
-                    report.add(path, "finite", at("points"), "holds a NaN or infinite coordinate".into());
+                if p.chunks_exact(4)
+                    .any(|b| !f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite())
+                {
+                    report.add(
+                        path,
+                        "finite",
+                        at("points"),
+                        "holds a NaN or infinite coordinate".into(),
+                    );
                 }
             }
-            _ => report.add(path, "points", at("points"), "points and point_counts must be null together".into()),
+            _ => report.add(
+                path,
+                "points",
+                at("points"),
+                "points and point_counts must be null together".into(),
+            ),
         }
     }
     Ok(())

@@ -4,7 +4,9 @@ use std::path::Path;
 
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, UInt8Type, UInt16Type, UInt32Type};
-use arrow_array::{Array, ArrowPrimitiveType, FixedSizeBinaryArray, ListArray, PrimitiveArray, RecordBatch};
+use arrow_array::{
+    Array, ArrowPrimitiveType, FixedSizeBinaryArray, ListArray, PrimitiveArray, RecordBatch,
+};
 use arrow_schema::DataType;
 
 use super::ShardError;
@@ -80,17 +82,28 @@ impl<'a> SampleView<'a> {
     }
 
     /// A primitive column.
-    pub fn primitive<T: ArrowPrimitiveType>(&self, name: &str) -> Result<&'a PrimitiveArray<T>, ShardError> {
+    pub fn primitive<T: ArrowPrimitiveType>(
+        &self,
+        name: &str,
+    ) -> Result<&'a PrimitiveArray<T>, ShardError> {
         let c = self.column(name)?;
-        c.as_primitive_opt::<T>()
-            .ok_or_else(|| self.err(name, format!("has type {}, expected {}", c.data_type(), T::DATA_TYPE)))
+        c.as_primitive_opt::<T>().ok_or_else(|| {
+            self.err(
+                name,
+                format!("has type {}, expected {}", c.data_type(), T::DATA_TYPE),
+            )
+        })
     }
 
     /// A string column (plain or dictionary-encoded) as one `Option<String>` per row.
     pub fn strings(&self, name: &str) -> Result<Vec<Option<String>>, ShardError> {
         let c = self.column(name)?;
         let out = match c.data_type() {
-            DataType::Utf8 => c.as_string::<i32>().iter().map(|v| v.map(str::to_string)).collect(),
+            DataType::Utf8 => c
+                .as_string::<i32>()
+                .iter()
+                .map(|v| v.map(str::to_string))
+                .collect(),
             DataType::Dictionary(_, v) if **v == DataType::Utf8 => {
                 let d = c
                     .as_dictionary_opt::<arrow_array::types::Int32Type>()
@@ -101,7 +114,9 @@ impl<'a> SampleView<'a> {
                     .map(|k| k.map(|k| values.value(k as usize).to_string()))
                     .collect()
             }
-            other => return Err(self.err(name, format!("has type {other}, expected a string column"))),
+            other => {
+                return Err(self.err(name, format!("has type {other}, expected a string column")));
+            }
         };
         Ok(out)
     }
@@ -109,23 +124,29 @@ impl<'a> SampleView<'a> {
     /// A `list<primitive>` or `list<fixed_size_list<primitive>>` column.
     pub fn list<T: ArrowPrimitiveType>(&self, name: &str) -> Result<ListColumn<'a, T>, ShardError> {
         let c = self.column(name)?;
-        let l: &ListArray = c
-            .as_list_opt::<i32>()
-            .ok_or_else(|| self.err(name, format!("has type {}, expected a list", c.data_type())))?;
+        let l: &ListArray = c.as_list_opt::<i32>().ok_or_else(|| {
+            self.err(name, format!("has type {}, expected a list", c.data_type()))
+        })?;
         let inner = l.values();
         let (values, nested): (&PrimitiveArray<T>, usize) = match inner.data_type() {
             DataType::FixedSizeList(_, k) => {
                 let f = inner.as_fixed_size_list();
-                let v = f
-                    .values()
-                    .as_primitive_opt::<T>()
-                    .ok_or_else(|| self.err(name, format!("inner values are not {}", T::DATA_TYPE)))?;
+                let v = f.values().as_primitive_opt::<T>().ok_or_else(|| {
+                    self.err(name, format!("inner values are not {}", T::DATA_TYPE))
+                })?;
                 (v, *k as usize)
             }
             _ => (
-                inner
-                    .as_primitive_opt::<T>()
-                    .ok_or_else(|| self.err(name, format!("values are {}, expected {}", inner.data_type(), T::DATA_TYPE)))?,
+                inner.as_primitive_opt::<T>().ok_or_else(|| {
+                    self.err(
+                        name,
+                        format!(
+                            "values are {}, expected {}",
+                            inner.data_type(),
+                            T::DATA_TYPE
+                        ),
+                    )
+                })?,
                 1,
             ),
         };
@@ -137,11 +158,17 @@ impl<'a> SampleView<'a> {
     }
 
     /// A `fixed_size_list<primitive, K>` column.
-    pub fn fixed<T: ArrowPrimitiveType>(&self, name: &str) -> Result<FixedColumn<'a, T>, ShardError> {
+    pub fn fixed<T: ArrowPrimitiveType>(
+        &self,
+        name: &str,
+    ) -> Result<FixedColumn<'a, T>, ShardError> {
         let c = self.column(name)?;
-        let f = c
-            .as_fixed_size_list_opt()
-            .ok_or_else(|| self.err(name, format!("has type {}, expected a fixed-size list", c.data_type())))?;
+        let f = c.as_fixed_size_list_opt().ok_or_else(|| {
+            self.err(
+                name,
+                format!("has type {}, expected a fixed-size list", c.data_type()),
+            )
+        })?;
         let v = f
             .values()
             .as_primitive_opt::<T>()
@@ -172,8 +199,12 @@ impl<'a> SampleView<'a> {
     /// A fixed-size binary column (points, colors).
     pub fn binary(&self, name: &str) -> Result<&'a FixedSizeBinaryArray, ShardError> {
         let c = self.column(name)?;
-        c.as_fixed_size_binary_opt()
-            .ok_or_else(|| self.err(name, format!("has type {}, expected fixed_size_binary", c.data_type())))
+        c.as_fixed_size_binary_opt().ok_or_else(|| {
+            self.err(
+                name,
+                format!("has type {}, expected fixed_size_binary", c.data_type()),
+            )
+        })
     }
 
     /// Action chunks: row `i` is `D_a * T` values, joint-major.

@@ -13,8 +13,8 @@ use std::sync::Arc;
 use arrow_array::builder::StringDictionaryBuilder;
 use arrow_array::types::Int32Type;
 use arrow_array::{
-    ArrayRef, BooleanArray, FixedSizeBinaryArray, FixedSizeListArray, Float32Array, Float64Array, ListArray,
-    RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array, UInt64Array,
+    ArrayRef, BooleanArray, FixedSizeBinaryArray, FixedSizeListArray, Float32Array, Float64Array,
+    ListArray, RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array, UInt64Array,
 };
 use arrow_buffer::{Buffer, NullBuffer, OffsetBuffer, ScalarBuffer};
 use arrow_schema::{DataType, FieldRef, SchemaRef};
@@ -91,21 +91,33 @@ pub struct ShardWriter {
 
 impl ShardWriter {
     /// Starts writing into `dataset_dir/shards/` (created if missing).
-    pub fn create(dataset_dir: &Path, params: ShapeParams, options: ShardWriterOptions) -> Result<Self, ShardError> {
+    pub fn create(
+        dataset_dir: &Path,
+        params: ShapeParams,
+        options: ShardWriterOptions,
+    ) -> Result<Self, ShardError> {
         let shards_dir = dataset_dir.join("shards");
         std::fs::create_dir_all(&shards_dir).map_err(ShardError::io(&shards_dir))?;
         let schema = SchemaDef::builtin().arrow_schema(&params)?;
-        let level = ZstdLevel::try_new(options.zstd_level).map_err(ShardError::parquet(&shards_dir))?;
+        let level =
+            ZstdLevel::try_new(options.zstd_level).map_err(ShardError::parquet(&shards_dir))?;
         let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(level))
             .set_max_row_group_row_count(Some(options.row_group_rows.max(1)))
             .set_dictionary_enabled(false)
             .set_statistics_enabled(EnabledStatistics::Chunk);
-        for column in ["episode_id", "source", "domain", "embodiment", "instruction"] {
+        for column in [
+            "episode_id",
+            "source",
+            "domain",
+            "embodiment",
+            "instruction",
+        ] {
             props = props.set_column_dictionary_enabled(ColumnPath::from(column), true);
         }
         for column in ["points", "colors"] {
-            props = props.set_column_statistics_enabled(ColumnPath::from(column), EnabledStatistics::None);
+            props = props
+                .set_column_statistics_enabled(ColumnPath::from(column), EnabledStatistics::None);
         }
         Ok(Self {
             shards_dir,
@@ -159,8 +171,14 @@ impl ShardWriter {
             self.open_shard()?;
         }
         let shard = self.current.as_mut().expect("opened above");
-        shard.writer.write(&batch).map_err(ShardError::parquet(&shard.tmp))?;
-        shard.writer.flush().map_err(ShardError::parquet(&shard.tmp))?;
+        shard
+            .writer
+            .write(&batch)
+            .map_err(ShardError::parquet(&shard.tmp))?;
+        shard
+            .writer
+            .flush()
+            .map_err(ShardError::parquet(&shard.tmp))?;
         shard.rows += samples.len() as u64;
         shard.row_groups += 1;
         if shard.writer.bytes_written() as u64 >= self.options.max_shard_bytes {
@@ -194,15 +212,20 @@ impl ShardWriter {
         let Some(shard) = self.current.take() else {
             return Ok(());
         };
-        let mut sink = shard.writer.into_inner().map_err(ShardError::parquet(&shard.tmp))?;
-        sink.flush().map_err(ShardError::io(&shard.tmp))?;
-        let HashingWriter { inner, hasher, bytes } = sink;
-        let file = inner
+        let mut sink = shard
+            .writer
             .into_inner()
-            .map_err(|e| ShardError::Io {
-                path: shard.tmp.clone(),
-                source: e.into_error(),
-            })?;
+            .map_err(ShardError::parquet(&shard.tmp))?;
+        sink.flush().map_err(ShardError::io(&shard.tmp))?;
+        let HashingWriter {
+            inner,
+            hasher,
+            bytes,
+        } = sink;
+        let file = inner.into_inner().map_err(|e| ShardError::Io {
+            path: shard.tmp.clone(),
+            source: e.into_error(),
+        })?;
         file.sync_all().map_err(ShardError::io(&shard.tmp))?;
         drop(file);
         let path = self.shards_dir.join(&shard.name);
@@ -252,7 +275,11 @@ fn check_sample(s: &Sample, p: &ShapeParams) -> Result<(), ShardError> {
         }
         for c in clouds.iter().flatten() {
             if c.xyz.len() != p.points || c.rgb.as_ref().is_some_and(|r| r.len() != p.points) {
-                return Err(bad(format!("a cloud has {} points, expected N={}", c.xyz.len(), p.points)));
+                return Err(bad(format!(
+                    "a cloud has {} points, expected N={}",
+                    c.xyz.len(),
+                    p.points
+                )));
             }
         }
     }
@@ -303,16 +330,31 @@ pub(crate) fn build_batch(
     }
     let offsets = OffsetBuffer::new(ScalarBuffer::from(offsets));
     let list_of = |name: &str, values: ArrayRef| -> ArrayRef {
-        Arc::new(ListArray::new(child(&field(name)), offsets.clone(), values, None))
+        Arc::new(ListArray::new(
+            child(&field(name)),
+            offsets.clone(),
+            values,
+            None,
+        ))
     };
 
     let actions_dt = field("actions");
     let inner = child(&actions_dt);
-    let action_values = Float32Array::from_iter_values(samples.iter().flat_map(|s| s.actions.iter().copied()));
-    let per_joint = FixedSizeListArray::try_new(child(inner.data_type()), t as i32, Arc::new(action_values), None)?;
+    let action_values =
+        Float32Array::from_iter_values(samples.iter().flat_map(|s| s.actions.iter().copied()));
+    let per_joint = FixedSizeListArray::try_new(
+        child(inner.data_type()),
+        t as i32,
+        Arc::new(action_values),
+        None,
+    )?;
     let actions = list_of("actions", Arc::new(per_joint));
 
-    let mask_values = BooleanArray::from_iter(samples.iter().flat_map(|s| s.action_mask.iter().map(|&m| Some(m))));
+    let mask_values = BooleanArray::from_iter(
+        samples
+            .iter()
+            .flat_map(|s| s.action_mask.iter().map(|&m| Some(m))),
+    );
     let action_mask = Arc::new(FixedSizeListArray::try_new(
         child(&field("action_mask")),
         t as i32,
@@ -322,10 +364,14 @@ pub(crate) fn build_batch(
 
     let state = list_of(
         "state",
-        Arc::new(Float32Array::from_iter_values(samples.iter().flat_map(|s| s.state.iter().copied()))),
+        Arc::new(Float32Array::from_iter_values(
+            samples.iter().flat_map(|s| s.state.iter().copied()),
+        )),
     );
     let u16s = |f: fn(&Sample) -> &[u16]| -> ArrayRef {
-        Arc::new(UInt16Array::from_iter_values(samples.iter().flat_map(|s| f(s).iter().copied())))
+        Arc::new(UInt16Array::from_iter_values(
+            samples.iter().flat_map(|s| f(s).iter().copied()),
+        ))
     };
     let joint_index = list_of("joint_index", u16s(|s| &s.tokens.index));
     let joint_embodiment = list_of("joint_embodiment", u16s(|s| &s.tokens.embodiment));
@@ -333,17 +379,29 @@ pub(crate) fn build_batch(
     let joint_rotation = list_of("joint_rotation", u16s(|s| &s.tokens.rotation));
     let joint_side = list_of(
         "joint_side",
-        Arc::new(UInt8Array::from_iter_values(samples.iter().flat_map(|s| s.tokens.side.iter().copied()))),
+        Arc::new(UInt8Array::from_iter_values(
+            samples.iter().flat_map(|s| s.tokens.side.iter().copied()),
+        )),
     );
 
     // Point clouds: counts, raw little-endian xyz, rgb.
     let has_cloud: Vec<bool> = samples.iter().map(|s| s.clouds.is_some()).collect();
     let has_color: Vec<bool> = samples
         .iter()
-        .map(|s| s.clouds.as_ref().is_some_and(|c| c.iter().flatten().any(|c| c.rgb.is_some())))
+        .map(|s| {
+            s.clouds
+                .as_ref()
+                .is_some_and(|c| c.iter().flatten().any(|c| c.rgb.is_some()))
+        })
         .collect();
-    let cloud_nulls = has_cloud.iter().any(|h| !h).then(|| NullBuffer::from(has_cloud.clone()));
-    let color_nulls = has_color.iter().any(|h| !h).then(|| NullBuffer::from(has_color.clone()));
+    let cloud_nulls = has_cloud
+        .iter()
+        .any(|h| !h)
+        .then(|| NullBuffer::from(has_cloud.clone()));
+    let color_nulls = has_color
+        .iter()
+        .any(|h| !h)
+        .then(|| NullBuffer::from(has_color.clone()));
     let mut counts = Vec::with_capacity(rows * p.obs_horizon);
     let mut xyz = Vec::with_capacity(rows * p.obs_horizon * frame_bytes);
     let mut rgb = Vec::with_capacity(rows * p.obs_horizon * p.points * 3);
@@ -385,16 +443,60 @@ pub(crate) fn build_batch(
     )?);
 
     let mut columns: Vec<(&str, ArrayRef)> = vec![
-        ("sample_id", Arc::new(UInt64Array::from_iter_values(first_id..first_id + rows as u64))),
-        ("episode_id", Arc::new(StringArray::from_iter_values(samples.iter().map(|s| &*s.episode_id)))),
-        ("source", dictionary(samples.iter().map(|s| Some(&*s.source)))),
-        ("domain", dictionary(samples.iter().map(|s| Some(s.domain.as_str())))),
-        ("embodiment_id", Arc::new(UInt16Array::from_iter_values(samples.iter().map(|s| s.embodiment_id)))),
-        ("embodiment", dictionary(samples.iter().map(|s| Some(&*s.embodiment)))),
-        ("start_frame", Arc::new(UInt32Array::from_iter_values(samples.iter().map(|s| s.start_frame)))),
-        ("start_time", Arc::new(Float64Array::from_iter_values(samples.iter().map(|s| s.start_time)))),
-        ("fps", Arc::new(Float32Array::from_iter_values(samples.iter().map(|s| s.fps)))),
-        ("num_joints", Arc::new(UInt16Array::from_iter_values(samples.iter().map(|s| s.tokens.len() as u16)))),
+        (
+            "sample_id",
+            Arc::new(UInt64Array::from_iter_values(
+                first_id..first_id + rows as u64,
+            )),
+        ),
+        (
+            "episode_id",
+            Arc::new(StringArray::from_iter_values(
+                samples.iter().map(|s| &*s.episode_id),
+            )),
+        ),
+        (
+            "source",
+            dictionary(samples.iter().map(|s| Some(&*s.source))),
+        ),
+        (
+            "domain",
+            dictionary(samples.iter().map(|s| Some(s.domain.as_str()))),
+        ),
+        (
+            "embodiment_id",
+            Arc::new(UInt16Array::from_iter_values(
+                samples.iter().map(|s| s.embodiment_id),
+            )),
+        ),
+        (
+            "embodiment",
+            dictionary(samples.iter().map(|s| Some(&*s.embodiment))),
+        ),
+        (
+            "start_frame",
+            Arc::new(UInt32Array::from_iter_values(
+                samples.iter().map(|s| s.start_frame),
+            )),
+        ),
+        (
+            "start_time",
+            Arc::new(Float64Array::from_iter_values(
+                samples.iter().map(|s| s.start_time),
+            )),
+        ),
+        (
+            "fps",
+            Arc::new(Float32Array::from_iter_values(
+                samples.iter().map(|s| s.fps),
+            )),
+        ),
+        (
+            "num_joints",
+            Arc::new(UInt16Array::from_iter_values(
+                samples.iter().map(|s| s.tokens.len() as u16),
+            )),
+        ),
         ("actions", actions),
         ("action_mask", action_mask),
         ("state", state),
@@ -406,16 +508,25 @@ pub(crate) fn build_batch(
         ("point_counts", point_counts),
         ("points", points),
         ("colors", colors),
-        ("instruction", dictionary(samples.iter().map(|s| s.instruction.as_deref()))),
+        (
+            "instruction",
+            dictionary(samples.iter().map(|s| s.instruction.as_deref())),
+        ),
     ];
     // Columns in the order of the schema definition; a column the writer does not produce is an error.
     let ordered = schema
         .fields()
         .iter()
         .map(|f| {
-            let at = columns.iter().position(|(n, _)| *n == f.name()).ok_or_else(|| {
-                arrow_schema::ArrowError::SchemaError(format!("the writer has no column `{}`", f.name()))
-            })?;
+            let at = columns
+                .iter()
+                .position(|(n, _)| *n == f.name())
+                .ok_or_else(|| {
+                    arrow_schema::ArrowError::SchemaError(format!(
+                        "the writer has no column `{}`",
+                        f.name()
+                    ))
+                })?;
             Ok(columns.swap_remove(at).1)
         })
         .collect::<Result<Vec<_>, arrow_schema::ArrowError>>()?;

@@ -67,7 +67,10 @@ impl Source for NpySource {
         "npy"
     }
     fn inputs(&self) -> Vec<String> {
-        self.inputs.iter().map(|p| p.display().to_string()).collect()
+        self.inputs
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect()
     }
     fn options(&self) -> serde_json::Value {
         serde_json::Value::Object(Default::default())
@@ -87,7 +90,9 @@ impl Source for NpySource {
             if found.is_empty() {
                 return Err(SourceError::format(
                     input,
-                    format!("no episode directories: expected {EPISODE_FILE} here or in its subdirectories"),
+                    format!(
+                        "no episode directories: expected {EPISODE_FILE} here or in its subdirectories"
+                    ),
                 ));
             }
             found.sort();
@@ -107,10 +112,9 @@ impl Source for NpySource {
             .collect())
     }
     fn load(&self, key: &EpisodeKey) -> Result<Vec<Episode>, SourceError> {
-        let dir = key
-            .path
-            .as_ref()
-            .ok_or_else(|| SourceError::Config(format!("npy: episode {} has no directory", key.id)))?;
+        let dir = key.path.as_ref().ok_or_else(|| {
+            SourceError::Config(format!("npy: episode {} has no directory", key.id))
+        })?;
         Ok(vec![read_episode(dir, &key.id)?])
     }
 }
@@ -126,9 +130,13 @@ pub struct NpyArray {
 /// Reads a float32 or float64 `.npy` file.
 pub fn read_npy(path: &Path) -> Result<NpyArray, SourceError> {
     let bytes = std::fs::read(path).map_err(SourceError::io(path))?;
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| SourceError::format(path, format!("not a .npy file: {e}")))?;
+    let npy = npyz::NpyFile::new(&bytes[..])
+        .map_err(|e| SourceError::format(path, format!("not a .npy file: {e}")))?;
     if npy.order() != npyz::Order::C {
-        return Err(SourceError::format(path, "Fortran-order arrays are not supported: save with np.ascontiguousarray"));
+        return Err(SourceError::format(
+            path,
+            "Fortran-order arrays are not supported: save with np.ascontiguousarray",
+        ));
     }
     let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
     let dtype = npy.dtype().descr();
@@ -137,7 +145,10 @@ pub fn read_npy(path: &Path) -> Result<NpyArray, SourceError> {
         Err(npy) => match npy.try_data::<f32>() {
             Ok(data) => data.into_iter().map(|v| v.map(f64::from)).collect(),
             Err(_) => {
-                return Err(SourceError::format(path, format!("dtype {dtype}: expected float32 or float64")));
+                return Err(SourceError::format(
+                    path,
+                    format!("dtype {dtype}: expected float32 or float64"),
+                ));
             }
         },
     }
@@ -146,7 +157,11 @@ pub fn read_npy(path: &Path) -> Result<NpyArray, SourceError> {
 }
 
 /// Writes a little-endian `.npy` file.
-pub fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[usize], values: &[T]) -> Result<(), SourceError> {
+pub fn write_npy<T: npyz::AutoSerialize + Copy>(
+    path: &Path,
+    shape: &[usize],
+    values: &[T],
+) -> Result<(), SourceError> {
     let file = File::create(path).map_err(SourceError::io(path))?;
     let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
     let mut w = npyz::WriteOptions::new()
@@ -155,20 +170,25 @@ pub fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[usize], va
         .writer(BufWriter::new(file))
         .begin_nd()
         .map_err(SourceError::io(path))?;
-    w.extend(values.iter().copied()).map_err(SourceError::io(path))?;
+    w.extend(values.iter().copied())
+        .map_err(SourceError::io(path))?;
     w.finish().map_err(SourceError::io(path))
 }
 
 fn read_episode(dir: &Path, id: &str) -> Result<Episode, SourceError> {
     let meta_path = dir.join(EPISODE_FILE);
     let text = std::fs::read_to_string(&meta_path).map_err(SourceError::io(&meta_path))?;
-    let meta: EpisodeMeta = serde_json::from_str(&text).map_err(|e| SourceError::format(&meta_path, e.to_string()))?;
+    let meta: EpisodeMeta =
+        serde_json::from_str(&text).map_err(|e| SourceError::format(&meta_path, e.to_string()))?;
     let d = meta.joint_names.len();
 
     let ts_path = dir.join("timestamps.npy");
     let ts = read_npy(&ts_path)?;
     if ts.shape.len() != 1 {
-        return Err(SourceError::format(&ts_path, format!("shape {:?}, expected (F,)", ts.shape)));
+        return Err(SourceError::format(
+            &ts_path,
+            format!("shape {:?}, expected (F,)", ts.shape),
+        ));
     }
     let frames = ts.shape[0];
     let read_matrix = |name: &str| -> Result<JointMatrix, SourceError> {
@@ -177,7 +197,10 @@ fn read_episode(dir: &Path, id: &str) -> Result<Episode, SourceError> {
         if a.shape != [frames, d] {
             return Err(SourceError::format(
                 &p,
-                format!("shape {:?}, expected ({frames}, {d}): {frames} timestamps x {d} joint names", a.shape),
+                format!(
+                    "shape {:?}, expected ({frames}, {d}): {frames} timestamps x {d} joint names",
+                    a.shape
+                ),
             ));
         }
         Ok(JointMatrix::from_values(d, a.values))
@@ -195,10 +218,19 @@ fn read_episode(dir: &Path, id: &str) -> Result<Episode, SourceError> {
         let ct = read_npy(&ct_path)?;
         let c = read_npy(&clouds_path)?;
         if c.shape.len() != 3 || !(c.shape[2] == 3 || c.shape[2] == 6) {
-            return Err(SourceError::format(&clouds_path, format!("shape {:?}, expected (C, P, 3) or (C, P, 6)", c.shape)));
+            return Err(SourceError::format(
+                &clouds_path,
+                format!("shape {:?}, expected (C, P, 3) or (C, P, 6)", c.shape),
+            ));
         }
         if ct.shape != [c.shape[0]] {
-            return Err(SourceError::format(&ct_path, format!("shape {:?}, expected ({},): one time per cloud", ct.shape, c.shape[0])));
+            return Err(SourceError::format(
+                &ct_path,
+                format!(
+                    "shape {:?}, expected ({},): one time per cloud",
+                    ct.shape, c.shape[0]
+                ),
+            ));
         }
         let (p, w) = (c.shape[1], c.shape[2]);
         (0..c.shape[0])
@@ -212,9 +244,13 @@ fn read_episode(dir: &Path, id: &str) -> Result<Episode, SourceError> {
                     if row[..3].iter().any(|v| v.is_nan()) {
                         continue;
                     }
-                    cloud.xyz.push([row[0] as f32, row[1] as f32, row[2] as f32]);
+                    cloud
+                        .xyz
+                        .push([row[0] as f32, row[1] as f32, row[2] as f32]);
                     if let Some(rgb) = &mut cloud.rgb {
-                        rgb.push([0, 1, 2].map(|a| (row[3 + a].clamp(0.0, 1.0) * 255.0).round() as u8));
+                        rgb.push(
+                            [0, 1, 2].map(|a| (row[3 + a].clamp(0.0, 1.0) * 255.0).round() as u8),
+                        );
                     }
                 }
                 CloudFrame {
@@ -257,18 +293,36 @@ pub fn write_episode(dir: &Path, episode: &Episode) -> Result<(), SourceError> {
         metadata: episode.metadata.clone(),
     };
     let meta_path = dir.join(EPISODE_FILE);
-    let mut text = serde_json::to_string_pretty(&meta).map_err(|e| SourceError::format(&meta_path, e.to_string()))?;
+    let mut text = serde_json::to_string_pretty(&meta)
+        .map_err(|e| SourceError::format(&meta_path, e.to_string()))?;
     text.push('\n');
     std::fs::write(&meta_path, text).map_err(SourceError::io(&meta_path))?;
     let d = episode.joint_names.len();
-    write_npy(&dir.join("timestamps.npy"), &[episode.frames()], &episode.timestamps)?;
+    write_npy(
+        &dir.join("timestamps.npy"),
+        &[episode.frames()],
+        &episode.timestamps,
+    )?;
     let f32s = |v: &[f64]| v.iter().map(|x| *x as f32).collect::<Vec<f32>>();
-    write_npy(&dir.join("positions.npy"), &[episode.frames(), d], &f32s(&episode.positions.values))?;
+    write_npy(
+        &dir.join("positions.npy"),
+        &[episode.frames(), d],
+        &f32s(&episode.positions.values),
+    )?;
     if let Some(a) = &episode.actions {
-        write_npy(&dir.join("actions.npy"), &[episode.frames(), d], &f32s(&a.values))?;
+        write_npy(
+            &dir.join("actions.npy"),
+            &[episode.frames(), d],
+            &f32s(&a.values),
+        )?;
     }
     if !episode.clouds.is_empty() {
-        let p = episode.clouds.iter().map(|c| c.cloud.len()).max().unwrap_or(0);
+        let p = episode
+            .clouds
+            .iter()
+            .map(|c| c.cloud.len())
+            .max()
+            .unwrap_or(0);
         let colored = episode.clouds.iter().all(|c| c.cloud.rgb.is_some());
         let w = if colored { 6 } else { 3 };
         let mut values = Vec::with_capacity(episode.clouds.len() * p * w);
@@ -287,7 +341,11 @@ pub fn write_episode(dir: &Path, episode: &Episode) -> Result<(), SourceError> {
         }
         let times: Vec<f64> = episode.clouds.iter().map(|c| c.timestamp).collect();
         write_npy(&dir.join("cloud_timestamps.npy"), &[times.len()], &times)?;
-        write_npy(&dir.join("clouds.npy"), &[episode.clouds.len(), p, w], &values)?;
+        write_npy(
+            &dir.join("clouds.npy"),
+            &[episode.clouds.len(), p, w],
+            &values,
+        )?;
     }
     Ok(())
 }

@@ -73,14 +73,20 @@ pub struct SyntheticSource {
 impl SyntheticSource {
     /// Resolves the embodiments in `codebook`.
     pub fn new(options: SyntheticOptions, codebook: &Codebook) -> Result<Self, SourceError> {
-        if !(options.fps > 0.0) || !(options.seconds > 0.0) {
+        if options.fps.is_nan()
+            || options.fps <= 0.0
+            || options.seconds.is_nan()
+            || options.seconds <= 0.0
+        {
             return Err(SourceError::Config(format!(
                 "synthetic: --fps ({}) and --seconds ({}) must be positive",
                 options.fps, options.seconds
             )));
         }
         if options.embodiments.is_empty() {
-            return Err(SourceError::Config("synthetic: name at least one --embodiment".into()));
+            return Err(SourceError::Config(
+                "synthetic: name at least one --embodiment".into(),
+            ));
         }
         let embodiments = codebook
             .select(&options.embodiments)?
@@ -137,7 +143,10 @@ impl SyntheticSource {
             source: "synthetic".into(),
             domain,
             embodiment: embodiment.name.clone(),
-            joint_names: cols.iter().map(|&j| embodiment.joints[j].name.clone()).collect(),
+            joint_names: cols
+                .iter()
+                .map(|&j| embodiment.joints[j].name.clone())
+                .collect(),
             timestamps,
             positions: JointMatrix::from_values(cols.len(), values),
             actions: None,
@@ -192,11 +201,21 @@ fn joint_motion(e: &Embodiment, vocabulary: &Vocabulary, seed: u64, ts: &[f64]) 
     while j < e.joints.len() {
         let joint = &e.joints[j];
         if groups.iter().any(|g| g[0] == j) {
-            let f = [rng.range(0.1, 0.4), rng.range(0.1, 0.4), rng.range(0.1, 0.4)];
-            let ph = [rng.range(0.0, TAU), rng.range(0.0, TAU), rng.range(0.0, TAU)];
-            let mut cols = vec![Vec::with_capacity(ts.len()); 6];
+            let f = [
+                rng.range(0.1, 0.4),
+                rng.range(0.1, 0.4),
+                rng.range(0.1, 0.4),
+            ];
+            let ph = [
+                rng.range(0.0, TAU),
+                rng.range(0.0, TAU),
+                rng.range(0.0, TAU),
+            ];
+            let mut cols: Vec<Vec<f64>> = (0..6).map(|_| Vec::with_capacity(ts.len())).collect();
             for &t in ts {
-                let a: Vec<f64> = (0..3).map(|k| 0.6 * (TAU * f[k] * t + ph[k]).sin()).collect();
+                let a: Vec<f64> = (0..3)
+                    .map(|k| 0.6 * (TAU * f[k] * t + ph[k]).sin())
+                    .collect();
                 for (k, v) in rot6d(a[0], a[1], a[2]).into_iter().enumerate() {
                     cols[k].push(v);
                 }
@@ -218,7 +237,10 @@ fn joint_motion(e: &Embodiment, vocabulary: &Vocabulary, seed: u64, ts: &[f64]) 
                 Some(AxisKind::Translation) => (frac * half).min(0.15),
                 _ => frac * half,
             };
-            out[j] = ts.iter().map(|&t| mid + amp * (TAU * freq * t + phase).sin()).collect();
+            out[j] = ts
+                .iter()
+                .map(|&t| mid + amp * (TAU * freq * t + phase).sin())
+                .collect();
         }
         j += 1;
     }
@@ -253,31 +275,46 @@ fn scene(t: f64, points: usize, seed: u64) -> PointCloud {
     let ball = points / 4;
     for i in 0..points {
         if i < table {
-            xyz.push([rng.range(-0.3, 0.3) as f32, rng.range(-0.2, 0.2) as f32, rng.range(-0.002, 0.002) as f32]);
+            xyz.push([
+                rng.range(-0.3, 0.3) as f32,
+                rng.range(-0.2, 0.2) as f32,
+                rng.range(-0.002, 0.002) as f32,
+            ]);
             rgb.push([128, 128, 128]);
         } else if i < table + ball {
             let c = [0.15 * (0.5 * t).sin(), 0.1 * (0.5 * t).cos(), 0.06];
             let z = rng.range(-1.0, 1.0);
             let a = rng.range(0.0, TAU);
             let r = (1.0 - z * z).sqrt();
-            xyz.push([(c[0] + 0.04 * r * a.cos()) as f32, (c[1] + 0.04 * r * a.sin()) as f32, (c[2] + 0.04 * z) as f32]);
+            xyz.push([
+                (c[0] + 0.04 * r * a.cos()) as f32,
+                (c[1] + 0.04 * r * a.sin()) as f32,
+                (c[2] + 0.04 * z) as f32,
+            ]);
             rgb.push([220, 30, 30]);
         } else {
             // A point on a face of a 6 cm cube.
             let face = rng.next() % 6;
             let u = rng.range(-0.03, 0.03);
             let v = rng.range(-0.03, 0.03);
-            let s = if face % 2 == 0 { 0.03 } else { -0.03 };
+            let s = if face.is_multiple_of(2) { 0.03 } else { -0.03 };
             let p = match face / 2 {
                 0 => [s, u, v],
                 1 => [u, s, v],
                 _ => [u, v, s],
             };
-            xyz.push([(p[0] - 0.1) as f32, (p[1] + 0.05) as f32, (p[2] + 0.03) as f32]);
+            xyz.push([
+                (p[0] - 0.1) as f32,
+                (p[1] + 0.05) as f32,
+                (p[2] + 0.03) as f32,
+            ]);
             rgb.push([30, 60, 220]);
         }
     }
-    PointCloud { xyz, rgb: Some(rgb) }
+    PointCloud {
+        xyz,
+        rgb: Some(rgb),
+    }
 }
 
 /// SplitMix64: a tiny, fixed PRNG, so generated data never changes with a dependency update.

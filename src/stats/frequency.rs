@@ -53,7 +53,11 @@ pub struct FrequencyTable {
 }
 
 /// Counts joint types over `embodiments`.
-pub fn codebook_frequency(vocabulary: &Vocabulary, embodiments: &[&Embodiment], grouping: Grouping) -> FrequencyTable {
+pub fn codebook_frequency(
+    vocabulary: &Vocabulary,
+    embodiments: &[&Embodiment],
+    grouping: Grouping,
+) -> FrequencyTable {
     let mut counts: BTreeMap<(String, String), (usize, usize, BTreeSet<u16>)> = BTreeMap::new();
     let mut total = 0;
     let mut independent = 0;
@@ -116,9 +120,17 @@ impl FrequencyTable {
             return s;
         }
         let mut rows = vec![
-            ["function", "rotation", "joints", "share", "independent", "indep_share", "embodiments"]
-                .map(String::from)
-                .to_vec(),
+            [
+                "function",
+                "rotation",
+                "joints",
+                "share",
+                "independent",
+                "indep_share",
+                "embodiments",
+            ]
+            .map(String::from)
+            .to_vec(),
         ];
         for r in &self.rows {
             rows.push(vec![

@@ -24,7 +24,9 @@ impl std::str::FromStr for Format {
             "md" | "markdown" => Ok(Format::Markdown),
             "csv" => Ok(Format::Csv),
             "json" => Ok(Format::Json),
-            other => Err(format!("unknown format `{other}`: expected table, md, csv or json")),
+            other => Err(format!(
+                "unknown format `{other}`: expected table, md, csv or json"
+            )),
         }
     }
 }
@@ -53,14 +55,23 @@ pub fn render_rows(rows: &[Vec<String>], format: Format) -> String {
             for (i, r) in rows.iter().enumerate() {
                 out.push_str(&format!("| {} |\n", r.join(" | ")));
                 if i == 0 {
-                    out.push_str(&format!("|{}\n", r.iter().map(|_| "---|").collect::<String>()));
+                    out.push_str(&format!(
+                        "|{}\n",
+                        r.iter().map(|_| "---|").collect::<String>()
+                    ));
                 }
             }
         }
         Format::Table | Format::Json => {
             let cols = rows.iter().map(Vec::len).max().unwrap_or(0);
             let widths: Vec<usize> = (0..cols)
-                .map(|c| rows.iter().filter_map(|r| r.get(c)).map(|s| s.chars().count()).max().unwrap_or(0))
+                .map(|c| {
+                    rows.iter()
+                        .filter_map(|r| r.get(c))
+                        .map(|s| s.chars().count())
+                        .max()
+                        .unwrap_or(0)
+                })
                 .collect();
             for (i, r) in rows.iter().enumerate() {
                 let line: Vec<String> = r
@@ -79,7 +90,13 @@ pub fn render_rows(rows: &[Vec<String>], format: Format) -> String {
                 out.push_str(line.join("  ").trim_end());
                 out.push('\n');
                 if i == 0 {
-                    out.push_str(&widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>().join("  "));
+                    out.push_str(
+                        &widths
+                            .iter()
+                            .map(|w| "-".repeat(*w))
+                            .collect::<Vec<_>>()
+                            .join("  "),
+                    );
                     out.push('\n');
                 }
             }

@@ -13,7 +13,9 @@ pub const FONT_ENV: &str = "SATDATA_FONT";
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
     /// No usable font.
-    #[error("charts need a TrueType font for their text: set {FONT_ENV} to a .ttf file, or install fontconfig and a font (e.g. the Debian packages fontconfig and fonts-dejavu-core): {0}")]
+    #[error(
+        "charts need a TrueType font for their text: set {FONT_ENV} to a .ttf file, or install fontconfig and a font (e.g. the Debian packages fontconfig and fonts-dejavu-core): {0}"
+    )]
     Font(String),
     /// The file name has no supported extension.
     #[error("{0}: unsupported chart file type, expected .svg or .png")]
@@ -115,8 +117,15 @@ impl BarChart {
         let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
         root.fill(&WHITE).map_err(e)?;
         let n = self.bars.len().max(1);
-        let max = self.bars.iter().map(|b| b.total).fold(0.0, f64::max).max(1.0) * 1.08;
-        let label_width = self.bars.iter().map(|b| b.label.len()).max().unwrap_or(8) as u32 * 8 + 20;
+        let max = self
+            .bars
+            .iter()
+            .map(|b| b.total)
+            .fold(0.0, f64::max)
+            .max(1.0)
+            * 1.08;
+        let label_width =
+            self.bars.iter().map(|b| b.label.len()).max().unwrap_or(8) as u32 * 8 + 20;
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, ("sans-serif", 22))
             .margin(14)
@@ -130,9 +139,14 @@ impl BarChart {
             .disable_y_mesh()
             .y_labels(n)
             .y_label_formatter(&|v| match v {
-                SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => labels.get(n - 1 - *i).cloned().unwrap_or_default(),
+                SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => (n - 1)
+                    .checked_sub(*i)
+                    .and_then(|k| labels.get(k))
+                    .cloned()
+                    .unwrap_or_default(),
                 SegmentValue::Last => String::new(),
             })
+            .x_label_formatter(&|v| format!("{v:.0}"))
             .x_desc(self.value_label.as_str())
             .label_style(("sans-serif", 13))
             .draw()
@@ -141,15 +155,31 @@ impl BarChart {
         let part = RGBColor(40, 90, 170);
         let rect = |i: usize, v: f64, color: RGBColor| {
             let y = n - 1 - i;
-            Rectangle::new([(0.0, SegmentValue::Exact(y)), (v, SegmentValue::Exact(y + 1))], color.filled())
+            Rectangle::new(
+                [
+                    (0.0, SegmentValue::Exact(y)),
+                    (v, SegmentValue::Exact(y + 1)),
+                ],
+                color.filled(),
+            )
         };
         chart
-            .draw_series(self.bars.iter().enumerate().map(|(i, b)| rect(i, b.total, rest)))
+            .draw_series(
+                self.bars
+                    .iter()
+                    .enumerate()
+                    .map(|(i, b)| rect(i, b.total, rest)),
+            )
             .map_err(e)?
             .label(self.rest_legend.as_str())
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], rest.filled()));
         chart
-            .draw_series(self.bars.iter().enumerate().map(|(i, b)| rect(i, b.part.min(b.total), part)))
+            .draw_series(
+                self.bars
+                    .iter()
+                    .enumerate()
+                    .map(|(i, b)| rect(i, b.part.min(b.total), part)),
+            )
             .map_err(e)?
             .label(self.part_legend.as_str())
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], part.filled()));

@@ -1,0 +1,208 @@
+//! Which physical layout of the point-cloud column streams fastest? Builds one dataset of 30.8 KB rows
+//! (24 joints x T=64 actions, T_o=2 x N=1024 points), rewrites it with the points column as
+//! - `binary`: FixedSizeBinary(24576), raw little-endian f32 (the format's choice),
+//! - `flat`:   FixedSizeList<f32, 6144>,
+//! - `nested`: List<FixedSizeList<f32, 3>>;
+//!
+//! and times reading all columns, and the points column alone, with satdata's reader. The files stay in
+//! `target/bench-data/layout/` for `bench/layout_read.py` (pyarrow and polars on the same files).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::cast::AsArray;
+use arrow_array::{Array, ArrayRef, FixedSizeListArray, Float32Array, ListArray, RecordBatch};
+use arrow_buffer::{OffsetBuffer, ScalarBuffer};
+use arrow_schema::{DataType, Field, Schema};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use indicatif::ProgressBar;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::schema::types::ColumnPath;
+use satdata::codebook::Codebook;
+use satdata::pipeline::{IngestOptions, ingest};
+use satdata::shard::ShardReader;
+use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
+
+fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-data/layout")
+}
+
+/// Builds the reference dataset once (synthetic Shadow hand, 24 joints, T=64, 2 x 1024 points).
+fn build() -> Vec<RecordBatch> {
+    let dir = data_dir().join("dataset");
+    let cb = Codebook::builtin().expect("codebook");
+    let src = SyntheticSource::new(
+        SyntheticOptions {
+            embodiments: vec!["shadow_right".into()],
+            episodes: 6,
+            seconds: 14.0,
+            fps: 30.0,
+            cloud_fps: 30.0,
+            cloud_points: 4096,
+            include_mimic: true,
+            ..SyntheticOptions::default()
+        },
+        &cb,
+    )
+    .expect("source");
+    let mut o = IngestOptions::default();
+    o.chunk.horizon = 64;
+    o.chunk.max_pad = 63;
+    o.chunk.stride = 1;
+    o.writer.row_group_rows = 256;
+    o.overwrite = true;
+    ingest(&[&src], &cb, &dir, &o, &ProgressBar::hidden()).expect("ingest");
+    let r = ShardReader::open(&dir.join("shards/shard-00000.parquet")).expect("shard");
+    r.batches(None, 256)
+        .expect("read")
+        .map(|b| b.expect("batch"))
+        .collect()
+}
+
+fn replace_points(batch: &RecordBatch, layout: &str) -> RecordBatch {
+    let i = batch.schema().index_of("points").expect("points column");
+    let bin = batch.column(i).as_fixed_size_binary();
+    let width = bin.value_length() as usize / 4;
+    let floats: Vec<f32> = (0..bin.len())
+        .flat_map(|r| {
+            bin.value(r)
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let item = |dt| Arc::new(Field::new("item", dt, false));
+    let values = Arc::new(Float32Array::from(floats));
+    let (array, dt): (ArrayRef, DataType) = match layout {
+        "flat" => {
+            let a = FixedSizeListArray::new(
+                item(DataType::Float32),
+                width as i32,
+                values,
+                bin.nulls().cloned(),
+            );
+            let dt = a.data_type().clone();
+            (Arc::new(a), dt)
+        }
+        "nested" => {
+            let triples = FixedSizeListArray::new(item(DataType::Float32), 3, values, None);
+            let per_row = width / 3;
+            let offsets = OffsetBuffer::new(ScalarBuffer::from(
+                (0..=bin.len())
+                    .map(|r| (r * per_row) as i32)
+                    .collect::<Vec<_>>(),
+            ));
+            let a = ListArray::new(
+                item(triples.data_type().clone()),
+                offsets,
+                Arc::new(triples),
+                bin.nulls().cloned(),
+            );
+            let dt = a.data_type().clone();
+            (Arc::new(a), dt)
+        }
+        _ => unreachable!(),
+    };
+    let mut fields: Vec<Field> = batch
+        .schema()
+        .fields()
+        .iter()
+        .map(|f| f.as_ref().clone())
+        .collect();
+    fields[i] = Field::new("points", dt, true);
+    let mut columns = batch.columns().to_vec();
+    columns[i] = array;
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), columns).expect("batch")
+}
+
+fn write(path: &Path, batches: &[RecordBatch]) {
+    let mut props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).expect("level")))
+        .set_dictionary_enabled(false)
+        .set_statistics_enabled(EnabledStatistics::Chunk)
+        .set_column_statistics_enabled(ColumnPath::from("points"), EnabledStatistics::None);
+    for c in [
+        "episode_id",
+        "source",
+        "domain",
+        "embodiment",
+        "instruction",
+    ] {
+        props = props.set_column_dictionary_enabled(ColumnPath::from(c), true);
+    }
+    let file = std::fs::File::create(path).expect("create");
+    let mut w =
+        ArrowWriter::try_new(file, batches[0].schema(), Some(props.build())).expect("writer");
+    for b in batches {
+        w.write(b).expect("write");
+        w.flush().expect("flush");
+    }
+    w.close().expect("close");
+}
+
+fn read_all(path: &Path, columns: Option<&[&str]>) -> usize {
+    let r = ShardReader::open(path).expect("open");
+    (0..r.num_row_groups())
+        .map(|g| r.read_row_group(g, columns).expect("row group").num_rows())
+        .sum()
+}
+
+/// Reads the row groups of a file in parallel (as a streaming loader would, one row group per worker).
+fn read_parallel(path: &Path) -> usize {
+    use rayon::prelude::*;
+    let r = ShardReader::open(path).expect("open");
+    (0..r.num_row_groups())
+        .into_par_iter()
+        .map(|g| r.read_row_group(g, None).expect("row group").num_rows())
+        .sum()
+}
+
+fn bench(c: &mut Criterion) {
+    let batches = build();
+    let rows: usize = batches.iter().map(RecordBatch::num_rows).sum();
+    let dir = data_dir();
+    let files: Vec<(&str, PathBuf)> = ["binary", "flat", "nested"]
+        .iter()
+        .map(|l| (*l, dir.join(format!("{l}.parquet"))))
+        .collect();
+    for (layout, path) in &files {
+        if *layout == "binary" {
+            write(path, &batches);
+        } else {
+            let converted: Vec<RecordBatch> =
+                batches.iter().map(|b| replace_points(b, layout)).collect();
+            write(path, &converted);
+        }
+        let size = std::fs::metadata(path).expect("file").len();
+        println!(
+            "{layout}: {rows} rows, {:.1} MB on disk, {:.1} KB/row",
+            size as f64 / 1e6,
+            size as f64 / rows as f64 / 1e3
+        );
+    }
+    let mut g = c.benchmark_group("shard_read");
+    g.throughput(Throughput::Elements(rows as u64));
+    g.sample_size(10);
+    for (layout, path) in &files {
+        g.bench_function(format!("all_columns/{layout}"), |b| {
+            b.iter(|| read_all(path, None))
+        });
+        g.bench_function(format!("points_only/{layout}"), |b| {
+            b.iter(|| read_all(path, Some(&["points"])))
+        });
+    }
+    g.bench_function("actions_only/binary", |b| {
+        b.iter(|| read_all(&files[0].1, Some(&["actions"])))
+    });
+    for (layout, path) in &files {
+        g.bench_function(format!("all_columns_parallel/{layout}"), |b| {
+            b.iter(|| read_parallel(path))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,113 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use indicatif::ProgressBar;
+use satdata::codebook::Codebook;
+use satdata::pipeline::{IngestOptions, RunSummary, ingest};
+use satdata::sources::Source;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `../shared` beside the checkout, if present; otherwise prints why the caller skips.
+pub fn shared(what: &str) -> Option<PathBuf> {
+    let p = root().join("..").join("shared");
+    if p.is_dir() {
+        Some(p)
+    } else {
+        println!("SKIPPED {what}: ../shared is absent (it holds the public reference data)");
+        None
+    }
+}
+
+/// The Python interpreter of the test venv (SATDATA_PYTHON, else .venv/bin/python), if it has `modules`.
+pub fn python_with(modules: &[&str], what: &str) -> Option<PathBuf> {
+    let candidates: Vec<PathBuf> = std::env::var_os("SATDATA_PYTHON")
+        .map(PathBuf::from)
+        .into_iter()
+        .chain([root().join(".venv/bin/python")])
+        .collect();
+    for py in candidates {
+        if !py.exists() {
+            continue;
+        }
+        let probe = format!("import {}", modules.join(", "));
+        if Command::new(&py)
+            .args(["-c", &probe])
+            .output()
+            .is_ok_and(|o| o.status.success())
+        {
+            return Some(py);
+        }
+    }
+    println!(
+        "SKIPPED {what}: no Python with {} (run the README's test command, which creates .venv, or set SATDATA_PYTHON)",
+        modules.join(", ")
+    );
+    None
+}
+
+/// Runs the satdata binary.
+pub fn satdata(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_satdata"))
+        .args(args)
+        .env_remove("SATDATA_EMBODIMENTS")
+        .output()
+        .expect("run satdata")
+}
+
+/// Stdout of a successful run (panics with stderr otherwise).
+pub fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+/// Small, fast dataset options.
+pub fn small_options() -> IngestOptions {
+    let mut o = IngestOptions::default();
+    o.chunk.horizon = 8;
+    o.chunk.max_pad = 7;
+    o.clouds.points = 128;
+    o.writer.row_group_rows = 64;
+    o
+}
+
+/// Ingests `sources` into `out` without a progress bar.
+pub fn build(sources: &[&dyn Source], out: &Path, options: &IngestOptions) -> RunSummary {
+    let cb = Codebook::builtin().expect("codebook");
+    ingest(sources, &cb, out, options, &ProgressBar::hidden()).expect("ingest")
+}
+
+/// Every file under `dir`, relative path -> bytes, sorted.
+pub fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).expect("read dir") {
+            let p = e.expect("entry").path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p
+                    .strip_prefix(dir)
+                    .expect("prefix")
+                    .to_string_lossy()
+                    .to_string();
+                out.push((rel, std::fs::read(&p).expect("read")));
+            }
+        }
+    }
+    out.sort();
+    out
+}

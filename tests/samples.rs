@@ -1,0 +1,52 @@
+//! The committed `samples/` are what `satdata samples generate` writes, byte for byte, and the README's
+//! main job (ingesting them) gives a valid dataset with the expected contents.
+
+mod common;
+
+#[test]
+fn committed_samples_are_regenerated_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    common::ok(&common::satdata(&[
+        "samples",
+        "generate",
+        dir.path().to_str().unwrap(),
+    ]));
+    let fresh = common::tree(dir.path());
+    let committed = common::tree(&common::root().join("samples"));
+    let names = |t: &[(String, Vec<u8>)]| t.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&fresh), names(&committed));
+    for ((name, a), (_, b)) in fresh.iter().zip(&committed) {
+        assert!(
+            a == b,
+            "samples/{name} differs from what `satdata samples generate` writes; regenerate it"
+        );
+    }
+}
+
+#[test]
+fn main_job_on_the_samples_gives_a_valid_dataset() {
+    let out = tempfile::tempdir().unwrap();
+    let ds = out.path().join("samples");
+    let samples = common::root().join("samples/npy");
+    let text = common::ok(&common::satdata(&[
+        "--json",
+        "ingest",
+        "npy",
+        samples.to_str().unwrap(),
+        "--out",
+        ds.to_str().unwrap(),
+        "--points",
+        "512",
+    ]));
+    let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(s["episodes"], 4);
+    assert_eq!(s["skipped"].as_array().unwrap().len(), 0);
+    // mano_right_gap has a 0.53 s tracking gap: split, reported.
+    assert_eq!(s["gaps"], 1);
+    // Frames: xhand 61, sat_rig 2 s at 50 Hz resampled to 30 fps = 61, mano 31 + 46 (split), allegro 61.
+    assert_eq!(s["frames"], 61 + 61 + 31 + 46 + 61);
+    // Samples: derived actions -> frames - 1 per segment; allegro has recorded actions -> 61.
+    assert_eq!(s["samples"], 60 + 60 + 30 + 45 + 61);
+    let v = common::ok(&common::satdata(&["validate", ds.to_str().unwrap()]));
+    assert!(v.contains("valid"), "{v}");
+}
