@@ -138,6 +138,20 @@ fn same_input_gives_byte_identical_datasets_and_shards_roll() {
         }
     }
     assert_eq!(next, sa.samples);
+
+    // One reader shared by threads reading different row groups gives what a sequential read gives.
+    use rayon::prelude::*;
+    let reader = &ds.readers().unwrap()[0];
+    let sequential: Vec<_> = (0..reader.num_row_groups())
+        .map(|g| reader.read_row_group(g, None).unwrap())
+        .collect();
+    for _ in 0..3 {
+        let parallel: Vec<_> = (0..reader.num_row_groups())
+            .into_par_iter()
+            .map(|g| reader.read_row_group(g, None).unwrap())
+            .collect();
+        assert_eq!(parallel, sequential);
+    }
     let files: Vec<String> = common::tree(a.path()).into_iter().map(|(p, _)| p).collect();
     assert!(files.iter().all(|f| !f.ends_with(".tmp")), "{files:?}");
     assert!(validate_dataset(a.path(), &ValidateOptions::default()).is_empty());

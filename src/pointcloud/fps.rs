@@ -1,16 +1,16 @@
 //! Exact farthest point sampling.
 //!
 //! Each step adds the point whose squared distance to the already chosen set is largest (ties: the lowest
-//! index), exactly as the textbook O(N*M) algorithm. The points are split into small spatial buckets with
-//! bounding boxes: after a new point is chosen, a bucket whose box is at least as far from it as the bucket's
-//! largest current distance cannot change and is skipped. That pruning is exact (floating-point subtraction,
-//! squaring and addition are monotone, so the box distance never exceeds a point's distance), so the result
-//! is identical to [`farthest_point_sampling_reference`], only faster. Buckets are stored as fixed-size
-//! structure-of-arrays blocks that the compiler vectorises (AVX2 when the CPU has it, chosen at run time),
-//! arranged in a binary tree of boxes so that whole regions far from the new point are skipped at once.
+//! index), exactly as the textbook O(N*M) algorithm. The points sit in a kd-tree (split at the middle of
+//! the widest axis) whose leaves are buckets of up to `BUCKET` points stored as structure-of-arrays blocks
+//! that the compiler vectorises (AVX2 when the CPU has it, chosen at run time). Every node knows its
+//! bounding box and the largest current distance below it; after a new point is chosen, a subtree whose box
+//! is at least that far from the point cannot change and is skipped. The pruning is exact (floating-point
+//! subtraction, squaring and addition are monotone, so a box distance never exceeds a point's distance),
+//! so the result is identical to [`farthest_point_sampling_reference`], only faster.
 
 /// Points per bucket (a multiple of the SIMD width).
-const BUCKET: usize = 64;
+const BUCKET: usize = 128;
 const LANES: usize = 8;
 
 /// One bucket: coordinates and current distances, padded to `BUCKET` entries.
@@ -51,10 +51,9 @@ pub fn farthest_point_sampling(xyz: &[[f32; 3]], k: usize, start: usize) -> Vec<
     if n <= 4 * BUCKET {
         return farthest_point_sampling_reference(xyz, k, start);
     }
-    let mut perm: Vec<u32> = (0..n as u32).collect();
-    let mut nodes = Vec::new();
-    let mut buckets = Vec::new();
-    let root = build(xyz, &mut perm, 0, n, &mut nodes, &mut buckets);
+    let mut nodes = Vec::with_capacity(2 * n.div_ceil(BUCKET));
+    let mut buckets = Vec::with_capacity(n.div_ceil(BUCKET) + 1);
+    let root = build(xyz, &mut nodes, &mut buckets);
     let mut out = Vec::with_capacity(k);
     let mut cur = start;
     for _ in 0..k {
@@ -68,15 +67,10 @@ pub fn farthest_point_sampling(xyz: &[[f32; 3]], k: usize, start: usize) -> Vec<
 /// Squared distance from `p` to the box `[lo, hi]` (0 inside).
 #[inline(always)]
 fn box_gap(lo: &[f32; 3], hi: &[f32; 3], p: &[f32; 3]) -> f32 {
+    // Branch-free: per axis max(lo - p, p - hi, 0), the same values as the case analysis.
     let mut gap = 0.0f32;
     for a in 0..3 {
-        let d = if p[a] < lo[a] {
-            lo[a] - p[a]
-        } else if p[a] > hi[a] {
-            p[a] - hi[a]
-        } else {
-            0.0
-        };
+        let d = (lo[a] - p[a]).max(p[a] - hi[a]).max(0.0);
         gap += d * d;
     }
     gap
@@ -112,40 +106,51 @@ fn visit(nodes: &mut [Node], buckets: &mut [Bucket], i: usize, p: [f32; 3]) {
     }
 }
 
-/// Builds the tree over `perm[s..e]` by recursive median splits on the widest axis; returns the node index.
-fn build(
-    xyz: &[[f32; 3]],
-    perm: &mut [u32],
-    s: usize,
-    e: usize,
-    nodes: &mut Vec<Node>,
-    buckets: &mut Vec<Bucket>,
-) -> usize {
+/// A point with its original index, moved around while the tree is built.
+#[derive(Clone, Copy)]
+struct Tagged {
+    c: [f32; 3],
+    i: u32,
+}
+
+/// Builds the tree over all points by recursive splits of the widest axis; returns the root index.
+fn build(xyz: &[[f32; 3]], nodes: &mut Vec<Node>, buckets: &mut Vec<Bucket>) -> usize {
+    let mut pts: Vec<Tagged> = xyz
+        .iter()
+        .enumerate()
+        .map(|(i, c)| Tagged { c: *c, i: i as u32 })
+        .collect();
+    build_node(&mut pts, nodes, buckets)
+}
+
+fn build_node(pts: &mut [Tagged], nodes: &mut Vec<Node>, buckets: &mut Vec<Bucket>) -> usize {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
-    for &i in &perm[s..e] {
+    for p in pts.iter() {
         for a in 0..3 {
-            lo[a] = lo[a].min(xyz[i as usize][a]);
-            hi[a] = hi[a].max(xyz[i as usize][a]);
+            // Plain comparisons (the points are finite), which compile to minss/maxss.
+            let v = p.c[a];
+            lo[a] = if v < lo[a] { v } else { lo[a] };
+            hi[a] = if v > hi[a] { v } else { hi[a] };
         }
     }
-    let kind = if e - s <= BUCKET {
-        buckets.push(make_bucket(xyz, &mut perm[s..e]));
+    let kind = if pts.len() <= BUCKET {
+        buckets.push(make_bucket(pts));
         NodeKind::Leaf(buckets.len() - 1)
     } else {
         let axis = (0..3)
             .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
             .unwrap_or(0);
-        // Split at a multiple of BUCKET so buckets stay full.
-        let half = (e - s).div_ceil(2).div_ceil(BUCKET) * BUCKET;
-        let mid = s + half.min(e - s - 1);
-        perm[s..e].select_nth_unstable_by(mid - s, |&a, &b| {
-            xyz[a as usize][axis]
-                .total_cmp(&xyz[b as usize][axis])
-                .then(a.cmp(&b))
-        });
-        let l = build(xyz, perm, s, mid, nodes, buckets);
-        let r = build(xyz, perm, mid, e, nodes, buckets);
+        // Split at the middle of the widest axis (one partition pass per level); if that leaves one
+        // side empty (coincident points), split by count.
+        let mid = 0.5 * (lo[axis] + hi[axis]);
+        let mut cut = partition(pts, |p| p.c[axis] < mid);
+        if cut == 0 || cut == pts.len() {
+            cut = pts.len() / 2;
+        }
+        let (left, right) = pts.split_at_mut(cut);
+        let l = build_node(left, nodes, buckets);
+        let r = build_node(right, nodes, buckets);
         NodeKind::Inner(l, r)
     };
     nodes.push(Node {
@@ -158,9 +163,22 @@ fn build(
     nodes.len() - 1
 }
 
+/// Moves the points satisfying `left` to the front; returns how many there are. Branch-free (Lomuto with
+/// an unconditional swap), because the predicate is unpredictable on spatial data.
+fn partition(pts: &mut [Tagged], left: impl Fn(&Tagged) -> bool) -> usize {
+    let mut j = 0;
+    for i in 0..pts.len() {
+        let x = pts[i];
+        pts[i] = pts[j];
+        pts[j] = x;
+        j += usize::from(left(&x));
+    }
+    j
+}
+
 /// A bucket of the given points (sorted by original index, so the first maximum is the lowest index).
-fn make_bucket(xyz: &[[f32; 3]], idx: &mut [u32]) -> Bucket {
-    idx.sort_unstable();
+fn make_bucket(pts: &mut [Tagged]) -> Bucket {
+    pts.sort_unstable_by_key(|p| p.i);
     let mut b = Bucket {
         xs: [0.0; BUCKET],
         ys: [0.0; BUCKET],
@@ -169,13 +187,12 @@ fn make_bucket(xyz: &[[f32; 3]], idx: &mut [u32]) -> Bucket {
         dist: [f32::NEG_INFINITY; BUCKET],
         orig: [u32::MAX; BUCKET],
     };
-    for (i, &o) in idx.iter().enumerate() {
-        let q = xyz[o as usize];
-        b.xs[i] = q[0];
-        b.ys[i] = q[1];
-        b.zs[i] = q[2];
-        b.dist[i] = f32::INFINITY;
-        b.orig[i] = o;
+    for (k, p) in pts.iter().enumerate() {
+        b.xs[k] = p.c[0];
+        b.ys[k] = p.c[1];
+        b.zs[k] = p.c[2];
+        b.dist[k] = f32::INFINITY;
+        b.orig[k] = p.i;
     }
     b
 }

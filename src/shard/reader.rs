@@ -50,10 +50,10 @@ impl Dataset {
     }
 }
 
-/// One Parquet shard.
+/// One Parquet shard. The reader may be shared between threads: each read opens its own file handle
+/// (handles cloned from one `File` share a seek position, which would interleave concurrent reads).
 pub struct ShardReader {
     path: PathBuf,
-    file: File,
     metadata: ArrowReaderMetadata,
 }
 
@@ -65,7 +65,6 @@ impl ShardReader {
             .map_err(ShardError::parquet(path))?;
         Ok(ShardReader {
             path: path.to_path_buf(),
-            file,
             metadata,
         })
     }
@@ -117,7 +116,7 @@ impl ShardReader {
     }
 
     fn builder(&self) -> Result<ParquetRecordBatchReaderBuilder<File>, ShardError> {
-        let file = self.file.try_clone().map_err(ShardError::io(&self.path))?;
+        let file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
         Ok(ParquetRecordBatchReaderBuilder::new_with_metadata(
             file,
             self.metadata.clone(),
