@@ -168,10 +168,9 @@ fn build_node(pts: &mut [Tagged], nodes: &mut Vec<Node>, buckets: &mut Vec<Bucke
 fn partition(pts: &mut [Tagged], left: impl Fn(&Tagged) -> bool) -> usize {
     let mut j = 0;
     for i in 0..pts.len() {
-        let x = pts[i];
-        pts[i] = pts[j];
-        pts[j] = x;
-        j += usize::from(left(&x));
+        let goes_left = left(&pts[i]);
+        pts.swap(i, j);
+        j += usize::from(goes_left);
     }
     j
 }
