@@ -24,7 +24,7 @@ export SATDATA_PYTHON="$PWD/.venv/bin/python"
 
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
-echo "== cargo clippy --workspace --all-targets -- -D warnings"
-cargo clippy --workspace --all-targets --quiet -- -D warnings
-echo "== cargo test --workspace"
-cargo test --workspace
+echo "== cargo clippy --workspace --all-targets --all-features -- -D warnings"
+cargo clippy --workspace --all-targets --all-features --quiet -- -D warnings
+echo "== cargo test --workspace --all-features"
+cargo test --workspace --all-features
