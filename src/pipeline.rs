@@ -429,6 +429,7 @@ fn prepare_episode(
                 embodiment: embodiment.clone(),
                 start_frame: plan.anchor as u32,
                 start_time: segment.start_time + plan.anchor as f64 / options.resample.fps,
+                segment_frames: segment.frames() as u32,
                 fps: options.resample.fps as f32,
                 tokens: tokens.clone(),
                 actions,

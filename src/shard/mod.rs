@@ -69,6 +69,8 @@ pub struct Sample {
     pub start_frame: u32,
     /// Anchor time (seconds, episode clock).
     pub start_time: f64,
+    /// Frames of the segment the sample comes from.
+    pub segment_frames: u32,
     /// Frame rate.
     pub fps: f32,
     /// Joint token tags.

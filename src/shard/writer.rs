@@ -486,6 +486,12 @@ pub(crate) fn build_batch(
             )),
         ),
         (
+            "segment_frames",
+            Arc::new(UInt32Array::from_iter_values(
+                samples.iter().map(|s| s.segment_frames),
+            )),
+        ),
+        (
             "fps",
             Arc::new(Float32Array::from_iter_values(
                 samples.iter().map(|s| s.fps),
