@@ -88,7 +88,7 @@ fn codebook_stats_put_mcp_and_pip_flexion_on_top_for_the_ten_common_hands() {
     let by_function = common::ok(&common::satdata(&[
         "stats",
         "--codebook",
-        "--by",
+        "--group",
         "function",
         "--embodiments",
         "xhand_right",

@@ -1,5 +1,8 @@
-//! Statistics: joint-type frequency over codebook embodiments ([`frequency`]) and charts ([`plot`]).
+//! Statistics: joint-type frequency over codebook embodiments ([`frequency`]), statistics over datasets
+//! (`dataset`, with the `stats` feature: polars scans) and charts ([`plot`]).
 
+#[cfg(feature = "stats")]
+pub mod dataset;
 pub mod frequency;
 pub mod plot;
 

@@ -48,7 +48,7 @@ pub struct BarChart {
     pub title: String,
     /// Axis caption of the values.
     pub value_label: String,
-    /// Legend text of the highlighted part.
+    /// Legend text of the highlighted part (no legend when both legends are empty).
     pub part_legend: String,
     /// Legend text of the rest.
     pub rest_legend: String,
@@ -84,33 +84,42 @@ fn ensure_font() -> Result<(), PlotError> {
     .map_err(PlotError::Font)
 }
 
+/// Writes a chart drawn by `draw` to `path`, as SVG or PNG by its extension.
+fn write_chart(
+    path: &Path,
+    size: (u32, u32),
+    draw_svg: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
+    draw_png: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<(), PlotError> {
+    ensure_font()?;
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let draw_err = |e: String| PlotError::Draw {
+        path: path.display().to_string(),
+        message: e,
+    };
+    match ext.as_str() {
+        "svg" => {
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            draw_svg(&root).map_err(draw_err)?;
+            root.present().map_err(|e| draw_err(e.to_string()))
+        }
+        "png" => {
+            let root = BitMapBackend::new(path, size).into_drawing_area();
+            draw_png(&root).map_err(draw_err)?;
+            root.present().map_err(|e| draw_err(e.to_string()))
+        }
+        _ => Err(PlotError::Extension(path.display().to_string())),
+    }
+}
+
 impl BarChart {
     /// Writes the chart to `path` (`.svg` or `.png`).
     pub fn write(&self, path: &Path) -> Result<(), PlotError> {
-        ensure_font()?;
-        let ext = path
-            .extension()
-            .map(|e| e.to_string_lossy().to_ascii_lowercase())
-            .unwrap_or_default();
         let height = (120 + 26 * self.bars.len()).max(240) as u32;
-        let size = (960, height);
-        let draw_err = |e: String| PlotError::Draw {
-            path: path.display().to_string(),
-            message: e,
-        };
-        match ext.as_str() {
-            "svg" => {
-                let root = SVGBackend::new(path, size).into_drawing_area();
-                self.draw(&root).map_err(draw_err)?;
-                root.present().map_err(|e| draw_err(e.to_string()))
-            }
-            "png" => {
-                let root = BitMapBackend::new(path, size).into_drawing_area();
-                self.draw(&root).map_err(draw_err)?;
-                root.present().map_err(|e| draw_err(e.to_string()))
-            }
-            _ => Err(PlotError::Extension(path.display().to_string())),
-        }
+        write_chart(path, (1000, height), |r| self.draw(r), |r| self.draw(r))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
@@ -146,7 +155,13 @@ impl BarChart {
                     .unwrap_or_default(),
                 SegmentValue::Last => String::new(),
             })
-            .x_label_formatter(&|v| format!("{v:.0}"))
+            .x_label_formatter(&|v| {
+                if max < 5.0 {
+                    format!("{v:.2}")
+                } else {
+                    format!("{v:.0}")
+                }
+            })
             .x_desc(self.value_label.as_str())
             .label_style(("sans-serif", 13))
             .draw()
@@ -155,13 +170,15 @@ impl BarChart {
         let part = RGBColor(40, 90, 170);
         let rect = |i: usize, v: f64, color: RGBColor| {
             let y = n - 1 - i;
-            Rectangle::new(
+            let mut r = Rectangle::new(
                 [
                     (0.0, SegmentValue::Exact(y)),
                     (v, SegmentValue::Exact(y + 1)),
                 ],
                 color.filled(),
-            )
+            );
+            r.set_margin(3, 3, 0, 0);
+            r
         };
         chart
             .draw_series(
@@ -183,6 +200,9 @@ impl BarChart {
             .map_err(e)?
             .label(self.part_legend.as_str())
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], part.filled()));
+        if self.part_legend.is_empty() && self.rest_legend.is_empty() {
+            return Ok(());
+        }
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::LowerRight)
@@ -191,6 +211,128 @@ impl BarChart {
             .label_font(("sans-serif", 13))
             .draw()
             .map_err(e)?;
+        Ok(())
+    }
+}
+
+/// One row of a range chart: a joint's data range against its limits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeRow {
+    /// Joint label.
+    pub label: String,
+    /// Joint limits.
+    pub limits: (f64, f64),
+    /// Smallest and largest value seen.
+    pub extremes: (f64, f64),
+    /// 1% and 99% quantiles.
+    pub band: (f64, f64),
+    /// Median.
+    pub median: f64,
+}
+
+/// Per-joint data ranges drawn over the joint limits: grey = limits, blue = 1-99% of the data,
+/// line = min..max (red where it leaves the limits), tick = median.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeChart {
+    /// Title.
+    pub title: String,
+    /// Axis caption.
+    pub value_label: String,
+    /// Rows from top to bottom.
+    pub rows: Vec<RangeRow>,
+}
+
+impl RangeChart {
+    /// Writes the chart to `path` (`.svg` or `.png`).
+    pub fn write(&self, path: &Path) -> Result<(), PlotError> {
+        let height = (120 + 22 * self.rows.len()).max(240) as u32;
+        write_chart(path, (1000, height), |r| self.draw(r), |r| self.draw(r))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let n = self.rows.len().max(1);
+        let finite = |v: f64| v.is_finite();
+        let values: Vec<f64> = self
+            .rows
+            .iter()
+            .flat_map(|r| [r.limits.0, r.limits.1, r.extremes.0, r.extremes.1])
+            .filter(|v| finite(*v))
+            .collect();
+        let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo, hi)
+        } else {
+            (-1.0, 1.0)
+        };
+        let pad = 0.04 * (hi - lo);
+        let label_width =
+            self.rows.iter().map(|r| r.label.len()).max().unwrap_or(8) as u32 * 7 + 20;
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 20))
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(label_width)
+            .build_cartesian_2d((lo - pad)..(hi + pad), 0f64..n as f64)
+            .map_err(e)?;
+        let labels: Vec<String> = self.rows.iter().map(|r| r.label.clone()).collect();
+        chart
+            .configure_mesh()
+            .disable_y_mesh()
+            .y_labels(n * 2 + 1)
+            .y_label_formatter(&|y| {
+                let k = (y - 0.5).round();
+                if ((y - 0.5) - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < n {
+                    labels[n - 1 - k as usize].clone()
+                } else {
+                    String::new()
+                }
+            })
+            .x_desc(self.value_label.as_str())
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+        let limit = RGBColor(215, 215, 215);
+        let band = RGBColor(60, 110, 190);
+        for (i, r) in self.rows.iter().enumerate() {
+            let y = (n - 1 - i) as f64;
+            if finite(r.limits.0) && finite(r.limits.1) {
+                chart
+                    .draw_series([Rectangle::new(
+                        [(r.limits.0, y + 0.15), (r.limits.1, y + 0.85)],
+                        limit.filled(),
+                    )])
+                    .map_err(e)?;
+            }
+            if finite(r.band.0) && finite(r.band.1) {
+                chart
+                    .draw_series([Rectangle::new(
+                        [(r.band.0, y + 0.32), (r.band.1, y + 0.68)],
+                        band.filled(),
+                    )])
+                    .map_err(e)?;
+            }
+            if finite(r.extremes.0) && finite(r.extremes.1) {
+                let outside = r.extremes.0 < r.limits.0 - 1e-4 || r.extremes.1 > r.limits.1 + 1e-4;
+                let color = if outside { RED } else { BLACK };
+                chart
+                    .draw_series([PathElement::new(
+                        vec![(r.extremes.0, y + 0.5), (r.extremes.1, y + 0.5)],
+                        color.stroke_width(2),
+                    )])
+                    .map_err(e)?;
+            }
+            if finite(r.median) {
+                chart
+                    .draw_series([PathElement::new(
+                        vec![(r.median, y + 0.25), (r.median, y + 0.75)],
+                        WHITE.stroke_width(2),
+                    )])
+                    .map_err(e)?;
+            }
+        }
         Ok(())
     }
 }

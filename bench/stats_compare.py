@@ -1,0 +1,71 @@
+"""The aggregation `satdata stats` does, written the way a user would in Python, on the same shards:
+composition by source, joint-token counts, and exact per-(embodiment, joint) statistics (count, min, max,
+mean, std, q01, q50, q99) of positions and valid action steps. Once with pyarrow + numpy, once with polars."""
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow.parquet as pq
+
+ds = Path(sys.argv[1])
+manifest = json.loads((ds / "manifest.json").read_text())
+files = [str(ds / s["file"]) for s in manifest["shards"]]
+T = manifest["params"]["horizon"]
+size = sum(Path(f).stat().st_size for f in files)
+
+
+def summary(v):
+    return dict(count=len(v), min=v.min(), max=v.max(), mean=v.mean(), std=v.std(ddof=1),
+                q01=np.quantile(v, 0.01), q50=np.quantile(v, 0.5), q99=np.quantile(v, 0.99))
+
+
+def with_pyarrow():
+    cols = ["source", "episode_id", "segment_frames", "embodiment_id", "joint_index", "state", "actions", "action_mask", "num_joints"]
+    t = pq.ParquetDataset(files).read(columns=cols)
+    rows = len(t)
+    comp = t.group_by("source").aggregate([("episode_id", "count_distinct"), ("source", "count")])
+    emb = t["embodiment_id"].to_numpy()
+    nj = t["num_joints"].to_numpy()
+    joints = t["joint_index"].combine_chunks().flatten().to_numpy()
+    state = t["state"].combine_chunks().flatten().to_numpy()
+    acts = t["actions"].combine_chunks().flatten().flatten().to_numpy().reshape(-1, T)
+    mask = t["action_mask"].combine_chunks().flatten().to_numpy(zero_copy_only=False).reshape(-1, T)
+    tok_emb = np.repeat(emb, nj)
+    tok_mask = np.repeat(mask, nj, axis=0)
+    out = {}
+    for e in np.unique(tok_emb):
+        for j in np.unique(joints[tok_emb == e]):
+            sel = (tok_emb == e) & (joints == j)
+            out[(int(e), int(j))] = (summary(state[sel].astype(np.float64)), summary(acts[sel][tok_mask[sel]].astype(np.float64)))
+    return rows, comp, out
+
+
+def with_polars():
+    lf = pl.scan_parquet(files)
+    comp = lf.group_by("source").agg(pl.len(), pl.col("episode_id").n_unique()).collect()
+    pos = (lf.select("embodiment_id", "joint_index", "state").explode("joint_index", "state")
+           .group_by("embodiment_id", "joint_index")
+           .agg(pl.len(), pl.col("state").min().alias("min"), pl.col("state").max().alias("max"),
+                pl.col("state").mean().alias("mean"), pl.col("state").std().alias("std"),
+                *[pl.col("state").quantile(q, "linear").alias(f"q{q}") for q in (0.01, 0.5, 0.99)])
+           .collect())
+    act = (lf.select("embodiment_id", "joint_index", "actions", "action_mask").explode("joint_index", "actions")
+           .with_columns(pl.col("actions").arr.to_list(), pl.col("action_mask").arr.to_list())
+           .explode("actions", "action_mask").filter(pl.col("action_mask"))
+           .group_by("embodiment_id", "joint_index")
+           .agg(pl.len(), pl.col("actions").min().alias("min"), pl.col("actions").max().alias("max"),
+                pl.col("actions").mean().alias("mean"), pl.col("actions").std().alias("std"),
+                *[pl.col("actions").quantile(q, "linear").alias(f"q{q}") for q in (0.01, 0.5, 0.99)])
+           .collect())
+    return comp["len"].sum(), comp, (pos, act)
+
+
+for name, f in [("pyarrow + numpy", with_pyarrow), ("polars (Python)", with_polars)]:
+    t0 = time.perf_counter()
+    rows, _, _ = f()
+    dt = time.perf_counter() - t0
+    print(f"{name:16} {rows} rows, {size / 1e6:.0f} MB in {dt:.2f} s: {rows / dt:,.0f} rows/s, {size / 1e6 / dt:,.0f} MB/s")

@@ -1,0 +1,803 @@
+//! Statistics over datasets with polars lazy scans: composition, data-weighted joint-type frequency,
+//! exact normalization statistics per (embodiment, joint), and chunk-level health.
+//!
+//! Each dataset is scanned lazily (only the columns a query needs); aggregates of several datasets (a
+//! mixture) are merged, and values whose quantiles are needed are concatenated across datasets before the
+//! group-by, so quantiles are exact over the whole mixture (linear interpolation between order statistics,
+//! as numpy's default).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::codebook::{CodebookSnapshot, Vocabulary};
+use crate::shard::{Dataset, ShardError, ShardReader};
+
+/// What composition rows group by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GroupBy {
+    /// Source name.
+    Source,
+    /// human / robot / sim.
+    Domain,
+    /// Embodiment name.
+    Embodiment,
+}
+
+impl GroupBy {
+    fn column(self) -> &'static str {
+        match self {
+            GroupBy::Source => "source",
+            GroupBy::Domain => "domain",
+            GroupBy::Embodiment => "embodiment",
+        }
+    }
+}
+
+impl std::str::FromStr for GroupBy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "source" => Ok(GroupBy::Source),
+            "domain" => Ok(GroupBy::Domain),
+            "embodiment" => Ok(GroupBy::Embodiment),
+            o => Err(format!(
+                "unknown grouping `{o}`: expected source, domain or embodiment"
+            )),
+        }
+    }
+}
+
+/// Errors of computing dataset statistics; each names the dataset or shard file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum StatsError {
+    /// The dataset or a shard could not be opened.
+    #[error(transparent)]
+    Shard(#[from] ShardError),
+    /// A shard is listed in the manifest but absent.
+    #[error(
+        "{path}: shard listed in the manifest is missing (pass --allow-missing to go on without it)"
+    )]
+    Missing {
+        /// The shard file.
+        path: PathBuf,
+    },
+    /// A shard was written by another format version.
+    #[error("{path}: shard format version {found}, this satdata reads version {expected}")]
+    Version {
+        /// The shard file.
+        path: PathBuf,
+        /// Version found in the shard's metadata.
+        found: String,
+        /// Version this build reads.
+        expected: u32,
+    },
+    /// The polars query failed on a file.
+    #[error("{path}: {message}")]
+    Query {
+        /// The shard file (or dataset directory when no single file is at fault).
+        path: PathBuf,
+        /// What polars reported.
+        message: String,
+    },
+    /// Writing a statistics file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Nothing to compute on.
+    #[error("no shards to read")]
+    Empty,
+}
+
+/// One composition row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CompositionRow {
+    /// Group value (source, domain or embodiment name).
+    pub group: String,
+    /// Samples.
+    pub samples: u64,
+    /// Share of all samples.
+    pub sample_share: f64,
+    /// Episodes (gap-free segments count as episodes of their own).
+    pub episodes: u64,
+    /// Resampled frames.
+    pub frames: u64,
+    /// Hours of data (frames / fps).
+    pub hours: f64,
+    /// Share of all hours.
+    pub hour_share: f64,
+}
+
+/// One data-weighted joint-type row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DataFrequencyRow {
+    /// Joint type (MCP, PIP, wrist, ...).
+    pub function: String,
+    /// Rotation axis name.
+    pub rotation: String,
+    /// Joint tokens in the data.
+    pub tokens: u64,
+    /// Share of all tokens.
+    pub share: f64,
+    /// Embodiments contributing, by name.
+    pub embodiments: Vec<String>,
+}
+
+/// Summary statistics of one value stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Finite values counted.
+    pub count: u64,
+    /// Minimum.
+    pub min: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (ddof = 1; 0 for a single value).
+    pub std: f64,
+    /// 1% quantile (exact, linear interpolation).
+    pub q01: f64,
+    /// Median.
+    pub q50: f64,
+    /// 99% quantile.
+    pub q99: f64,
+}
+
+/// Normalization statistics of one joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointNormalization {
+    /// Joint index in the embodiment.
+    pub index: u16,
+    /// Joint name.
+    pub name: String,
+    /// Codebook limits.
+    pub lower: f64,
+    /// Codebook limits.
+    pub upper: f64,
+    /// Measured positions at the anchor frames (`state`).
+    pub position: Summary,
+    /// Action values of the valid steps of the action chunks.
+    pub action: Option<Summary>,
+    /// Per-step deltas of the action chunks (valid steps after the first); none when T = 1.
+    pub delta: Option<Summary>,
+}
+
+/// Normalization statistics of one embodiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmbodimentNormalization {
+    /// Embodiment id.
+    pub id: u16,
+    /// Embodiment name.
+    pub name: String,
+    /// Joints present in the data, by index.
+    pub joints: Vec<JointNormalization>,
+}
+
+/// The normalization file (`stats/normalization.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Normalization {
+    /// Always `satdata-normalization`.
+    pub format: String,
+    /// Format version (1).
+    pub version: u32,
+    /// How quantiles are computed.
+    pub quantiles: String,
+    /// Datasets the statistics cover (as given).
+    pub datasets: Vec<String>,
+    /// Per embodiment.
+    pub embodiments: Vec<EmbodimentNormalization>,
+}
+
+/// Chunk-level health of the data.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Health {
+    /// Samples.
+    pub samples: u64,
+    /// Share of action steps that are padding.
+    pub padded_step_share: f64,
+    /// Samples per D_a.
+    pub joint_count_histogram: BTreeMap<u16, u64>,
+    /// Share of samples with point clouds.
+    pub point_cloud_coverage: f64,
+    /// Share of observation frames without a fresh cloud (among samples with clouds).
+    pub empty_frame_share: f64,
+    /// Mean real points per non-empty frame divided by N.
+    pub point_fill: f64,
+    /// Share of samples with an instruction.
+    pub instruction_coverage: f64,
+    /// Distinct instructions.
+    pub instructions: u64,
+    /// Non-finite values in actions and state.
+    pub non_finite: u64,
+}
+
+/// Everything `satdata stats DATASET...` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DatasetStats {
+    /// Datasets read.
+    pub datasets: Vec<String>,
+    /// Shards skipped with --allow-missing.
+    pub missing_shards: Vec<String>,
+    /// Rows read.
+    pub rows: u64,
+    /// Bytes of shard files read.
+    pub bytes: u64,
+    /// Composition.
+    pub by: GroupBy,
+    /// Composition rows, largest first.
+    pub composition: Vec<CompositionRow>,
+    /// Data-weighted joint-type frequency, most frequent first.
+    pub frequency: Vec<DataFrequencyRow>,
+    /// Normalization statistics.
+    pub normalization: Normalization,
+    /// Health.
+    pub health: Health,
+}
+
+/// Options of a statistics run.
+#[derive(Debug, Clone, Copy)]
+pub struct StatsOptions {
+    /// Composition grouping.
+    pub by: GroupBy,
+    /// Go on without shards that are missing.
+    pub allow_missing: bool,
+}
+
+struct Opened {
+    dir: PathBuf,
+    files: Vec<PathBuf>,
+    fps: f64,
+    horizon: usize,
+    points: usize,
+    codebook: CodebookSnapshot,
+}
+
+fn opened(
+    dir: &Path,
+    options: &StatsOptions,
+    missing: &mut Vec<String>,
+) -> Result<Opened, StatsError> {
+    let ds = Dataset::open(dir)?;
+    let mut files = Vec::new();
+    for path in ds.shard_paths() {
+        if !path.exists() {
+            if options.allow_missing {
+                missing.push(path.display().to_string());
+                continue;
+            }
+            return Err(StatsError::Missing { path });
+        }
+        let reader = ShardReader::open(&path)?;
+        let version = reader
+            .schema()
+            .metadata()
+            .get("satdata.version")
+            .cloned()
+            .unwrap_or_else(|| "missing".into());
+        if version != crate::shard::schema::FORMAT_VERSION.to_string() {
+            return Err(StatsError::Version {
+                path,
+                found: version,
+                expected: crate::shard::schema::FORMAT_VERSION,
+            });
+        }
+        files.push(path);
+    }
+    Ok(Opened {
+        dir: dir.to_path_buf(),
+        files,
+        fps: ds.manifest.params.fps,
+        horizon: ds.manifest.params.horizon,
+        points: ds.manifest.params.points,
+        codebook: ds.manifest.codebook,
+    })
+}
+
+fn scan(o: &Opened) -> PolarsResult<LazyFrame> {
+    let paths: Vec<PlRefPath> = o
+        .files
+        .iter()
+        .map(|p| PlRefPath::from(p.to_string_lossy().as_ref()))
+        .collect();
+    LazyFrame::scan_parquet_files(paths.into_iter().collect(), ScanArgsParquet::default())
+}
+
+/// Runs a query; on failure, finds the shard at fault by running it on each file alone.
+fn run(o: &Opened, query: impl Fn(LazyFrame) -> LazyFrame) -> Result<DataFrame, StatsError> {
+    match scan(o).and_then(|lf| query(lf).collect()) {
+        Ok(df) => Ok(df),
+        Err(e) => {
+            for f in &o.files {
+                let one = PlRefPath::from(f.to_string_lossy().as_ref());
+                let r = LazyFrame::scan_parquet(one, ScanArgsParquet::default())
+                    .and_then(|lf| query(lf).collect());
+                if let Err(e) = r {
+                    return Err(StatsError::Query {
+                        path: f.clone(),
+                        message: e.to_string(),
+                    });
+                }
+            }
+            Err(StatsError::Query {
+                path: o.dir.clone(),
+                message: e.to_string(),
+            })
+        }
+    }
+}
+
+fn query_err(path: &Path) -> impl Fn(PolarsError) -> StatsError + '_ {
+    move |e| StatsError::Query {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+const EXPLODE: ExplodeOptions = ExplodeOptions {
+    empty_as_null: false,
+    keep_nulls: false,
+};
+
+fn names(cols: &[&str]) -> Selector {
+    by_name(cols.iter().map(|c| PlSmallStr::from(*c)), true, false)
+}
+
+/// Computes the statistics of `datasets` (one dataset or a mixture).
+pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetStats, StatsError> {
+    let mut missing = Vec::new();
+    let opened: Vec<Opened> = datasets
+        .iter()
+        .map(|d| self::opened(d, options, &mut missing))
+        .collect::<Result<_, _>>()?;
+    let opened: Vec<Opened> = opened.into_iter().filter(|o| !o.files.is_empty()).collect();
+    if opened.is_empty() {
+        return Err(StatsError::Empty);
+    }
+    let bytes = opened
+        .iter()
+        .flat_map(|o| o.files.iter())
+        .map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0))
+        .sum();
+
+    let composition = composition(&opened, options.by)?;
+    let rows: u64 = composition.iter().map(|r| r.samples).sum();
+    let frequency = frequency(&opened)?;
+    let normalization = normalization(&opened, datasets)?;
+    let health = health(&opened)?;
+    Ok(DatasetStats {
+        datasets: datasets.iter().map(|d| d.display().to_string()).collect(),
+        missing_shards: missing,
+        rows,
+        bytes,
+        by: options.by,
+        composition,
+        frequency,
+        normalization,
+        health,
+    })
+}
+
+fn strings(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<String>, StatsError> {
+    let s = df
+        .column(name)
+        .and_then(|c| c.cast(&DataType::String))
+        .map_err(query_err(path))?;
+    let ca = s.str().map_err(query_err(path))?.clone();
+    Ok(ca.iter().map(|v| v.unwrap_or("").to_string()).collect())
+}
+
+fn numbers(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<f64>, StatsError> {
+    let s = df
+        .column(name)
+        .and_then(|c| c.cast(&DataType::Float64))
+        .map_err(query_err(path))?;
+    let ca = s.f64().map_err(query_err(path))?.clone();
+    Ok(ca.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+}
+
+fn composition(opened: &[Opened], by: GroupBy) -> Result<Vec<CompositionRow>, StatsError> {
+    // group -> (samples, episodes, frames, hours)
+    let mut acc: BTreeMap<String, (u64, u64, u64, f64)> = BTreeMap::new();
+    let key = by.column();
+    for o in opened {
+        let samples = run(o, |lf| {
+            lf.group_by([col(key)]).agg([len().alias("samples")])
+        })?;
+        let segments = run(o, |lf| {
+            lf.group_by([col("episode_id")])
+                .agg([col(key).first(), col("segment_frames").first()])
+                .group_by([col(key)])
+                .agg([
+                    len().alias("episodes"),
+                    col("segment_frames")
+                        .cast(DataType::UInt64)
+                        .sum()
+                        .alias("frames"),
+                ])
+        })?;
+        let groups = strings(&samples, key, &o.dir)?;
+        let counts = numbers(&samples, "samples", &o.dir)?;
+        for (g, n) in groups.into_iter().zip(counts) {
+            acc.entry(g).or_default().0 += n as u64;
+        }
+        let groups = strings(&segments, key, &o.dir)?;
+        let episodes = numbers(&segments, "episodes", &o.dir)?;
+        let frames = numbers(&segments, "frames", &o.dir)?;
+        for ((g, e), f) in groups.into_iter().zip(episodes).zip(frames) {
+            let a = acc.entry(g).or_default();
+            a.1 += e as u64;
+            a.2 += f as u64;
+            a.3 += f / o.fps / 3600.0;
+        }
+    }
+    let total_samples: u64 = acc.values().map(|a| a.0).sum();
+    let total_hours: f64 = acc.values().map(|a| a.3).sum();
+    let mut rows: Vec<CompositionRow> = acc
+        .into_iter()
+        .map(
+            |(group, (samples, episodes, frames, hours))| CompositionRow {
+                group,
+                samples,
+                sample_share: samples as f64 / total_samples.max(1) as f64,
+                episodes,
+                frames,
+                hours,
+                hour_share: if total_hours > 0.0 {
+                    hours / total_hours
+                } else {
+                    0.0
+                },
+            },
+        )
+        .collect();
+    rows.sort_by(|a, b| b.samples.cmp(&a.samples).then(a.group.cmp(&b.group)));
+    Ok(rows)
+}
+
+fn vocabulary(opened: &[Opened]) -> &Vocabulary {
+    &opened[0].codebook.vocabulary
+}
+
+fn embodiment_name(opened: &[Opened], id: u16) -> String {
+    opened
+        .iter()
+        .find_map(|o| o.codebook.embodiment(id).map(|e| e.name.clone()))
+        .unwrap_or_else(|| format!("#{id}"))
+}
+
+fn frequency(opened: &[Opened]) -> Result<Vec<DataFrequencyRow>, StatsError> {
+    let v = vocabulary(opened);
+    let mut acc: BTreeMap<(String, String), (u64, BTreeSet<String>)> = BTreeMap::new();
+    for o in opened {
+        let df = run(o, |lf| {
+            lf.select([
+                col("embodiment_id"),
+                col("joint_function"),
+                col("joint_rotation"),
+            ])
+            .explode(names(&["joint_function", "joint_rotation"]), EXPLODE)
+            .group_by([
+                col("embodiment_id"),
+                col("joint_function"),
+                col("joint_rotation"),
+            ])
+            .agg([len().alias("tokens")])
+        })?;
+        let e = numbers(&df, "embodiment_id", &o.dir)?;
+        let f = numbers(&df, "joint_function", &o.dir)?;
+        let r = numbers(&df, "joint_rotation", &o.dir)?;
+        let n = numbers(&df, "tokens", &o.dir)?;
+        for i in 0..df.height() {
+            let function = v
+                .function(f[i] as u16)
+                .map_or_else(|| format!("#{}", f[i]), |x| x.joint_type.clone());
+            let rotation = v
+                .rotation(r[i] as u16)
+                .map_or_else(|| format!("#{}", r[i]), |x| x.name.clone());
+            let a = acc.entry((function, rotation)).or_default();
+            a.0 += n[i] as u64;
+            a.1.insert(embodiment_name(opened, e[i] as u16));
+        }
+    }
+    let total: u64 = acc.values().map(|a| a.0).sum();
+    let mut rows: Vec<DataFrequencyRow> = acc
+        .into_iter()
+        .map(|((function, rotation), (tokens, embs))| DataFrequencyRow {
+            function,
+            rotation,
+            tokens,
+            share: tokens as f64 / total.max(1) as f64,
+            embodiments: embs.into_iter().collect(),
+        })
+        .collect();
+    rows.sort_by(|a, b| {
+        b.tokens
+            .cmp(&a.tokens)
+            .then(a.function.cmp(&b.function))
+            .then(a.rotation.cmp(&b.rotation))
+    });
+    Ok(rows)
+}
+
+/// Long frames (embodiment_id, joint_index, value) of one kind of value, over all datasets.
+fn values(opened: &[Opened], kind: &str) -> Result<LazyFrame, StatsError> {
+    let mut frames = Vec::new();
+    for o in opened {
+        let lf = scan(o).map_err(query_err(&o.dir))?;
+        let t = o.horizon as IdxSize;
+        let lf = match kind {
+            "position" => lf
+                .select([
+                    col("embodiment_id"),
+                    col("joint_index"),
+                    col("state").alias("value"),
+                ])
+                .explode(names(&["joint_index", "value"]), EXPLODE),
+            _ => {
+                let steps = lf
+                    .select([
+                        col("embodiment_id"),
+                        col("joint_index"),
+                        col("actions"),
+                        col("action_mask"),
+                    ])
+                    .explode(names(&["joint_index", "actions"]), EXPLODE)
+                    .with_columns([
+                        col("actions").arr().to_list(),
+                        col("action_mask").arr().to_list(),
+                    ])
+                    .explode(names(&["actions", "action_mask"]), EXPLODE)
+                    .with_row_index("row", None);
+                if kind == "action" {
+                    steps.filter(col("action_mask")).select([
+                        col("embodiment_id"),
+                        col("joint_index"),
+                        col("actions").alias("value"),
+                    ])
+                } else {
+                    // Rows run token by token, T steps each: a step's delta is its value minus the previous
+                    // row's, valid when the step is not the first of its token and is itself valid (masks
+                    // are a valid prefix, so the previous step is valid too).
+                    steps
+                        .with_columns([
+                            (col("actions") - col("actions").shift(lit(1))).alias("value")
+                        ])
+                        .filter((col("row") % lit(t)).gt(lit(0)).and(col("action_mask")))
+                        .select([col("embodiment_id"), col("joint_index"), col("value")])
+                }
+            }
+        };
+        frames.push(lf);
+    }
+    concat(frames, UnionArgs::default()).map_err(query_err(&opened[0].dir))
+}
+
+fn summaries(opened: &[Opened], kind: &str) -> Result<BTreeMap<(u16, u16), Summary>, StatsError> {
+    let lf = values(opened, kind)?
+        .filter(col("value").is_finite())
+        .with_columns([col("value").cast(DataType::Float64)])
+        .group_by([col("embodiment_id"), col("joint_index")])
+        .agg([
+            len().alias("count"),
+            col("value").min().alias("min"),
+            col("value").max().alias("max"),
+            col("value").mean().alias("mean"),
+            col("value").std(1).alias("std"),
+            col("value")
+                .quantile(lit(0.01), QuantileMethod::Linear)
+                .alias("q01"),
+            col("value")
+                .quantile(lit(0.5), QuantileMethod::Linear)
+                .alias("q50"),
+            col("value")
+                .quantile(lit(0.99), QuantileMethod::Linear)
+                .alias("q99"),
+        ]);
+    let path = &opened[0].dir;
+    let df = lf.collect().map_err(|e| {
+        // Name the file at fault, if one is.
+        for o in opened {
+            if let Err(err @ StatsError::Query { .. }) =
+                run(o, |lf| lf.select([col("state"), col("actions")]))
+            {
+                return err;
+            }
+        }
+        query_err(path)(e)
+    })?;
+    let get = |n: &str| numbers(&df, n, path);
+    let (e, j, count) = (get("embodiment_id")?, get("joint_index")?, get("count")?);
+    let (min, max, mean, std) = (get("min")?, get("max")?, get("mean")?, get("std")?);
+    let (q01, q50, q99) = (get("q01")?, get("q50")?, get("q99")?);
+    let mut out = BTreeMap::new();
+    for i in 0..df.height() {
+        out.insert(
+            (e[i] as u16, j[i] as u16),
+            Summary {
+                count: count[i] as u64,
+                min: min[i],
+                max: max[i],
+                mean: mean[i],
+                std: if std[i].is_nan() { 0.0 } else { std[i] },
+                q01: q01[i],
+                q50: q50[i],
+                q99: q99[i],
+            },
+        );
+    }
+    Ok(out)
+}
+
+fn normalization(opened: &[Opened], datasets: &[PathBuf]) -> Result<Normalization, StatsError> {
+    let position = summaries(opened, "position")?;
+    let action = summaries(opened, "action")?;
+    let delta = summaries(opened, "delta")?;
+    let mut embodiments: BTreeMap<u16, EmbodimentNormalization> = BTreeMap::new();
+    for &(e, j) in position.keys() {
+        let emb = opened.iter().find_map(|o| o.codebook.embodiment(e));
+        let entry = embodiments
+            .entry(e)
+            .or_insert_with(|| EmbodimentNormalization {
+                id: e,
+                name: embodiment_name(opened, e),
+                joints: Vec::new(),
+            });
+        let joint = emb.and_then(|m| m.joints.get(usize::from(j)));
+        entry.joints.push(JointNormalization {
+            index: j,
+            name: joint.map_or_else(|| format!("#{j}"), |x| x.name.clone()),
+            lower: joint.map_or(f64::NAN, |x| x.lower),
+            upper: joint.map_or(f64::NAN, |x| x.upper),
+            position: position[&(e, j)].clone(),
+            action: action.get(&(e, j)).cloned(),
+            delta: delta.get(&(e, j)).cloned(),
+        });
+    }
+    Ok(Normalization {
+        format: "satdata-normalization".into(),
+        version: 1,
+        quantiles: "exact: linear interpolation between order statistics (numpy's default)".into(),
+        datasets: datasets.iter().map(|d| d.display().to_string()).collect(),
+        embodiments: embodiments.into_values().collect(),
+    })
+}
+
+fn health(opened: &[Opened]) -> Result<Health, StatsError> {
+    let mut samples = 0u64;
+    let (mut steps, mut valid) = (0u64, 0u64);
+    let mut hist: BTreeMap<u16, u64> = BTreeMap::new();
+    let (mut with_clouds, mut frames, mut empty_frames, mut fill_sum) = (0u64, 0u64, 0u64, 0f64);
+    let mut with_instruction = 0u64;
+    let mut instructions: BTreeSet<String> = BTreeSet::new();
+    let mut non_finite = 0u64;
+    for o in opened {
+        let rows = run(o, |lf| {
+            lf.select([
+                len().alias("rows"),
+                col("point_counts").is_not_null().sum().alias("with_clouds"),
+                col("instruction")
+                    .is_not_null()
+                    .sum()
+                    .alias("with_instruction"),
+            ])
+        })?;
+        let n = numbers(&rows, "rows", &o.dir)?[0] as u64;
+        samples += n;
+        with_clouds += numbers(&rows, "with_clouds", &o.dir)?[0] as u64;
+        with_instruction += numbers(&rows, "with_instruction", &o.dir)?[0] as u64;
+        let masks = run(o, |lf| {
+            lf.select([col("action_mask").arr().to_list()])
+                .explode(names(&["action_mask"]), EXPLODE)
+                .select([
+                    len().alias("steps"),
+                    col("action_mask").sum().alias("valid"),
+                ])
+        })?;
+        steps += numbers(&masks, "steps", &o.dir)?[0] as u64;
+        valid += numbers(&masks, "valid", &o.dir)?[0] as u64;
+        let h = run(o, |lf| {
+            lf.group_by([col("num_joints")]).agg([len().alias("n")])
+        })?;
+        for (d, c) in numbers(&h, "num_joints", &o.dir)?
+            .into_iter()
+            .zip(numbers(&h, "n", &o.dir)?)
+        {
+            *hist.entry(d as u16).or_default() += c as u64;
+        }
+        let points = o.points as f64;
+        let pc = run(o, |lf| {
+            lf.select([col("point_counts").arr().to_list()])
+                .explode(names(&["point_counts"]), EXPLODE)
+                .select([
+                    len().alias("frames"),
+                    col("point_counts").eq(lit(0u32)).sum().alias("empty"),
+                    col("point_counts")
+                        .cast(DataType::Float64)
+                        .sum()
+                        .alias("points"),
+                ])
+        })?;
+        let f = numbers(&pc, "frames", &o.dir)?[0] as u64;
+        let e = numbers(&pc, "empty", &o.dir)?[0] as u64;
+        frames += f;
+        empty_frames += e;
+        fill_sum += numbers(&pc, "points", &o.dir)?[0] / points;
+        let ins = run(o, |lf| {
+            lf.select([col("instruction").cast(DataType::String).unique()])
+        })?;
+        instructions.extend(
+            strings(&ins, "instruction", &o.dir)?
+                .into_iter()
+                .filter(|s| !s.is_empty()),
+        );
+        let bad_actions = run(o, |lf| {
+            lf.select([col("actions")])
+                .explode(names(&["actions"]), EXPLODE)
+                .select([col("actions").arr().to_list()])
+                .explode(names(&["actions"]), EXPLODE)
+                .select([col("actions").is_finite().not().sum().alias("n")])
+        })?;
+        let bad_state = run(o, |lf| {
+            lf.select([col("state")])
+                .explode(names(&["state"]), EXPLODE)
+                .select([col("state").is_finite().not().sum().alias("n")])
+        })?;
+        non_finite += numbers(&bad_actions, "n", &o.dir)?[0] as u64
+            + numbers(&bad_state, "n", &o.dir)?[0] as u64;
+    }
+    let nonempty = frames - empty_frames;
+    Ok(Health {
+        samples,
+        padded_step_share: if steps > 0 {
+            1.0 - valid as f64 / steps as f64
+        } else {
+            0.0
+        },
+        joint_count_histogram: hist,
+        point_cloud_coverage: with_clouds as f64 / samples.max(1) as f64,
+        empty_frame_share: if frames > 0 {
+            empty_frames as f64 / frames as f64
+        } else {
+            0.0
+        },
+        point_fill: if nonempty > 0 {
+            fill_sum / nonempty as f64
+        } else {
+            0.0
+        },
+        instruction_coverage: with_instruction as f64 / samples.max(1) as f64,
+        instructions: instructions.len() as u64,
+        non_finite,
+    })
+}
+
+/// Writes `normalization` to `DATASET/stats/normalization.json` (temporary file, then rename).
+pub fn write_normalization(
+    dataset: &Path,
+    normalization: &Normalization,
+) -> Result<PathBuf, StatsError> {
+    let dir = dataset.join(crate::shard::manifest::STATS_DIR);
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| StatsError::Io { path, source }
+    };
+    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let path = dir.join("normalization.json");
+    let tmp = dir.join(".normalization.json.tmp");
+    let mut text = serde_json::to_string_pretty(normalization).map_err(|e| StatsError::Io {
+        path: path.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    text.push('\n');
+    std::fs::write(&tmp, text).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io(&path))?;
+    Ok(path)
+}

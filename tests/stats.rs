@@ -1,0 +1,348 @@
+//! `satdata stats DATASET...` (feature `stats`): exact numbers on a small synthetic mixture, checked
+//! against a direct computation from satdata's own reader; charts; bad input.
+#![cfg(feature = "stats")]
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use arrow_array::types::{Float32Type, UInt16Type};
+use satdata::codebook::Codebook;
+use satdata::shard::{Dataset, SampleView};
+use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
+use satdata::stats::dataset::{GroupBy, StatsOptions, compute};
+
+fn make(dir: &Path, embodiments: &[&str], episodes: usize, clouds: bool) {
+    make_sized(dir, embodiments, episodes, clouds, 50_000);
+}
+
+fn make_sized(dir: &Path, embodiments: &[&str], episodes: usize, clouds: bool, shard_bytes: u64) {
+    let cb = Codebook::builtin().unwrap();
+    let src = SyntheticSource::new(
+        SyntheticOptions {
+            embodiments: embodiments.iter().map(|s| s.to_string()).collect(),
+            episodes,
+            seconds: 1.5,
+            cloud_fps: if clouds { 10.0 } else { 0.0 },
+            cloud_points: 300,
+            ..SyntheticOptions::default()
+        },
+        &cb,
+    )
+    .unwrap();
+    let mut o = common::small_options();
+    o.writer.max_shard_bytes = shard_bytes;
+    o.writer.row_group_rows = 16;
+    common::build(&[&src], dir, &o);
+}
+
+/// numpy-style linear-interpolation quantile of sorted values.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let pos = q * (sorted.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let hi = pos.ceil() as usize;
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+/// Per (embodiment, joint): state values, valid action values and deltas, read directly.
+type Values = BTreeMap<(u16, u16), (Vec<f64>, Vec<f64>, Vec<f64>)>;
+
+fn direct(dirs: &[&Path]) -> (Values, u64, u64) {
+    let mut out: Values = BTreeMap::new();
+    let (mut steps, mut valid) = (0u64, 0u64);
+    for d in dirs {
+        let ds = Dataset::open(d).unwrap();
+        let t = ds.manifest.params.horizon;
+        for r in ds.readers().unwrap() {
+            for b in r.batches(None, 4096).unwrap() {
+                let b = b.unwrap();
+                let v = SampleView::new(&b, r.path());
+                let e = v.primitive::<UInt16Type>("embodiment_id").unwrap();
+                let idx = v.tags("joint_index").unwrap();
+                let state = v.list::<Float32Type>("state").unwrap();
+                let actions = v.actions().unwrap();
+                let masks = v.action_mask().unwrap();
+                for (row, mask) in masks.iter().enumerate() {
+                    let n_valid = mask.iter().filter(|m| **m).count();
+                    steps += t as u64;
+                    valid += n_valid as u64;
+                    for (k, &j) in idx.row(row).iter().enumerate() {
+                        let entry = out.entry((e.value(row), j)).or_default();
+                        entry.0.push(f64::from(state.row(row)[k]));
+                        let traj = &actions.row(row)[k * t..(k + 1) * t];
+                        for s in 0..n_valid {
+                            entry.1.push(f64::from(traj[s]));
+                            if s > 0 {
+                                entry.2.push(f64::from(traj[s] - traj[s - 1]));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    for v in out.values_mut() {
+        v.0.sort_by(f64::total_cmp);
+        v.1.sort_by(f64::total_cmp);
+        v.2.sort_by(f64::total_cmp);
+    }
+    (out, steps, valid)
+}
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!(
+        (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+        "{what}: {a} vs {b}"
+    );
+}
+
+#[test]
+fn exact_numbers_on_a_synthetic_mixture() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a");
+    let b = tmp.path().join("b");
+    make(&a, &["xhand_right", "inspire_right"], 2, true);
+    make(&b, &["mano_left", "xhand_right"], 1, false);
+    let stats = compute(
+        &[a.clone(), b.clone()],
+        &StatsOptions {
+            by: GroupBy::Embodiment,
+            allow_missing: false,
+        },
+    )
+    .unwrap();
+
+    // Composition: 1.5 s at 30 fps = 46 frames -> 45 samples per episode.
+    let by: BTreeMap<&str, (u64, u64, u64)> = stats
+        .composition
+        .iter()
+        .map(|r| (r.group.as_str(), (r.samples, r.episodes, r.frames)))
+        .collect();
+    assert_eq!(by["xhand_right"], (3 * 45, 3, 3 * 46));
+    assert_eq!(by["inspire_right"], (2 * 45, 2, 2 * 46));
+    assert_eq!(by["mano_left"], (45, 1, 46));
+    assert_eq!(stats.rows, 6 * 45);
+    let hours: f64 = stats.composition.iter().map(|r| r.hours).sum();
+    close(hours, 6.0 * 46.0 / 30.0 / 3600.0, "hours");
+    close(stats.composition[0].sample_share, 0.5, "xhand share");
+
+    // Data-weighted joint types: tokens = samples x joints of each type.
+    let tokens: BTreeMap<(String, String), u64> = stats
+        .frequency
+        .iter()
+        .map(|r| ((r.function.clone(), r.rotation.clone()), r.tokens))
+        .collect();
+    // MCP flexion: xHand 4, Inspire 4 (independent joints), MANO 5 bend channels at MCP.
+    assert_eq!(
+        tokens[&("MCP".into(), "flexion_extension".into())],
+        3 * 45 * 4 + 2 * 45 * 4 + 45 * 5
+    );
+    assert_eq!(
+        stats.frequency.iter().map(|r| r.tokens).sum::<u64>(),
+        3 * 45 * 12 + 2 * 45 * 6 + 45 * 54
+    );
+
+    // Normalization against a direct computation.
+    let (values, steps, valid) = direct(&[&a, &b]);
+    let mut joints = 0;
+    for e in &stats.normalization.embodiments {
+        for j in &e.joints {
+            let (pos, act, del) = &values[&(e.id, j.index)];
+            for (got, want, what) in [
+                (&j.position, pos, "position"),
+                (j.action.as_ref().unwrap(), act, "action"),
+                (j.delta.as_ref().unwrap(), del, "delta"),
+            ] {
+                let what = format!("{} {} {what}", e.name, j.name);
+                assert_eq!(got.count as usize, want.len(), "{what}");
+                let mean = want.iter().sum::<f64>() / want.len() as f64;
+                let var =
+                    want.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (want.len() - 1) as f64;
+                close(got.min, want[0], &what);
+                close(got.max, want[want.len() - 1], &what);
+                assert!((got.mean - mean).abs() < 1e-9, "{what} mean");
+                assert!((got.std - var.sqrt()).abs() < 1e-9, "{what} std");
+                close(got.q01, quantile(want, 0.01), &what);
+                close(got.q50, quantile(want, 0.5), &what);
+                close(got.q99, quantile(want, 0.99), &what);
+            }
+            joints += 1;
+        }
+    }
+    assert_eq!(joints, 12 + 6 + 54);
+
+    // Health.
+    let h = &stats.health;
+    close(
+        h.padded_step_share,
+        1.0 - valid as f64 / steps as f64,
+        "padding",
+    );
+    assert_eq!(
+        h.joint_count_histogram,
+        BTreeMap::from([(6, 90), (12, 135), (54, 45)])
+    );
+    close(h.point_cloud_coverage, 4.0 * 45.0 / 270.0, "clouds");
+    close(h.instruction_coverage, 1.0, "instructions");
+    assert_eq!(h.instructions, 2);
+    assert_eq!(h.non_finite, 0);
+}
+
+#[test]
+fn cli_writes_normalization_tables_and_charts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    make(&ds, &["xhand_right", "allegro_right"], 1, true);
+    let plots = tmp.path().join("plots");
+    let out = common::ok(&common::satdata(&[
+        "stats",
+        ds.to_str().unwrap(),
+        "--by",
+        "domain",
+        "--format",
+        "md",
+        "--plot",
+        plots.to_str().unwrap(),
+    ]));
+    assert!(
+        out.contains("### composition by domain") && out.contains("| sim | 90 | 1.000 | 2 | 92 |"),
+        "{out}"
+    );
+    assert!(
+        out.contains(
+            "| MCP | flexion_extension | 360 | 0.286 | 8 | 0.286 | allegro_right xhand_right |"
+        ),
+        "{out}"
+    );
+    let norm: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(ds.join("stats/normalization.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(norm["format"], "satdata-normalization");
+    assert_eq!(norm["embodiments"][0]["name"], "xhand_right");
+    assert_eq!(
+        norm["embodiments"][0]["joints"].as_array().unwrap().len(),
+        12
+    );
+    assert_eq!(norm["embodiments"][0]["joints"][0]["position"]["count"], 45);
+    let mut files: Vec<String> = std::fs::read_dir(&plots)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 10, "{files:?}");
+    for f in &files {
+        let len = std::fs::metadata(plots.join(f)).unwrap().len();
+        assert!(len > 2000, "{f}: {len} bytes");
+    }
+    assert!(files.contains(&"ranges_allegro_right.png".to_string()));
+    let csv = common::ok(&common::satdata(&[
+        "stats",
+        ds.to_str().unwrap(),
+        "--format",
+        "csv",
+        "--normalization",
+        tmp.path().join("n.json").to_str().unwrap(),
+    ]));
+    assert!(csv.starts_with("# composition by source\ngroup,samples,share,episodes,frames,hours,hour_share\nsynthetic,90,"), "{csv}");
+    assert!(tmp.path().join("n.json").exists());
+    let json = common::ok(&common::satdata(&["--json", "stats", ds.to_str().unwrap()]));
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["stats"]["rows"], 90);
+}
+
+#[test]
+fn bad_input_names_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    make_sized(&ds, &["xhand_right"], 3, false, 8_000);
+    let m = Dataset::open(&ds).unwrap().manifest;
+    assert!(m.shards.len() >= 3, "{} shards", m.shards.len());
+    let opts = StatsOptions {
+        by: GroupBy::Source,
+        allow_missing: false,
+    };
+
+    // A missing shard: an error naming it, or a report with --allow-missing.
+    let gone = ds.join(&m.shards[1].file);
+    let saved = std::fs::read(&gone).unwrap();
+    std::fs::remove_file(&gone).unwrap();
+    let err = compute(std::slice::from_ref(&ds), &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("shard-00001.parquet")
+            && err.contains("missing")
+            && err.contains("--allow-missing"),
+        "{err}"
+    );
+    let s = compute(
+        std::slice::from_ref(&ds),
+        &StatsOptions {
+            allow_missing: true,
+            ..opts
+        },
+    )
+    .unwrap();
+    assert_eq!(s.missing_shards.len(), 1);
+    assert_eq!(s.rows, 135 - m.shards[1].rows);
+    std::fs::write(&gone, &saved).unwrap();
+
+    // A truncated (corrupt) shard.
+    std::fs::write(&gone, &saved[..saved.len() / 2]).unwrap();
+    let err = compute(std::slice::from_ref(&ds), &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("shard-00001.parquet"), "{err}");
+    // Corrupt bytes inside the data, footer intact: found by the scan, still named.
+    let mut bad = saved.clone();
+    for b in &mut bad[200..1200] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&gone, &bad).unwrap();
+    let err = compute(std::slice::from_ref(&ds), &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("shard-00001.parquet"), "{err}");
+    std::fs::write(&gone, &saved).unwrap();
+
+    // A shard written by another format version.
+    let path = ds.join(&m.shards[0].file);
+    let reader = satdata::shard::ShardReader::open(&path).unwrap();
+    let batches: Vec<_> = reader
+        .batches(None, 1000)
+        .unwrap()
+        .map(|b| b.unwrap())
+        .collect();
+    let mut meta = reader.schema().metadata().clone();
+    meta.insert("satdata.version".to_string(), "2".to_string());
+    let schema = std::sync::Arc::new(reader.schema().as_ref().clone().with_metadata(meta));
+    let mut w = parquet::arrow::ArrowWriter::try_new(
+        std::fs::File::create(&path).unwrap(),
+        schema.clone(),
+        None,
+    )
+    .unwrap();
+    for b in batches {
+        w.write(&b.with_schema(schema.clone()).unwrap()).unwrap();
+    }
+    w.close().unwrap();
+    let err = compute(std::slice::from_ref(&ds), &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("shard-00000.parquet: shard format version 2, this satdata reads version 1"),
+        "{err}"
+    );
+
+    // And a manifest of another format version.
+    let mpath = ds.join("manifest.json");
+    let text = std::fs::read_to_string(&mpath)
+        .unwrap()
+        .replace("\"format_version\": 1", "\"format_version\": 7");
+    std::fs::write(&mpath, text).unwrap();
+    let out = common::satdata(&["stats", ds.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("manifest.json: format version 7"));
+}
