@@ -50,3 +50,12 @@ for layout in ["binary", "flat", "nested"]:
     print(f"{layout:7} pyarrow 1 thread   {rows / pa1_all:14,.0f}")
     print(f"{layout:7} pyarrow            {rows / pa_all:14,.0f}   {rows / pa_pts:14,.0f}")
     print(f"{layout:7} polars             {rows / pl_all:14,.0f}   {rows / pl_pts:14,.0f}")
+
+# Writing the format's layout with pyarrow, same zstd level and row-group size as satdata's writer.
+t = pq.read_table(root / "binary.parquet")
+out = root / "write_pyarrow.parquet"
+dt = best(lambda: pq.write_table(t, out, compression="zstd", compression_level=3, row_group_size=256,
+                                 use_dictionary=["episode_id", "source", "domain", "embodiment", "instruction"]))
+print(f"write   pyarrow            {len(t) / dt:14,.0f} rows/s ({out.stat().st_size / 1e6:.1f} MB)")
+dt = best(lambda: pl.from_arrow(t).write_parquet(out, compression="zstd", compression_level=3, row_group_size=256))
+print(f"write   polars             {len(t) / dt:14,.0f} rows/s")

@@ -15,6 +15,6 @@ if [ "$what" = fps ] || [ "$what" = all ]; then
   .venv/bin/python bench/fps_compare.py
 fi
 if [ "$what" = layout ] || [ "$what" = all ]; then
-  cargo bench --bench shard_layout -- --noplot 2>&1 | grep -E "rows|^shard_read|thrpt:"
+  cargo bench --bench shard_layout -- --noplot 2>&1 | grep -E "rows|^shard_|thrpt:"
   .venv/bin/python bench/layout_read.py
 fi

@@ -17,12 +17,10 @@ use arrow_schema::{DataType, Field, Schema};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use indicatif::ProgressBar;
 use parquet::arrow::ArrowWriter;
-use parquet::basic::{Compression, ZstdLevel};
-use parquet::file::properties::{EnabledStatistics, WriterProperties};
-use parquet::schema::types::ColumnPath;
 use satdata::codebook::Codebook;
 use satdata::pipeline::{IngestOptions, ingest};
-use satdata::shard::ShardReader;
+use satdata::shard::writer::writer_properties;
+use satdata::shard::{ShardReader, ShardWriterOptions};
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 
 fn data_dir() -> PathBuf {
@@ -117,29 +115,21 @@ fn replace_points(batch: &RecordBatch, layout: &str) -> RecordBatch {
     RecordBatch::try_new(Arc::new(Schema::new(fields)), columns).expect("batch")
 }
 
-fn write(path: &Path, batches: &[RecordBatch]) {
-    let mut props = WriterProperties::builder()
-        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).expect("level")))
-        .set_dictionary_enabled(false)
-        .set_statistics_enabled(EnabledStatistics::Chunk)
-        .set_column_statistics_enabled(ColumnPath::from("points"), EnabledStatistics::None);
-    for c in [
-        "episode_id",
-        "source",
-        "domain",
-        "embodiment",
-        "instruction",
-    ] {
-        props = props.set_column_dictionary_enabled(ColumnPath::from(c), true);
-    }
+/// Writes batches with the shard writer's Parquet settings; returns the bytes written.
+fn write(path: &Path, batches: &[RecordBatch]) -> u64 {
+    let props = writer_properties(&ShardWriterOptions {
+        row_group_rows: 256,
+        ..ShardWriterOptions::default()
+    })
+    .expect("properties");
     let file = std::fs::File::create(path).expect("create");
-    let mut w =
-        ArrowWriter::try_new(file, batches[0].schema(), Some(props.build())).expect("writer");
+    let mut w = ArrowWriter::try_new(file, batches[0].schema(), Some(props)).expect("writer");
     for b in batches {
         w.write(b).expect("write");
         w.flush().expect("flush");
     }
     w.close().expect("close");
+    std::fs::metadata(path).expect("written").len()
 }
 
 fn read_all(path: &Path, columns: Option<&[&str]>) -> usize {
@@ -202,6 +192,14 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
+
+    // Writing: the format's layout with satdata's Parquet settings (pyarrow's figure: bench/layout_read.py).
+    let mut w = c.benchmark_group("shard_write");
+    w.throughput(Throughput::Elements(rows as u64));
+    w.sample_size(10);
+    let out = dir.join("write.parquet");
+    w.bench_function("binary_zstd3", |b| b.iter(|| write(&out, &batches)));
+    w.finish();
 }
 
 criterion_group!(benches, bench);

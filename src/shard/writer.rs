@@ -99,32 +99,13 @@ impl ShardWriter {
         let shards_dir = dataset_dir.join("shards");
         std::fs::create_dir_all(&shards_dir).map_err(ShardError::io(&shards_dir))?;
         let schema = SchemaDef::builtin().arrow_schema(&params)?;
-        let level =
-            ZstdLevel::try_new(options.zstd_level).map_err(ShardError::parquet(&shards_dir))?;
-        let mut props = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(level))
-            .set_max_row_group_row_count(Some(options.row_group_rows.max(1)))
-            .set_dictionary_enabled(false)
-            .set_statistics_enabled(EnabledStatistics::Chunk);
-        for column in [
-            "episode_id",
-            "source",
-            "domain",
-            "embodiment",
-            "instruction",
-        ] {
-            props = props.set_column_dictionary_enabled(ColumnPath::from(column), true);
-        }
-        for column in ["points", "colors"] {
-            props = props
-                .set_column_statistics_enabled(ColumnPath::from(column), EnabledStatistics::None);
-        }
+        let properties = writer_properties(&options).map_err(ShardError::parquet(&shards_dir))?;
         Ok(Self {
             shards_dir,
             schema,
             params,
             options,
-            properties: props.build(),
+            properties,
             current: None,
             finished: Vec::new(),
             pending: Vec::new(),
@@ -239,6 +220,33 @@ impl ShardWriter {
         });
         Ok(())
     }
+}
+
+/// The Parquet settings of every shard: zstd, row groups of `row_group_rows`, dictionary encoding only for
+/// the string columns, no statistics for the point-cloud blobs.
+pub fn writer_properties(
+    options: &ShardWriterOptions,
+) -> Result<WriterProperties, parquet::errors::ParquetError> {
+    let level = ZstdLevel::try_new(options.zstd_level)?;
+    let mut props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(level))
+        .set_max_row_group_row_count(Some(options.row_group_rows.max(1)))
+        .set_dictionary_enabled(false)
+        .set_statistics_enabled(EnabledStatistics::Chunk);
+    for column in [
+        "episode_id",
+        "source",
+        "domain",
+        "embodiment",
+        "instruction",
+    ] {
+        props = props.set_column_dictionary_enabled(ColumnPath::from(column), true);
+    }
+    for column in ["points", "colors"] {
+        props =
+            props.set_column_statistics_enabled(ColumnPath::from(column), EnabledStatistics::None);
+    }
+    Ok(props.build())
 }
 
 fn check_sample(s: &Sample, p: &ShapeParams) -> Result<(), ShardError> {
