@@ -1,10 +1,15 @@
 //! Embeds the codebook data files (`codebook/`) and the shard schema (`schemas/`) into the library, so the
-//! binary works from any directory while the data stays in data files.
+//! binary works from any directory while the data stays in data files; with the `rosbags` feature, links the
+//! embedded Python.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
 fn main() {
+    // With the `rosbags` feature the binary embeds CPython: link it with an rpath to the libpython that
+    // pyo3 found, or the loader may pick another one.
+    #[cfg(feature = "rosbags")]
+    pyo3_build_config::add_libpython_rpath_link_args();
     let root = std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
     let root = Path::new(&root);
     println!("cargo:rerun-if-changed=codebook");

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
@@ -14,6 +15,7 @@ use satdata::resample::ResampleOptions;
 use satdata::shard::ShardWriterOptions;
 use satdata::sources::Source;
 use satdata::sources::npy::NpySource;
+use satdata::sources::robot::RobotSource;
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 
 use super::{Cli, Output};
@@ -72,6 +74,20 @@ enum SourceCommand {
         /// Episode directories, or directories holding them.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+    /// Robot logs through a mapping file of the recording setup (topics, JointState names -> codebook
+    /// joints, point-cloud frames, instruction, episode splitting): MCAP files, ROS1 .bag, ROS2 .db3,
+    /// rosbag2 directories, or directories searched for them. .bag and .db3 need the `rosbags` feature and
+    /// the rosbags Python package.
+    Robot {
+        /// Recordings, rosbag2 directories, or directories holding them.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// The mapping file (TOML) of the recording setup.
+        #[arg(long, short = 'm')]
+        mapping: PathBuf,
         #[command(flatten)]
         common: CommonArgs,
     },
@@ -174,7 +190,8 @@ impl CommonArgs {
 
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
     let codebook = cli.codebook()?;
-    let (source, common): (Box<dyn Source>, &CommonArgs) = match &cmd.source {
+    let mut robot: Option<Arc<RobotSource>> = None;
+    let (source, common): (Arc<dyn Source>, &CommonArgs) = match &cmd.source {
         SourceCommand::Synthetic {
             embodiments,
             episodes,
@@ -198,9 +215,18 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                 include_mimic: *include_mimic,
                 domain: *domain,
             };
-            (Box::new(SyntheticSource::new(opts, &codebook)?), common)
+            (Arc::new(SyntheticSource::new(opts, &codebook)?), common)
         }
-        SourceCommand::Npy { inputs, common } => (Box::new(NpySource::new(inputs.clone())), common),
+        SourceCommand::Npy { inputs, common } => (Arc::new(NpySource::new(inputs.clone())), common),
+        SourceCommand::Robot {
+            inputs,
+            mapping,
+            common,
+        } => {
+            let s = Arc::new(RobotSource::new(inputs.clone(), mapping, &codebook)?);
+            robot = Some(s.clone());
+            (s, common)
+        }
     };
     let options = common.options()?;
     let progress = progress_bar(out);
@@ -214,6 +240,13 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     .with_context(|| format!("ingest into {}", common.out.display()))?;
     progress.finish_and_clear();
     report(&summary, out)?;
+    if let Some(r) = &robot
+        && !out.quiet
+    {
+        for note in r.notes() {
+            eprintln!("satdata: robot: {note}");
+        }
+    }
     Ok(
         if summary.episodes == 0 || (common.strict && !summary.skipped.is_empty()) {
             ExitCode::FAILURE

@@ -2,6 +2,7 @@
 
 mod codebook;
 mod ingest;
+mod inspect;
 mod samples;
 mod stats;
 mod validate;
@@ -47,6 +48,8 @@ enum Command {
     Stats(stats::StatsCommand),
     /// Check a dataset: schema, shapes, NaN/Inf, joint limits, masks, manifest checksums.
     Validate(validate::ValidateCommand),
+    /// Topics, types, counts and time range of robot logs (MCAP, ROS1 .bag, ROS2 .db3, rosbag2 directories).
+    Inspect(inspect::InspectCommand),
     /// Regenerate the committed sample inputs in samples/.
     #[command(subcommand)]
     Samples(samples::SamplesCommand),
@@ -91,6 +94,7 @@ pub fn main() -> ExitCode {
         Command::Codebook(c) => codebook::run(&cli, c, &out),
         Command::Stats(c) => stats::run(&cli, c, &out),
         Command::Validate(c) => validate::run(c, &out),
+        Command::Inspect(c) => inspect::run(c, &out),
         Command::Samples(c) => samples::run(&cli, c, &out),
     };
     match result {

@@ -80,6 +80,15 @@ pub fn run(cli: &Cli, cmd: &SamplesCommand, out: &Output) -> anyhow::Result<Exit
         write_episode(&npy.join(name), &episode)?;
         out.say(format!("wrote {}", npy.join(name).display()));
     }
+    // Robot logs: the same session as MCAP, ROS1 bag and ROS2 sqlite3 (needs the rosbags feature).
+    match satdata::sources::robot::samples::write_samples(&dir.join("robot"), &codebook) {
+        Ok(files) => {
+            for f in files {
+                out.say(format!("wrote {}", f.display()));
+            }
+        }
+        Err(e) => eprintln!("satdata: skipped the robot samples: {e}"),
+    }
     Ok(ExitCode::SUCCESS)
 }
 

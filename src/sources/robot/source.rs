@@ -1,0 +1,740 @@
+//! The `robot` source: recordings + a mapping file -> [`Episode`]s.
+//!
+//! `list` finds the recordings (files, rosbag2 directories, directories of them) and splits each into
+//! episode windows (log time); `load` reads one window, decodes the mapped topics and builds the episode:
+//! the first joint topic's stamps are the frames, other joint topics are interpolated to them (frames they
+//! do not cover are dropped and reported, never filled), clouds are brought into the target frame, and
+//! times are seconds from the first frame. Resampling to the dataset rate is the pipeline's.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use super::decode::{self, Message, MessageType};
+use super::mapping::{Clock, Mapping, ResolvedMapping, SplitMode};
+use super::recording::{RawMessage, ReadRequest, ReadResult, Recording, TopicTypes};
+use super::tf::{Rigid, TfTree};
+use crate::codebook::Codebook;
+use crate::episode::{CloudFrame, Episode, JointMatrix, PointCloud};
+use crate::sources::{EpisodeKey, Source, SourceError};
+
+/// File extensions taken as recordings when a directory is searched.
+const EXTENSIONS: [&str; 3] = ["mcap", "bag", "db3"];
+
+/// One listed unit: an episode window of a recording, or an error to report for that input.
+#[derive(Debug, Clone)]
+enum Entry {
+    Window {
+        recording: Recording,
+        /// Log-time window `[start, end)`, `None` for the whole recording.
+        window: Option<(u64, u64)>,
+    },
+    Failed {
+        path: PathBuf,
+        error: String,
+    },
+}
+
+/// Robot logs (MCAP, ROS1 bags, ROS2 .db3) through a mapping file.
+pub struct RobotSource {
+    inputs: Vec<PathBuf>,
+    mapping: ResolvedMapping,
+    entries: Mutex<Vec<Entry>>,
+    notes: Mutex<BTreeMap<String, String>>,
+}
+
+impl RobotSource {
+    /// A source over `inputs` with the mapping file at `mapping` (checked against `codebook`).
+    pub fn new(
+        inputs: Vec<PathBuf>,
+        mapping: &Path,
+        codebook: &Codebook,
+    ) -> Result<Self, SourceError> {
+        Ok(Self::with_mapping(
+            inputs,
+            Mapping::load(mapping, codebook)?,
+        ))
+    }
+
+    /// A source with an already resolved mapping.
+    pub fn with_mapping(inputs: Vec<PathBuf>, mapping: ResolvedMapping) -> Self {
+        Self {
+            inputs,
+            mapping,
+            entries: Mutex::new(Vec::new()),
+            notes: Mutex::new(BTreeMap::new()),
+        }
+    }
+
+    /// What the last run reported besides errors (frames dropped in alignment), one line per episode.
+    pub fn notes(&self) -> Vec<String> {
+        self.notes
+            .lock()
+            .map(|n| n.iter().map(|(k, v)| format!("{k}: {v}")).collect())
+            .unwrap_or_default()
+    }
+
+    fn recordings(&self) -> Result<Vec<PathBuf>, SourceError> {
+        let mut out = Vec::new();
+        for input in &self.inputs {
+            if !input.exists() {
+                return Err(SourceError::format(input, "no such file or directory"));
+            }
+            collect(input, &mut out)?;
+        }
+        let mut seen = BTreeSet::new();
+        out.retain(|p| seen.insert(p.clone()));
+        Ok(out)
+    }
+
+    fn windows(&self, recording: &Recording) -> Result<Vec<Option<(u64, u64)>>, SourceError> {
+        let m = &self.mapping.mapping;
+        match m.episodes.split {
+            SplitMode::File => Ok(vec![None]),
+            SplitMode::Gap => {
+                let topic = &m.joints[0].topic;
+                let read = recording.read(&ReadRequest {
+                    whole: [topic.clone()].into(),
+                    ..ReadRequest::default()
+                })?;
+                require_topic(recording, &read.topics, topic, "first [[joints]] topic")?;
+                let gap = (m.episodes.gap.unwrap_or(1.0) * 1e9) as u64;
+                let times: Vec<u64> = read.messages.iter().map(|r| r.log_time).collect();
+                let mut out = Vec::new();
+                let mut start = match times.first() {
+                    Some(t) => *t,
+                    None => return Ok(Vec::new()),
+                };
+                for w in times.windows(2) {
+                    if w[1].saturating_sub(w[0]) > gap {
+                        out.push(Some((start, w[0] + 1)));
+                        start = w[1];
+                    }
+                }
+                out.push(Some((start, times[times.len() - 1] + 1)));
+                Ok(out)
+            }
+            SplitMode::Markers => {
+                let topic = m.episodes.topic.clone().unwrap_or_default();
+                let read = recording.read(&ReadRequest {
+                    whole: [topic.clone()].into(),
+                    ..ReadRequest::default()
+                })?;
+                require_topic(recording, &read.topics, &topic, "[episodes] marker topic")?;
+                let ty = &read.topics[&topic].0;
+                require_type(recording, &topic, ty, MessageType::String)?;
+                let mut out = Vec::new();
+                let mut open: Option<u64> = None;
+                for (k, raw) in read.messages.iter().enumerate() {
+                    let text = match decode::decode(MessageType::String, &raw.data, raw.encoding)
+                        .map_err(|e| message_error(recording, &topic, k, raw.log_time, e))?
+                    {
+                        Message::String(s) => s.data,
+                        _ => unreachable!("decoded as std_msgs/String"),
+                    };
+                    let text = text.trim();
+                    if text == m.episodes.start {
+                        if let Some(s) = open.take() {
+                            out.push(Some((s, raw.log_time)));
+                        }
+                        open = Some(raw.log_time);
+                    } else if text == m.episodes.stop
+                        && let Some(s) = open.take()
+                    {
+                        out.push(Some((s, raw.log_time + 1)));
+                    }
+                }
+                if let Some(s) = open {
+                    out.push(Some((s, u64::MAX)));
+                }
+                Ok(out)
+            }
+        }
+    }
+
+    fn load_window(
+        &self,
+        recording: &Recording,
+        window: Option<(u64, u64)>,
+        id: &str,
+    ) -> Result<Episode, SourceError> {
+        let m = &self.mapping.mapping;
+        let mut request = ReadRequest {
+            window,
+            ..ReadRequest::default()
+        };
+        for (topic, _) in &self.mapping.topics {
+            request.windowed.insert(topic.clone());
+        }
+        let cloud = m.cloud.as_ref();
+        if let Some(c) = cloud {
+            request.windowed.insert(c.topic.clone());
+            if c.frame.is_some() {
+                // Read whole: a cloud near the start of an episode needs the transforms before it.
+                request.whole.insert(c.tf.clone());
+                request.whole.insert(c.tf_static.clone());
+            }
+        }
+        let instruction_topic = m.instruction.as_ref().and_then(|i| i.topic.clone());
+        if let Some(t) = &instruction_topic {
+            request.whole.insert(t.clone());
+        }
+        let read = recording.read(&request)?;
+        let by_topic = group(&read);
+
+        // Joints.
+        let mut streams = Vec::with_capacity(self.mapping.topics.len());
+        for (topic, joints) in &self.mapping.topics {
+            require_topic(recording, &read.topics, topic, "[[joints]] topic")?;
+            require_type(
+                recording,
+                topic,
+                &read.topics[topic].0,
+                MessageType::JointState,
+            )?;
+            let msgs = by_topic
+                .get(topic.as_str())
+                .map(Vec::as_slice)
+                .unwrap_or(&[]);
+            streams.push(self.joint_stream(recording, topic, joints, msgs)?);
+        }
+        let (reference, others) = streams
+            .split_first()
+            .expect("the mapping has a joint topic");
+        if reference.times.is_empty() {
+            return Err(SourceError::format(
+                &recording.path,
+                format!(
+                    "episode {id}: topic {} has no messages{}",
+                    self.mapping.topics[0].0,
+                    if window.is_some() {
+                        " in this episode"
+                    } else {
+                        ""
+                    }
+                ),
+            ));
+        }
+        let d: usize = streams.iter().map(|s| s.width).sum();
+        let mut times = Vec::with_capacity(reference.times.len());
+        let mut values = Vec::with_capacity(reference.times.len() * d);
+        let mut dropped: BTreeMap<&str, usize> = BTreeMap::new();
+        let max_ns = (m.max_interval * 1e9) as i64;
+        let mut row = vec![0.0; d];
+        'frames: for (k, &t) in reference.times.iter().enumerate() {
+            row[..reference.width]
+                .copy_from_slice(&reference.values[k * reference.width..(k + 1) * reference.width]);
+            let mut col = reference.width;
+            for (s, (topic, _)) in others.iter().zip(&self.mapping.topics[1..]) {
+                if !s.sample(t, max_ns, &mut row[col..col + s.width]) {
+                    *dropped.entry(topic.as_str()).or_insert(0) += 1;
+                    continue 'frames;
+                }
+                col += s.width;
+            }
+            times.push(t);
+            values.extend_from_slice(&row);
+        }
+        if !dropped.is_empty() {
+            let what: Vec<String> = dropped
+                .iter()
+                .map(|(t, n)| format!("{n} without a sample of {t} within {} s", m.max_interval))
+                .collect();
+            let note = format!(
+                "{} of {} frames of {} dropped ({})",
+                reference.times.len() - times.len(),
+                reference.times.len(),
+                self.mapping.topics[0].0,
+                what.join("; ")
+            );
+            if let Ok(mut n) = self.notes.lock() {
+                n.insert(id.to_string(), note);
+            }
+        }
+        let Some(&t0) = times.first() else {
+            return Err(SourceError::format(
+                &recording.path,
+                format!(
+                    "episode {id}: no frame where every joint topic has data ({})",
+                    dropped
+                        .iter()
+                        .map(|(t, n)| format!("{t}: {n} frames uncovered"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        };
+        let seconds = |t: i64| (t - t0) as f64 * 1e-9;
+
+        // Clouds.
+        let mut clouds = Vec::new();
+        if let Some(c) = cloud {
+            require_topic(recording, &read.topics, &c.topic, "[cloud] topic")?;
+            require_type(
+                recording,
+                &c.topic,
+                &read.topics[&c.topic].0,
+                MessageType::PointCloud2,
+            )?;
+            let mut tree = TfTree::default();
+            if c.frame.is_some() {
+                for (topic, is_static) in [(&c.tf_static, true), (&c.tf, false)] {
+                    let Some(msgs) = by_topic.get(topic.as_str()) else {
+                        continue;
+                    };
+                    require_type(
+                        recording,
+                        topic,
+                        &read.topics[topic].0,
+                        MessageType::TfMessage,
+                    )?;
+                    for (k, raw) in msgs.iter().enumerate() {
+                        match decode::decode(MessageType::TfMessage, &raw.data, raw.encoding)
+                            .map_err(|e| message_error(recording, topic, k, raw.log_time, e))?
+                        {
+                            Message::TfMessage(tf) => {
+                                for t in &tf.transforms {
+                                    tree.add(t, is_static);
+                                }
+                            }
+                            _ => unreachable!("decoded as tf2_msgs/TFMessage"),
+                        }
+                    }
+                }
+            }
+            let fixed = c.extrinsic.map(|x| {
+                Rigid::from_transform(&decode::Transform {
+                    translation: x.translation,
+                    rotation: x.rotation,
+                })
+            });
+            let tolerance = (c.tf_tolerance * 1e9) as i64;
+            let msgs = by_topic
+                .get(c.topic.as_str())
+                .map(Vec::as_slice)
+                .unwrap_or(&[]);
+            let mut last: Option<i64> = None;
+            for (k, raw) in msgs.iter().enumerate() {
+                let err = |e: String| {
+                    SourceError::format(
+                        &recording.path,
+                        format!(
+                            "topic {}: message {k} (log time {:.3} s): {e}",
+                            c.topic,
+                            raw.log_time as f64 * 1e-9
+                        ),
+                    )
+                };
+                let msg = match decode::decode(MessageType::PointCloud2, &raw.data, raw.encoding)
+                    .map_err(|e| err(e.to_string()))?
+                {
+                    Message::PointCloud2(p) => p,
+                    _ => unreachable!("decoded as sensor_msgs/PointCloud2"),
+                };
+                let t = message_time(m.clock, msg.header.stamp, raw.log_time).map_err(err)?;
+                if let Some(prev) = last
+                    && t < prev
+                {
+                    return Err(err(format!(
+                        "stamps must not go back: {:.6} s follows {:.6} s",
+                        t as f64 * 1e-9,
+                        prev as f64 * 1e-9
+                    )));
+                }
+                last = Some(t);
+                let mut points = decode::decode_points(&msg).map_err(|e| err(e.to_string()))?;
+                let transform = match (&c.frame, fixed) {
+                    (_, Some(x)) => Some(x),
+                    (Some(target), None) => Some(
+                        tree.lookup(target, &msg.header.frame_id, t, tolerance)
+                            .map_err(err)?,
+                    ),
+                    (None, None) => None,
+                };
+                if let Some(x) = transform {
+                    transform_points(&mut points, &x);
+                }
+                clouds.push(CloudFrame {
+                    timestamp: seconds(t),
+                    cloud: points,
+                });
+            }
+        }
+
+        // Instruction.
+        let instruction = match &m.instruction {
+            None => None,
+            Some(i) if i.text.is_some() => i.text.clone(),
+            Some(_) => {
+                let topic = instruction_topic.clone().unwrap_or_default();
+                require_topic(recording, &read.topics, &topic, "[instruction] topic")?;
+                require_type(
+                    recording,
+                    &topic,
+                    &read.topics[&topic].0,
+                    MessageType::String,
+                )?;
+                let msgs = by_topic
+                    .get(topic.as_str())
+                    .map(Vec::as_slice)
+                    .unwrap_or(&[]);
+                let start = window.map(|w| w.0).unwrap_or(0);
+                let pick = msgs
+                    .iter()
+                    .enumerate()
+                    .rev()
+                    .find(|(_, r)| r.log_time <= start)
+                    .or_else(|| msgs.iter().enumerate().find(|(_, r)| r.log_time > start));
+                match pick {
+                    None => None,
+                    Some((k, raw)) => {
+                        match decode::decode(MessageType::String, &raw.data, raw.encoding)
+                            .map_err(|e| message_error(recording, &topic, k, raw.log_time, e))?
+                        {
+                            Message::String(s) => Some(s.data),
+                            _ => unreachable!("decoded as std_msgs/String"),
+                        }
+                    }
+                }
+            }
+        };
+
+        let mut metadata = BTreeMap::new();
+        metadata.insert("recording".into(), recording.path.display().to_string());
+        metadata.insert("container".into(), recording.container.as_str().to_string());
+        metadata.insert("start_time_ns".into(), t0.to_string());
+        metadata.insert("mapping".into(), self.mapping.path.display().to_string());
+        let episode = Episode {
+            id: id.to_string(),
+            source: "robot".into(),
+            domain: m.domain,
+            embodiment: m.embodiment.clone(),
+            joint_names: self.mapping.joint_names(),
+            timestamps: times.iter().map(|&t| seconds(t)).collect(),
+            positions: JointMatrix::from_values(d, values),
+            actions: None,
+            clouds,
+            instruction,
+            metadata,
+        };
+        episode
+            .check()
+            .map_err(|e| SourceError::format(&recording.path, e.to_string()))?;
+        Ok(episode)
+    }
+
+    fn joint_stream(
+        &self,
+        recording: &Recording,
+        topic: &str,
+        joints: &[super::mapping::ResolvedJoint],
+        msgs: &[&RawMessage],
+    ) -> Result<JointStream, SourceError> {
+        let clock = self.mapping.mapping.clock;
+        let width = joints.len();
+        let mut s = JointStream {
+            width,
+            times: Vec::with_capacity(msgs.len()),
+            values: Vec::with_capacity(msgs.len() * width),
+        };
+        // Column of each mapped name, cached while the message's names stay the same.
+        let mut names: Vec<String> = Vec::new();
+        let mut cols: Vec<usize> = Vec::new();
+        for (k, raw) in msgs.iter().enumerate() {
+            let js = match decode::decode(MessageType::JointState, &raw.data, raw.encoding)
+                .map_err(|e| message_error(recording, topic, k, raw.log_time, e))?
+            {
+                Message::JointState(j) => j,
+                _ => unreachable!("decoded as sensor_msgs/JointState"),
+            };
+            let at = |what: String| {
+                SourceError::format(
+                    &recording.path,
+                    format!(
+                        "topic {topic}: message {k} (log time {:.3} s): {what}",
+                        raw.log_time as f64 * 1e-9
+                    ),
+                )
+            };
+            let t = message_time(clock, js.header.stamp, raw.log_time).map_err(at)?;
+            if let Some(&prev) = s.times.last()
+                && t <= prev
+            {
+                return Err(at(format!(
+                    "{} stamps must increase: {:.6} s follows {:.6} s",
+                    match clock {
+                        Clock::Header => "header",
+                        Clock::Log => "log",
+                    },
+                    t as f64 * 1e-9,
+                    prev as f64 * 1e-9
+                )));
+            }
+            if js.name != names {
+                cols.clear();
+                for j in joints {
+                    match js.name.iter().position(|n| *n == j.name) {
+                        Some(c) => cols.push(c),
+                        None => {
+                            return Err(at(format!(
+                                "joint `{}` (mapped to `{}`) is not in the message; its names: {}",
+                                j.name,
+                                j.joint,
+                                js.name.join(", ")
+                            )));
+                        }
+                    }
+                }
+                names = js.name.clone();
+            }
+            if js.position.len() != js.name.len() {
+                return Err(at(format!(
+                    "{} positions for {} names",
+                    js.position.len(),
+                    js.name.len()
+                )));
+            }
+            for (j, &c) in joints.iter().zip(&cols) {
+                let v = js.position[c];
+                if !v.is_finite() {
+                    return Err(at(format!("joint `{}` position is {v}", j.name)));
+                }
+                s.values.push(j.factor * v + j.offset);
+            }
+            s.times.push(t);
+        }
+        Ok(s)
+    }
+}
+
+/// One joint topic's samples: stamps (ns) and mapped values (`width` per sample).
+struct JointStream {
+    width: usize,
+    times: Vec<i64>,
+    values: Vec<f64>,
+}
+
+impl JointStream {
+    /// Values at `t`, interpolated between the samples around it if they are at most `max_ns` apart;
+    /// false if the stream does not cover `t`.
+    fn sample(&self, t: i64, max_ns: i64, out: &mut [f64]) -> bool {
+        let i = self.times.partition_point(|&s| s <= t);
+        let w = self.width;
+        if i > 0 && self.times[i - 1] == t {
+            out.copy_from_slice(&self.values[(i - 1) * w..i * w]);
+            return true;
+        }
+        if i == 0 || i == self.times.len() {
+            return false;
+        }
+        let (t0, t1) = (self.times[i - 1], self.times[i]);
+        if t1 - t0 > max_ns {
+            return false;
+        }
+        let a = (t - t0) as f64 / (t1 - t0) as f64;
+        let (v0, v1) = (
+            &self.values[(i - 1) * w..i * w],
+            &self.values[i * w..(i + 1) * w],
+        );
+        for k in 0..w {
+            out[k] = v0[k] + (v1[k] - v0[k]) * a;
+        }
+        true
+    }
+}
+
+fn transform_points(points: &mut PointCloud, x: &Rigid) {
+    for p in &mut points.xyz {
+        let q = x.apply([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
+        *p = [q[0] as f32, q[1] as f32, q[2] as f32];
+    }
+}
+
+fn message_time(clock: Clock, stamp: decode::Stamp, log_time: u64) -> Result<i64, String> {
+    match clock {
+        Clock::Log => Ok(log_time as i64),
+        Clock::Header if stamp.is_zero() => Err(
+            "header stamp is 0 (unset by the publisher): set clock = \"log\" in the mapping file to use log times"
+                .into(),
+        ),
+        Clock::Header => Ok(stamp.nanos()),
+    }
+}
+
+fn group(read: &ReadResult) -> BTreeMap<&str, Vec<&RawMessage>> {
+    let mut out: BTreeMap<&str, Vec<&RawMessage>> = BTreeMap::new();
+    for m in &read.messages {
+        out.entry(m.topic.as_ref()).or_default().push(m);
+    }
+    out
+}
+
+fn require_topic(
+    recording: &Recording,
+    topics: &TopicTypes,
+    topic: &str,
+    role: &str,
+) -> Result<(), SourceError> {
+    if topics.contains_key(topic) {
+        return Ok(());
+    }
+    let have: Vec<&str> = topics.keys().map(String::as_str).collect();
+    Err(SourceError::format(
+        &recording.path,
+        format!(
+            "topic {topic} ({role} of the mapping file) is not in the recording; its topics: {}",
+            if have.is_empty() {
+                "none".to_string()
+            } else {
+                have.join(", ")
+            }
+        ),
+    ))
+}
+
+fn require_type(
+    recording: &Recording,
+    topic: &str,
+    ty: &str,
+    want: MessageType,
+) -> Result<(), SourceError> {
+    if MessageType::from_name(ty) == Some(want) {
+        return Ok(());
+    }
+    Err(SourceError::format(
+        &recording.path,
+        format!("topic {topic} has type `{ty}`, expected {}", want.name()),
+    ))
+}
+
+fn message_error(
+    recording: &Recording,
+    topic: &str,
+    k: usize,
+    log_time: u64,
+    e: decode::DecodeError,
+) -> SourceError {
+    SourceError::format(
+        &recording.path,
+        format!(
+            "topic {topic}: message {k} (log time {:.3} s): {e}",
+            log_time as f64 * 1e-9
+        ),
+    )
+}
+
+/// Adds the recordings under `path`: a recording file, a rosbag2 directory, or a directory searched
+/// recursively (in name order).
+fn collect(path: &Path, out: &mut Vec<PathBuf>) -> Result<(), SourceError> {
+    if path.is_file() || path.join(super::recording::ROSBAG2_METADATA).is_file() {
+        out.push(path.to_path_buf());
+        return Ok(());
+    }
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
+        .map_err(SourceError::io(path))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            collect(&p, out)?;
+        } else if p
+            .extension()
+            .is_some_and(|x| EXTENSIONS.iter().any(|e| x == *e))
+        {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+impl Source for RobotSource {
+    fn name(&self) -> &str {
+        "robot"
+    }
+    fn inputs(&self) -> Vec<String> {
+        self.inputs
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect()
+    }
+    fn options(&self) -> serde_json::Value {
+        serde_json::json!({
+            "mapping": self.mapping.path.display().to_string(),
+            "embodiment": self.mapping.mapping.embodiment,
+            "split": self.mapping.mapping.episodes.split,
+            "clock": self.mapping.mapping.clock,
+        })
+    }
+    fn list(&self) -> Result<Vec<EpisodeKey>, SourceError> {
+        let mut entries = Vec::new();
+        let mut keys = Vec::new();
+        for path in self.recordings()? {
+            let name = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_else(|| path.display().to_string());
+            let opened = Recording::open(&path).and_then(|r| {
+                let w = self.windows(&r)?;
+                Ok((r, w))
+            });
+            match opened {
+                Ok((recording, windows)) => {
+                    let split = self.mapping.mapping.episodes.split != SplitMode::File;
+                    let name = recording.name();
+                    for (k, window) in windows.into_iter().enumerate() {
+                        let id = if split {
+                            format!("{name}/ep{k:04}")
+                        } else {
+                            name.clone()
+                        };
+                        keys.push(EpisodeKey {
+                            id,
+                            index: entries.len(),
+                            path: Some(path.clone()),
+                        });
+                        entries.push(Entry::Window {
+                            recording: recording.clone(),
+                            window,
+                        });
+                    }
+                }
+                Err(e) => {
+                    keys.push(EpisodeKey {
+                        id: name,
+                        index: entries.len(),
+                        path: Some(path.clone()),
+                    });
+                    let (path, error) = match e {
+                        SourceError::Format { path, message } => (path, message),
+                        other => (path, other.to_string()),
+                    };
+                    entries.push(Entry::Failed { path, error });
+                }
+            }
+        }
+        if let Ok(mut e) = self.entries.lock() {
+            *e = entries;
+        }
+        Ok(keys)
+    }
+    fn load(&self, key: &EpisodeKey) -> Result<Vec<Episode>, SourceError> {
+        let entry = self
+            .entries
+            .lock()
+            .ok()
+            .and_then(|e| e.get(key.index).cloned())
+            .ok_or_else(|| {
+                SourceError::Config(format!("robot: episode {} was not listed", key.id))
+            })?;
+        match entry {
+            Entry::Failed { path, error } => Err(SourceError::Format {
+                path,
+                message: error,
+            }),
+            Entry::Window { recording, window } => {
+                Ok(vec![self.load_window(&recording, window, &key.id)?])
+            }
+        }
+    }
+}
