@@ -6,13 +6,17 @@ mod common;
 #[test]
 fn committed_samples_are_regenerated_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
-    common::ok(&common::satdata(&[
-        "samples",
-        "generate",
-        dir.path().to_str().unwrap(),
-    ]));
+    let run = common::satdata(&["samples", "generate", dir.path().to_str().unwrap()]);
+    common::ok(&run);
     let fresh = common::tree(dir.path());
-    let committed = common::tree(&common::root().join("samples"));
+    let mut committed = common::tree(&common::root().join("samples"));
+    // The robot logs (samples/robot) are written through rosbags; a build without the `rosbags` feature or
+    // the rosbags venv skips them, and so does this comparison.
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    if stderr.contains("skipped the robot samples") {
+        println!("SKIPPED comparing samples/robot: {}", stderr.trim());
+        committed.retain(|(name, _)| !name.starts_with("robot/"));
+    }
     let names = |t: &[(String, Vec<u8>)]| t.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
     assert_eq!(names(&fresh), names(&committed));
     for ((name, a), (_, b)) in fresh.iter().zip(&committed) {

@@ -7,8 +7,8 @@
 //!
 //! How the embedded interpreter finds rosbags: satdata links the CPython that pyo3 found at build time
 //! (`python3` on `PATH`, or `PYO3_PYTHON`) and, before importing rosbags, adds the `site-packages` of a
-//! virtual environment with `site.addsitedir`, the first that exists of: `$SATDATA_PYTHON_VENV`,
-//! `$VIRTUAL_ENV`, the venv of `$SATDATA_PYTHON` (`VENV/bin/python`), `./.venv`, and the repository's
+//! virtual environment with `site.addsitedir`: `$SATDATA_PYTHON_VENV` if set, else the first that exists
+//! of `$VIRTUAL_ENV`, the venv of `$SATDATA_PYTHON` (`VENV/bin/python`), `./.venv`, and the repository's
 //! `.venv` (where `tests/run_all.sh` creates it). The venv must be made by the same Python minor version.
 //! Do not set `PYTHONHOME` to a venv: the interpreter then fails to start ("No module named
 //! 'encodings'").
@@ -73,10 +73,13 @@ mod imp {
 
     static BRIDGE: OnceLock<Result<Py<PyModule>, String>> = OnceLock::new();
 
-    /// Virtual environments to look for rosbags in, in order.
+    /// Virtual environments to look for rosbags in, in order (only `$SATDATA_PYTHON_VENV` when it is set).
     fn venv_candidates() -> Vec<PathBuf> {
+        if let Some(p) = std::env::var_os("SATDATA_PYTHON_VENV") {
+            return vec![PathBuf::from(p)];
+        }
         let mut v = Vec::new();
-        for var in ["SATDATA_PYTHON_VENV", "VIRTUAL_ENV"] {
+        for var in ["VIRTUAL_ENV"] {
             if let Some(p) = std::env::var_os(var) {
                 v.push(PathBuf::from(p));
             }

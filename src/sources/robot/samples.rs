@@ -197,18 +197,44 @@ pub fn sample_mapping(codebook: &Codebook) -> Result<ResolvedMapping, SourceErro
         .resolve(Path::new(SAMPLE_MAPPING_PATH), codebook)
 }
 
+/// Length and cloud size of a session.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionOptions {
+    /// Seconds recorded.
+    pub seconds: f64,
+    /// Points per cloud.
+    pub cloud_points: usize,
+}
+
+impl SessionOptions {
+    /// The committed samples: 3 s, 96 points per cloud.
+    pub const SAMPLE: SessionOptions = SessionOptions {
+        seconds: SECONDS,
+        cloud_points: CLOUD_POINTS,
+    };
+}
+
 /// Every message of the sample session in log-time order (stable for equal times).
 pub fn sample_messages(codebook: &Codebook) -> Result<Vec<SampleMessage>, SourceError> {
+    session_messages(codebook, SessionOptions::SAMPLE)
+}
+
+/// The messages of a session like the sample's but of any length and cloud size (benchmarks); the
+/// markers and instructions are the sample's.
+pub fn session_messages(
+    codebook: &Codebook,
+    options: SessionOptions,
+) -> Result<Vec<SampleMessage>, SourceError> {
     let mapping = sample_mapping(codebook)?;
     let m = &mapping.mapping;
     let source = SyntheticSource::new(
         SyntheticOptions {
             embodiments: vec![m.embodiment.clone()],
             episodes: 1,
-            seconds: SECONDS,
+            seconds: options.seconds,
             fps: 60.0,
             cloud_fps: 10.0,
-            cloud_points: CLOUD_POINTS,
+            cloud_points: options.cloud_points,
             seed: 7,
             include_mimic: false,
             domain: Some(m.domain),
@@ -340,7 +366,7 @@ pub fn sample_messages(codebook: &Codebook) -> Result<Vec<SampleMessage>, Source
             );
         }
         // The mount's pose at 20 Hz, and the optical frame once on /tf_static.
-        let steps = (SECONDS * 20.0).round() as usize;
+        let steps = (options.seconds * 20.0).round() as usize;
         for k in 0..=steps {
             let t = k as f64 / 20.0;
             let stamp = ns(t);
