@@ -748,6 +748,14 @@ fn bad_recordings_fail_alone_naming_file_topic_and_joint() {
     back[i].3[4..12].copy_from_slice(&sj);
     back[j].3[4..12].copy_from_slice(&si);
     write(&inputs.join("f_backwards.mcap"), &back);
+    // One whose markers never say `start`.
+    let mut no_start = messages.clone();
+    for m in no_start.iter_mut().filter(|m| m.0 == "/episode/marker") {
+        if m.3.windows(6).any(|w| w == b"start\0") {
+            patch(&mut m.3, b"start\0", b"begin\0");
+        }
+    }
+    write(&inputs.join("g_no_start.mcap"), &no_start);
 
     let s = ingest(&inputs, &mapping(), &dir.path().join("out"));
     let skips = skipped(&s);
@@ -794,7 +802,12 @@ fn bad_recordings_fail_alone_naming_file_topic_and_joint() {
             && r.contains("must increase"),
         "{r}"
     );
-    assert_eq!(skips.len(), 1 + 2 + 3, "{skips:?}");
+    let r = reason("g_no_start");
+    assert!(
+        r.contains("g_no_start.mcap") && r.contains("no `start` marker on /episode/marker"),
+        "{r}"
+    );
+    assert_eq!(skips.len(), 1 + 2 + 3 + 1, "{skips:?}");
     // Everything else goes on: a_good (2), and the first demonstration of d, e and f.
     assert_eq!(s["episodes"], 2 + 3, "{s}");
 

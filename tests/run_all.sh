@@ -3,7 +3,7 @@
 # It first installs what the tests need, when missing:
 #   - fontconfig and a TrueType font (Debian packages fontconfig, fonts-dejavu-core) for chart tests;
 #   - a Python virtual environment in .venv with tests/requirements.txt (pyarrow, polars, numpy) for the
-#     tests that read shards with other tools.
+#     tests that read shards with other tools, and rosbags for the robot-log tests (ROS1 bags, ROS2 .db3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -14,7 +14,7 @@ if ! command -v fc-match >/dev/null 2>&1 || [ -z "$(fc-match -f '%{file}' sans-s
 fi
 
 PY="${PYTHON:-python3}"
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, rosbags" 2>/dev/null; then
   echo "== creating .venv with tests/requirements.txt"
   "$PY" -m venv .venv
   .venv/bin/python -m pip install -q --upgrade pip

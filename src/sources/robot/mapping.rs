@@ -373,7 +373,7 @@ impl Mapping {
                     ));
                 }
             }
-            if !(c.tf_tolerance >= 0.0) {
+            if c.tf_tolerance.is_nan() || c.tf_tolerance < 0.0 {
                 return bad("[cloud] tf_tolerance must not be negative".into());
             }
         }

@@ -190,6 +190,12 @@ pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sou
             .filter(|(_, c)| request.whole.contains(&c.topic))
             .map(|(id, _)| *id)
             .collect();
+        let wanted_ids: BTreeSet<u16> = summary
+            .channels
+            .iter()
+            .filter(|(_, c)| wanted.contains(&c.topic))
+            .map(|(id, _)| *id)
+            .collect();
         for ch in summary.channels.values() {
             let ty = ch
                 .schema
@@ -204,10 +210,13 @@ pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sou
             .chunk_indexes
             .iter()
             .filter(|c| {
-                (c.message_end_time >= start && c.message_start_time < end)
-                    || c.message_index_offsets
-                        .keys()
-                        .any(|id| whole_ids.contains(id))
+                // Without message indexes a chunk's channels are unknown: it may hold any of them.
+                let channels = &c.message_index_offsets;
+                let holds = |ids: &BTreeSet<u16>| {
+                    channels.is_empty() || channels.keys().any(|id| ids.contains(id))
+                };
+                (c.message_end_time >= start && c.message_start_time < end && holds(&wanted_ids))
+                    || (!whole_ids.is_empty() && holds(&whole_ids))
             })
             .collect();
         chunks.sort_by_key(|c| c.chunk_start_offset);

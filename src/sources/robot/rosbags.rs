@@ -210,7 +210,8 @@ mod imp {
     ) -> Result<ReadResult, SourceError> {
         let path_str = path.display().to_string();
         let (start, stop) = match request.window {
-            Some((a, b)) => (Some(a), Some(b)),
+            // sqlite binds signed 64-bit integers.
+            Some((a, b)) => (Some(a), Some(b.min(i64::MAX as u64))),
             None => (None, None),
         };
         let windowed: Vec<String> = request.windowed.iter().cloned().collect();

@@ -449,8 +449,7 @@ pub fn write_mcap(
     }
     let mut w = options.create(std::io::BufWriter::new(file)).map_err(err)?;
     let mut channels: BTreeMap<String, u16> = BTreeMap::new();
-    let mut sequence = 0u32;
-    for (topic, ty, log, data) in messages {
+    for (k, (topic, ty, log, data)) in messages.iter().enumerate() {
         let id = match channels.get(topic) {
             Some(id) => *id,
             None => {
@@ -465,7 +464,8 @@ pub fn write_mcap(
                 id
             }
         };
-        sequence += 1;
+        let sequence = u32::try_from(k + 1)
+            .map_err(|_| SourceError::Config("more than 2^32 messages".into()))?;
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id: id,
@@ -488,7 +488,17 @@ pub fn write_samples(
     dir: &Path,
     codebook: &Codebook,
 ) -> Result<Vec<std::path::PathBuf>, SourceError> {
-    let messages = sample_messages(codebook)?;
+    write_session(dir, codebook, SessionOptions::SAMPLE)
+}
+
+/// Writes a session (see [`session_messages`]) into `dir` like [`write_samples`].
+#[cfg(feature = "rosbags")]
+pub fn write_session(
+    dir: &Path,
+    codebook: &Codebook,
+    options: SessionOptions,
+) -> Result<Vec<std::path::PathBuf>, SourceError> {
+    let messages = session_messages(codebook, options)?;
     let mut types: Vec<&str> = messages.iter().map(|m| m.1.as_str()).collect();
     types.sort_unstable();
     types.dedup();

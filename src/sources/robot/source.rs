@@ -679,6 +679,23 @@ impl Source for RobotSource {
                 Ok((r, w))
             });
             match opened {
+                Ok((recording, windows)) if windows.is_empty() => {
+                    let e = &self.mapping.mapping.episodes;
+                    let why = match e.split {
+                        SplitMode::Markers => format!(
+                            "no episode: no `{}` marker on {}",
+                            e.start,
+                            e.topic.as_deref().unwrap_or_default()
+                        ),
+                        _ => format!("no episode: no messages on {}", self.mapping.topics[0].0),
+                    };
+                    keys.push(EpisodeKey {
+                        id: recording.name(),
+                        index: entries.len(),
+                        path: Some(path.clone()),
+                    });
+                    entries.push(Entry::Failed { path, error: why });
+                }
                 Ok((recording, windows)) => {
                     let split = self.mapping.mapping.episodes.split != SplitMode::File;
                     let name = recording.name();

@@ -247,7 +247,7 @@ mod tests {
 
     #[test]
     fn big_endian_float64_with_padding_and_rgb() {
-        // point_step 40: [pad 4][z f64][x f64][y f64][rgb u32][pad 4]
+        // point_step 36: [pad 4][z f64][x f64][y f64][rgb u32][pad 4]
         let pts = [[1.0f64, 2.0, 3.0], [-0.5, 0.25, f64::NAN], [4.0, 5.0, 6.0]];
         let mut data = Vec::new();
         for p in pts {
@@ -269,8 +269,8 @@ mod tests {
                 field("rgb", 28, 6),
             ],
             is_bigendian: true,
-            point_step: 40,
-            row_step: 120,
+            point_step: 36,
+            row_step: 108,
             data,
             is_dense: false,
         };
