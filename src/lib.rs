@@ -7,7 +7,8 @@
 //! Data flows one way: a [`sources::Source`] yields [`episode::Episode`]s; [`pipeline::ingest`] resamples
 //! them ([`resample`]), cuts samples ([`chunk`]), prepares point clouds ([`pointcloud`]) and writes Parquet
 //! shards with [`shard::ShardWriter`]. [`shard::ShardReader`] reads them back; [`stats`] summarises the
-//! codebook and datasets.
+//! codebook and datasets. [`retarget`] turns human hand tracking into robot joint trajectories (which a
+//! source then yields as episodes).
 
 pub mod chunk;
 pub mod codebook;
@@ -15,6 +16,7 @@ pub mod episode;
 pub mod pipeline;
 pub mod pointcloud;
 pub mod resample;
+pub mod retarget;
 pub mod shard;
 pub mod sources;
 pub mod stats;

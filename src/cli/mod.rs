@@ -2,6 +2,7 @@
 
 mod codebook;
 mod ingest;
+mod retarget;
 mod samples;
 mod stats;
 mod validate;
@@ -45,6 +46,8 @@ enum Command {
     Codebook(codebook::CodebookCommand),
     /// Joint-type frequency tables and charts.
     Stats(stats::StatsCommand),
+    /// Retarget hand tracking (OpenXR, Quest streamer logs, MANO-21 keypoints) to robot hand joints.
+    Retarget(Box<retarget::RetargetCommand>),
     /// Check a dataset: schema, shapes, NaN/Inf, joint limits, masks, manifest checksums.
     Validate(validate::ValidateCommand),
     /// Regenerate the committed sample inputs in samples/.
@@ -91,6 +94,7 @@ pub fn main() -> ExitCode {
         Command::Codebook(c) => codebook::run(&cli, c, &out),
         Command::Stats(c) => stats::run(&cli, c, &out),
         Command::Validate(c) => validate::run(c, &out),
+        Command::Retarget(c) => retarget::run(&cli, c, &out),
         Command::Samples(c) => samples::run(&cli, c, &out),
     };
     match result {

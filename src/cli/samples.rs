@@ -80,6 +80,7 @@ pub fn run(cli: &Cli, cmd: &SamplesCommand, out: &Output) -> anyhow::Result<Exit
         write_episode(&npy.join(name), &episode)?;
         out.say(format!("wrote {}", npy.join(name).display()));
     }
+    super::retarget::write_samples(&dir.join("quest"), &codebook, out)?;
     Ok(ExitCode::SUCCESS)
 }
 

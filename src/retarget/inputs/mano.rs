@@ -1,0 +1,77 @@
+//! MANO-21 keypoint arrays: a `.npy` file of shape (T, 21, 3), float32 or float64, metres, in any
+//! right-handed frame, keypoints in the MANO-21 order (wrist; thumb CMC, MCP, IP, tip; index, middle, ring,
+//! little MCP, PIP, DIP, tip). A frame with any non-finite value is a tracking gap. The array has no times:
+//! frame k is at k / rate.
+
+use std::path::Path;
+
+use super::{HandTrack, InputFormat, Recording};
+use crate::retarget::{Hand, KEYPOINTS, RetargetError};
+
+/// Reads a MANO-21 array as one hand's track.
+pub fn read(path: &Path, hand: Hand, rate: Option<f64>) -> Result<Recording, RetargetError> {
+    let Some(rate) = rate else {
+        return Err(RetargetError::input(
+            path,
+            "a MANO-21 array has no timestamps: give its frame rate (--rate HZ)",
+        ));
+    };
+    if !(rate > 0.0 && rate.is_finite()) {
+        return Err(RetargetError::input(
+            path,
+            format!("rate {rate} Hz must be positive"),
+        ));
+    }
+    let (shape, values) = read_f64_npy(path)?;
+    if shape.len() != 3 || shape[1] != KEYPOINTS || shape[2] != 3 {
+        return Err(RetargetError::input(
+            path,
+            format!("shape {shape:?}, expected (T, 21, 3)"),
+        ));
+    }
+    let frames = shape[0];
+    let mut keypoints = Vec::with_capacity(frames);
+    for f in values.chunks_exact(3 * KEYPOINTS) {
+        if f.iter().any(|v| !v.is_finite()) {
+            keypoints.push(None);
+            continue;
+        }
+        let mut k = [[0.0; 3]; KEYPOINTS];
+        for (o, c) in k.iter_mut().zip(f.chunks_exact(3)) {
+            *o = [c[0], c[1], c[2]];
+        }
+        keypoints.push(Some(k));
+    }
+    Ok(Recording {
+        path: path.to_path_buf(),
+        format: InputFormat::Mano,
+        hands: vec![HandTrack {
+            hand,
+            timestamps: (0..frames).map(|k| k as f64 / rate).collect(),
+            keypoints,
+        }],
+    })
+}
+
+/// Reads a float32 or float64 C-order `.npy` file: (shape, values).
+pub fn read_f64_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>), RetargetError> {
+    let bytes = std::fs::read(path).map_err(RetargetError::io(path))?;
+    let bad = |m: String| RetargetError::input(path, m);
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("not a .npy file: {e}")))?;
+    if npy.order() != npyz::Order::C {
+        return Err(bad(
+            "Fortran-order arrays are not supported: save with np.ascontiguousarray".into(),
+        ));
+    }
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let dtype = npy.dtype().descr();
+    let values = match npy.try_data::<f64>() {
+        Ok(data) => data.into_iter().collect::<Result<Vec<f64>, _>>(),
+        Err(npy) => match npy.try_data::<f32>() {
+            Ok(data) => data.into_iter().map(|v| v.map(f64::from)).collect(),
+            Err(_) => return Err(bad(format!("dtype {dtype}: expected float32 or float64"))),
+        },
+    }
+    .map_err(|e| bad(format!("truncated data: {e}")))?;
+    Ok((shape, values))
+}

@@ -1,0 +1,610 @@
+//! Retargeting library: kinematics against the reference URDF and by hand, Jacobians and objective
+//! gradients against finite differences, synthetic round trips, joint limits, mimic joints, DexPilot, and
+//! every robot config on the public reference URDFs.
+
+mod common;
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Vector3};
+use satdata::codebook::Codebook;
+use satdata::retarget::config::{Method, RetargetConfig};
+use satdata::retarget::frames;
+use satdata::retarget::kinematics::RobotModel;
+use satdata::retarget::retargeter::Retargeter;
+use satdata::retarget::synthetic::{SplitMix64, SyntheticOptions, synthetic_hand};
+use satdata::retarget::{Hand, KEYPOINTS, Keypoints};
+
+fn codebook() -> Codebook {
+    Codebook::builtin().expect("codebook")
+}
+
+/// A built-in config, its model and a retargeter.
+fn setup(
+    name: &str,
+    edit: impl FnOnce(&mut RetargetConfig),
+) -> (RetargetConfig, Arc<RobotModel>, Retargeter) {
+    let cb = codebook();
+    let mut cfg = RetargetConfig::builtin(name).unwrap();
+    edit(&mut cfg);
+    let emb = cb.embodiment(&cfg.embodiment).unwrap();
+    let model = Arc::new(cfg.load_model(emb).unwrap());
+    let r = Retargeter::new(&cfg, model.clone(), emb, None).unwrap();
+    (cfg, model, r)
+}
+
+fn random_dofs(model: &RobotModel, rng: &mut SplitMix64) -> Vec<f64> {
+    model
+        .dofs()
+        .iter()
+        .map(|d| {
+            let (l, u) = (d.lower.max(-3.0), d.upper.min(3.0));
+            rng.uniform(l, u)
+        })
+        .collect()
+}
+
+const ROBOTS: [&str; 12] = [
+    "allegro_right",
+    "allegro_left",
+    "shadow_right",
+    "shadow_left",
+    "leap_right",
+    "leap_left",
+    "inspire_right",
+    "inspire_left",
+    "ability_right",
+    "ability_left",
+    "svh_right",
+    "svh_left",
+];
+
+#[test]
+fn xhand_model_matches_the_reference_urdf_at_random_configurations() {
+    let Some(shared) = common::shared("xHand FK against the reference URDF") else {
+        return;
+    };
+    let reference =
+        RobotModel::from_urdf_file(&shared.join("reference/urdf/xhand_right.urdf")).unwrap();
+    let (_, ours, _) = setup("xhand_right", |_| {});
+    assert_eq!(ours.dofs().len(), 12);
+    assert_eq!(reference.dofs().len(), 12);
+    let mut rng = SplitMix64(1);
+    let mut ws_ref = reference.workspace();
+    let mut ws_ours = ours.workspace();
+    let mut compared = 0;
+    for _ in 0..200 {
+        let q = random_dofs(&ours, &mut rng);
+        // Same values by joint name in the reference's own order.
+        let q_ref: Vec<f64> = reference
+            .dofs()
+            .iter()
+            .map(|d| q[ours.dof_index(&d.name).expect("same joints")])
+            .collect();
+        ours.forward(&q, &mut ws_ours);
+        reference.forward(&q_ref, &mut ws_ref);
+        for link in ours.link_names() {
+            let a = ours.link_pose(ours.link_index(link).unwrap(), &ws_ours);
+            let b = reference.link_pose(reference.link_index(link).expect(link), &ws_ref);
+            assert!(
+                (a.translation.vector - b.translation.vector).norm() < 1e-6,
+                "{link} at {q:?}: {} vs {}",
+                a.translation.vector,
+                b.translation.vector
+            );
+            assert!(a.rotation.angle_to(&b.rotation) < 1e-6, "{link} rotation");
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 200 * 18);
+    // The limits are the reference's.
+    for d in ours.dofs() {
+        let r = &reference.dofs()[reference.dof_index(&d.name).unwrap()];
+        assert_eq!((d.lower, d.upper), (r.lower, r.upper), "{}", d.name);
+    }
+}
+
+#[test]
+fn xhand_kinematics_match_hand_computed_positions() {
+    let (_, m, _) = setup("xhand_right", |_| {});
+    let mut ws = m.workspace();
+    let mut q = vec![0.0; 12];
+    m.forward(&q, &mut ws);
+    let p = |name: &str, ws: &satdata::retarget::kinematics::Workspace| {
+        m.link_position(m.link_index(name).unwrap(), ws)
+    };
+    // At rest the index finger is a straight chain along +z from its knuckle.
+    let expect = Vector3::new(0.0065, 0.0265, 0.0899 + 0.0178 + 0.0558 + 0.0422483);
+    assert!((p("right_hand_index_rota_tip", &ws) - expect).norm() < 1e-9);
+    // Middle MCP flexed by 90 degrees about +y: the finger points along +x (toward the palm side).
+    q[m.dof_index("right_hand_mid_joint1").unwrap()] = std::f64::consts::FRAC_PI_2;
+    m.forward(&q, &mut ws);
+    let expect = Vector3::new(0.0065 + 0.0558 + 0.042248, 0.004, 0.1082);
+    assert!((p("right_hand_mid_tip", &ws) - expect).norm() < 1e-9);
+    // Thumb bend: rotation about -z at its origin; the thumb base stays put.
+    q[m.dof_index("right_hand_thumb_bend_joint").unwrap()] = 0.5;
+    m.forward(&q, &mut ws);
+    assert!(
+        (p("right_hand_thumb_bend_link", &ws) - Vector3::new(0.0095, 0.0228, 0.0305)).norm()
+            < 1e-12
+    );
+}
+
+#[test]
+fn left_xhand_is_the_mirror_image_of_the_right() {
+    let (_, right, _) = setup("xhand_right", |_| {});
+    let (_, left, _) = setup("xhand_left", |_| {});
+    let s = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0));
+    let mut rng = SplitMix64(2);
+    let (mut wr, mut wl) = (right.workspace(), left.workspace());
+    for _ in 0..100 {
+        let q = random_dofs(&right, &mut rng);
+        let ql: Vec<f64> = left
+            .dofs()
+            .iter()
+            .map(|d| q[right.dof_index(&d.name.replace("left_", "right_")).unwrap()])
+            .collect();
+        right.forward(&q, &mut wr);
+        left.forward(&ql, &mut wl);
+        for link in right.link_names() {
+            let a = right.link_pose(right.link_index(link).unwrap(), &wr);
+            let b = left.link_pose(
+                left.link_index(&link.replace("right_", "left_")).unwrap(),
+                &wl,
+            );
+            assert!(
+                (s * a.translation.vector - b.translation.vector).norm() < 1e-12,
+                "{link}"
+            );
+            let ra = s * a.rotation.to_rotation_matrix().into_inner() * s;
+            assert!(
+                (ra - b.rotation.to_rotation_matrix().into_inner()).norm() < 1e-12,
+                "{link}"
+            );
+        }
+    }
+}
+
+fn models_under_test() -> Vec<(String, Arc<RobotModel>)> {
+    let mut out = vec![];
+    let mut names = vec!["xhand_right", "xhand_left"];
+    if common::shared("reference URDF robots").is_some() {
+        names.extend(ROBOTS);
+    }
+    for n in names {
+        let (_, m, _) = setup(n, |_| {});
+        out.push((n.to_string(), m));
+    }
+    out
+}
+
+#[test]
+fn link_jacobians_match_finite_differences_on_every_robot() {
+    let mut rng = SplitMix64(3);
+    for (name, m) in models_under_test() {
+        let mut ws = m.workspace();
+        let n = m.dofs().len();
+        let links: Vec<String> = m.link_names().map(String::from).collect();
+        for _ in 0..5 {
+            let q = random_dofs(&m, &mut rng);
+            for link in &links {
+                let l = m.link_index(link).unwrap();
+                m.forward(&q, &mut ws);
+                let mut cols = vec![Vector3::zeros(); n];
+                m.link_jacobian(l, &ws, &mut cols);
+                for k in 0..n {
+                    let h = 1e-6;
+                    let (mut qp, mut qm) = (q.clone(), q.clone());
+                    qp[k] += h;
+                    qm[k] -= h;
+                    m.forward(&qp, &mut ws);
+                    let pp = m.link_position(l, &ws);
+                    m.forward(&qm, &mut ws);
+                    let pm = m.link_position(l, &ws);
+                    let fd = (pp - pm) / (2.0 * h);
+                    assert!(
+                        (fd - cols[k]).norm() < 1e-7,
+                        "{name} {link} d/d{}: analytic {} vs finite differences {fd}",
+                        m.dofs()[k].name,
+                        cols[k]
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Human keypoints from the robot's own points at random joints, then perturbed so that some residuals
+/// fall in the quadratic and some in the linear zone of the Huber loss.
+fn perturbed_keypoints(cfg: &RetargetConfig, m: &RobotModel, rng: &mut SplitMix64) -> Keypoints {
+    let q = random_dofs(m, rng);
+    let mut k = frames::robot_keypoints(cfg, m, &q).unwrap();
+    for p in k.iter_mut().skip(1) {
+        for v in p.iter_mut() {
+            *v = *v / cfg.scaling + rng.uniform(-0.03, 0.03);
+        }
+    }
+    k
+}
+
+#[test]
+fn objective_gradient_matches_finite_differences_in_every_method() {
+    let mut rng = SplitMix64(4);
+    for method in [Method::Vector, Method::DexPilot, Method::Position] {
+        let (cfg, m, _) = setup("xhand_right", |_| {});
+        let cb = codebook();
+        let emb = cb.embodiment("xhand_right").unwrap();
+        let mut r = Retargeter::new(&cfg, m.clone(), emb, Some(method)).unwrap();
+        for trial in 0..10 {
+            let k = perturbed_keypoints(&cfg, &m, &mut rng);
+            r.retarget_robot_frame(&k); // sets this frame's targets and weights
+            let targets = r.targets().to_vec();
+            let weights = r.weights().to_vec();
+            let (lo, hi) = r.bounds();
+            let (lo, hi) = (lo.to_vec(), hi.to_vec());
+            let x: Vec<f64> = lo
+                .iter()
+                .zip(&hi)
+                .map(|(&l, &u)| rng.uniform(l, u))
+                .collect();
+            let prev: Vec<f64> = lo
+                .iter()
+                .zip(&hi)
+                .map(|(&l, &u)| rng.uniform(l, u))
+                .collect();
+            let solver = r.solver_mut();
+            solver.set_smoothing(0.004);
+            let mut grad = vec![0.0; x.len()];
+            let f = solver.gradient(&x, &targets, &weights, &prev, &mut grad);
+            assert!((f - solver.objective(&x, &targets, &weights, &prev)).abs() < 1e-15);
+            for k in 0..x.len() {
+                let h = 1e-7;
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[k] += h;
+                xm[k] -= h;
+                let fd = (solver.objective(&xp, &targets, &weights, &prev)
+                    - solver.objective(&xm, &targets, &weights, &prev))
+                    / (2.0 * h);
+                assert!(
+                    (fd - grad[k]).abs() < 1e-6 * (1.0 + grad[k].abs()),
+                    "{method:?} trial {trial} variable {k}: analytic {} vs finite differences {fd}",
+                    grad[k]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn objective_is_on_dex_retargetings_scale() {
+    // One vector in the quadratic zone, one in the linear zone, no smoothing: mean of SmoothL1(beta=delta).
+    let (_, m, mut r) = setup("xhand_right", |c| c.smoothing = 0.0);
+    let q = frames::neutral_dofs(&m);
+    let solver = r.solver_mut();
+    let mut robot = vec![Vector3::zeros(); solver.terms()];
+    let x: Vec<f64> = q.clone();
+    solver.robot_vectors(&x, &mut robot);
+    let offsets = [0.01, 0.05, 0.0, 0.0, 0.0];
+    let targets: Vec<Vector3<f64>> = robot
+        .iter()
+        .zip(offsets)
+        .map(|(v, o)| v + Vector3::new(0.0, o, 0.0))
+        .collect();
+    let f = solver.objective(&x, &targets, &[1.0; 5], &x);
+    let delta: f64 = 0.02;
+    let expect = (0.5 * 0.01f64.powi(2) / delta + (0.05 - 0.5 * delta)) / 5.0;
+    assert!((f - expect).abs() < 1e-12, "{f} vs {expect}");
+}
+
+#[test]
+fn synthetic_round_trip_recovers_the_joint_angles() {
+    for (name, hand) in [("xhand_right", Hand::Right), ("xhand_left", Hand::Left)] {
+        // Without smoothing every frame is solved exactly, through the wrist-frame estimate on world
+        // keypoints of a moving, scaled hand. Fingertips alone leave the thumb two inverse-kinematics
+        // branches near some poses, so this run also matches the thumb IP and the finger PIP keypoints.
+        let (cfg, m, mut r) = setup(name, |c| {
+            c.smoothing = 0.0;
+            let origin = c.vector[0].origin.clone();
+            for h in [3, 6, 10, 14, 18] {
+                let link = c.keypoints[h].link.clone();
+                c.vector.push(satdata::retarget::config::VectorPair {
+                    origin: origin.clone(),
+                    task: link,
+                    human: [0, h],
+                    weight: 1.0,
+                });
+            }
+        });
+        let syn = synthetic_hand(
+            &cfg,
+            &m,
+            hand,
+            &SyntheticOptions {
+                frames: 150,
+                rate: 30.0,
+                seed: 5,
+                noise: 0.0,
+            },
+        )
+        .unwrap();
+        for (k, world) in syn.world.iter().enumerate() {
+            let res = r.retarget_world(world).unwrap();
+            for (j, (a, b)) in r.solution().iter().zip(&syn.dofs[k]).enumerate() {
+                assert!(
+                    (a - b).abs() < 1e-6,
+                    "{name} frame {k} joint {}: {a} vs {b} ({res:?})",
+                    r.variable_names()[j]
+                );
+            }
+            assert!(res.residual_max_mm < 1e-3, "{name} frame {k}: {res:?}");
+        }
+        // With the default smoothing, a held pose converges onto the same angles.
+        let (cfg, m, mut r) = setup(name, |_| {});
+        assert!(cfg.smoothing > 0.0);
+        let syn = synthetic_hand(
+            &cfg,
+            &m,
+            hand,
+            &SyntheticOptions {
+                frames: 1,
+                rate: 30.0,
+                seed: 6,
+                noise: 0.0,
+            },
+        )
+        .unwrap();
+        for _ in 0..60 {
+            r.retarget_world(&syn.world[0]).unwrap();
+        }
+        for (a, b) in r.solution().iter().zip(&syn.dofs[0]) {
+            assert!((a - b).abs() < 1e-4, "{name}: held pose {a} vs {b}");
+        }
+        // And a moving hand stays within a few millimetres of its fingertips.
+        r.reset();
+        let syn = synthetic_hand(
+            &cfg,
+            &m,
+            hand,
+            &SyntheticOptions {
+                frames: 150,
+                rate: 30.0,
+                seed: 5,
+                noise: 0.0,
+            },
+        )
+        .unwrap();
+        let mean: f64 = syn
+            .world
+            .iter()
+            .map(|w| r.retarget_world(w).unwrap().residual_mm)
+            .sum::<f64>()
+            / 150.0;
+        assert!(mean < 3.0, "{name}: mean fingertip residual {mean} mm");
+    }
+}
+
+#[test]
+fn joint_limits_are_never_violated() {
+    let mut rng = SplitMix64(7);
+    let mut names = vec!["xhand_right", "xhand_left"];
+    if common::shared("limits on the reference URDF robots").is_some() {
+        names.extend(ROBOTS);
+    }
+    let cb = codebook();
+    for name in names {
+        for method in [Method::Vector, Method::DexPilot] {
+            let (cfg, m, _) = setup(name, |_| {});
+            let emb = cb.embodiment(&cfg.embodiment).unwrap();
+            let mut r = Retargeter::new(&cfg, m.clone(), emb, Some(method)).unwrap();
+            let (lo, hi) = r.bounds();
+            let (lo, hi) = (lo.to_vec(), hi.to_vec());
+            for frame in 0..60 {
+                // Keypoints far outside the robot's reach, in random directions.
+                let mut k = [[0.0; 3]; KEYPOINTS];
+                for p in k.iter_mut().skip(1) {
+                    *p = [
+                        rng.uniform(-0.4, 0.4),
+                        rng.uniform(-0.4, 0.4),
+                        rng.uniform(-0.4, 0.4),
+                    ];
+                }
+                r.retarget_operator(&k);
+                for (j, &v) in r.solution().iter().enumerate() {
+                    assert!(
+                        v >= lo[j] && v <= hi[j],
+                        "{name} {method:?} frame {frame}: {} = {v} outside [{}, {}]",
+                        r.variable_names()[j],
+                        lo[j],
+                        hi[j]
+                    );
+                }
+                for (j, v) in r.joints().iter().enumerate() {
+                    let joint = &emb.joints[j];
+                    if joint.mimic.is_none() {
+                        assert!(
+                            *v >= joint.lower - 1e-9 && *v <= joint.upper + 1e-9,
+                            "{name}: {} = {v} outside its codebook limits",
+                            joint.name
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn mimic_joints_follow_their_source_joints() {
+    if common::shared("mimic joints of the reference URDF robots").is_none() {
+        return;
+    }
+    let cb = codebook();
+    let mut rng = SplitMix64(8);
+    // URDF mimic joints (Inspire, SVH, Ability) and codebook couplings (Shadow's J1 follows J2).
+    for name in ["inspire_right", "svh_right", "ability_left", "shadow_right"] {
+        for alpha in [1.0, 0.2] {
+            let (cfg, m, _) = setup(name, |c| c.low_pass_alpha = alpha);
+            let emb = cb.embodiment(&cfg.embodiment).unwrap();
+            let mut r = Retargeter::new(&cfg, m.clone(), emb, None).unwrap();
+            let coupled = emb.joints.iter().filter(|j| j.mimic.is_some()).count();
+            assert!(coupled >= 4, "{name} has {coupled} mimic joints");
+            assert_eq!(m.dofs().len(), emb.independent_joint_count(), "{name}");
+            for _ in 0..20 {
+                // Random hand-sized keypoints in front of the wrist.
+                let mut k = [[0.0; 3]; KEYPOINTS];
+                for p in k.iter_mut().skip(1) {
+                    *p = [
+                        rng.uniform(-0.05, 0.05),
+                        rng.uniform(-0.08, 0.08),
+                        rng.uniform(0.03, 0.2),
+                    ];
+                }
+                r.retarget_operator(&k);
+                let q = r.joints();
+                for (j, joint) in emb.joints.iter().enumerate() {
+                    if let Some(mm) = &joint.mimic {
+                        let expect = mm.multiplier * q[mm.joint_index] + mm.offset;
+                        assert!(
+                            (q[j] - expect).abs() < 1e-12,
+                            "{name} alpha {alpha}: {} = {} but {} * {} + {} = {expect}",
+                            joint.name,
+                            q[j],
+                            mm.multiplier,
+                            mm.joint,
+                            mm.offset
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn every_robot_config_retargets_its_own_fingertips() {
+    if common::shared("robot configs on the reference URDFs").is_none() {
+        return;
+    }
+    let cb = codebook();
+    let mut rng = SplitMix64(9);
+    for name in ROBOTS {
+        let (cfg, m, mut r) = setup(name, |c| c.smoothing = 0.0);
+        let emb = cb.embodiment(&cfg.embodiment).unwrap();
+        assert_eq!(cfg.embodiment, name);
+        assert_eq!(r.joint_names().len(), emb.joints.len());
+        // The root frame follows the operator convention: at rest the fingers point along +z and the
+        // thumb lies on the hand's side.
+        let mut robot = vec![Vector3::zeros(); r.solver_mut().terms()];
+        assert_eq!(r.variable_names().len(), m.dofs().len());
+        r.solver_mut()
+            .robot_vectors(&frames::neutral_dofs(&m), &mut robot);
+        let mean = robot.iter().sum::<Vector3<f64>>() / robot.len() as f64;
+        assert!(
+            mean.normalize().z > 0.7,
+            "{name}: mean fingertip direction {mean}"
+        );
+        let thumb_y = robot[0].y; // every config lists the thumb first
+        match emb.side {
+            satdata::codebook::Side::Right => assert!(thumb_y > 0.0, "{name}: thumb y {thumb_y}"),
+            _ => assert!(thumb_y < 0.0, "{name}: thumb y {thumb_y}"),
+        }
+        // Reachable targets (the robot's own vectors at joints around the middle of their ranges, where
+        // the solver starts) are matched within 0.5 mm. (Far from the start the problem has local minima.)
+        let (lo, hi) = r.bounds();
+        let (lo, hi) = (lo.to_vec(), hi.to_vec());
+        for _ in 0..5 {
+            let x: Vec<f64> = lo
+                .iter()
+                .zip(&hi)
+                .map(|(&l, &u)| {
+                    let c = 0.5 * (l + u);
+                    c + rng.uniform(-0.1, 0.1) * (u - l)
+                })
+                .collect();
+            r.solver_mut().robot_vectors(&x, &mut robot);
+            r.reset();
+            let mut res = None;
+            for _ in 0..3 {
+                res = Some(r.retarget_targets(&robot));
+            }
+            let res = res.unwrap();
+            assert!(res.residual_max_mm < 0.5, "{name}: {res:?}");
+        }
+    }
+}
+
+#[test]
+fn dexpilot_projects_pinches_with_hysteresis() {
+    let cb = codebook();
+    let (cfg, m, _) = setup("xhand_right", |_| {});
+    let emb = cb.embodiment("xhand_right").unwrap();
+    let mut r = Retargeter::new(&cfg, m.clone(), emb, Some(Method::DexPilot)).unwrap();
+    let d = cfg.dexpilot.as_ref().unwrap();
+    // An open hand with the thumb tip `gap` metres from the index tip.
+    let hand = |gap: f64| -> Keypoints {
+        let mut k = [[0.0; 3]; KEYPOINTS];
+        for (i, tip) in [8, 12, 16, 20].into_iter().enumerate() {
+            k[tip] = [0.02, 0.02 - 0.02 * i as f64, 0.17];
+            k[tip - 3] = [0.0, 0.02 - 0.02 * i as f64, 0.09];
+        }
+        k[4] = [0.02, 0.02 + gap, 0.17];
+        k
+    };
+    // 15 vectors: 10 fingertip pairs (thumb pairs first), then 5 wrist-to-fingertip vectors.
+    r.retarget_robot_frame(&hand(0.08));
+    assert_eq!(r.targets().len(), 15);
+    assert_eq!(r.weights()[0], 1.0);
+    assert_eq!(r.weights()[10], 15.0);
+    assert!((r.targets()[0].norm() - 0.08 * cfg.scaling).abs() < 1e-9);
+    // Pinch: closer than project_dist -> projected to eta1 with weight 200.
+    r.retarget_robot_frame(&hand(0.02));
+    assert_eq!(r.weights()[0], 200.0);
+    assert!((r.targets()[0].norm() - d.eta1).abs() < 1e-7);
+    // Between project_dist and escape_dist the pinch holds.
+    r.retarget_robot_frame(&hand(0.04));
+    assert_eq!(r.weights()[0], 200.0);
+    // Beyond escape_dist it releases.
+    r.retarget_robot_frame(&hand(0.06));
+    assert_eq!(r.weights()[0], 1.0);
+    // Approaching from open, 4 cm does not engage.
+    r.retarget_robot_frame(&hand(0.04));
+    assert_eq!(r.weights()[0], 1.0);
+}
+
+#[test]
+fn configs_report_bad_settings_with_the_file_named() {
+    let bad = |edit: &str, want: &str| {
+        let base = include_str!("../retarget/xhand_right.toml");
+        let t = format!("{edit}\n{base}");
+        let e = RetargetConfig::parse(&t, "x", "my/x.toml", std::path::Path::new("retarget"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("my/x.toml") && e.contains(want), "{e}");
+    };
+    bad("scaling = -1.0", "duplicate key");
+    let base = include_str!("../retarget/xhand_right.toml");
+    let e = RetargetConfig::parse(
+        &base.replace("scaling = 1.1", "scaling = -1.0"),
+        "x",
+        "my/x.toml",
+        std::path::Path::new("retarget"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("`scaling` must be positive"), "{e}");
+    let cfg = RetargetConfig::parse(
+        &base.replace("right_hand_pinky_tip\"  # little tip", "right_hand_nope\""),
+        "x",
+        "my/x.toml",
+        std::path::Path::new("retarget"),
+    )
+    .unwrap();
+    let cb = codebook();
+    let e = cfg
+        .load_model(cb.embodiment("xhand_right").unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("link `right_hand_nope` is not in"), "{e}");
+    let e = RetargetConfig::builtin("nope").unwrap_err().to_string();
+    assert!(e.contains("xhand_right"), "{e}");
+}
