@@ -2,14 +2,26 @@
 # Runs satdata's benchmarks and, on the same data in the same run, the Python tools a user would otherwise use.
 #   bench/run.sh fps      exact FPS 10,000 -> 1,024 points: satdata vs fpsample
 #   bench/run.sh layout   shard read rates for three point-cloud layouts: satdata's reader vs pyarrow, polars
-#   bench/run.sh          both
+#   bench/run.sh retarget vector retargeting of a synthetic xHand recording: satdata vs dex_retargeting
+#                         (in its own venv .venv-bench, bench/requirements-retarget.txt; needs ../shared)
+#   bench/run.sh          fps and layout
 set -euo pipefail
 cd "$(dirname "$0")/.."
+what="${1:-all}"
+if [ "$what" = retarget ]; then
+  if [ ! -x .venv-bench/bin/python ] || ! .venv-bench/bin/python -c "import dex_retargeting, torch, six" 2>/dev/null; then
+    python3 -m venv .venv-bench
+    .venv-bench/bin/python -m pip install -q -r bench/requirements-retarget.txt
+  fi
+  cargo bench --bench retarget -- --noplot 2>&1 | grep -E "^retarget|thrpt:"
+  env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE .venv-bench/bin/python bench/retarget_compare.py 2>&1 \
+    | grep -v "Unable to resolve filename"
+  exit 0
+fi
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars" 2>/dev/null; then
   python3 -m venv .venv
   .venv/bin/python -m pip install -q -r bench/requirements.txt
 fi
-what="${1:-all}"
 if [ "$what" = fps ] || [ "$what" = all ]; then
   cargo bench --bench fps -- --noplot 2>&1 | grep -E "^fps|time:"
   .venv/bin/python bench/fps_compare.py
