@@ -78,6 +78,7 @@ def main():
     names = retargeting.joint_names
     rates = []
     solutions = None
+    optimum = []
     for _ in range(args.repeat):
         retargeting.reset()
         out = np.zeros((frames, len(names)))
@@ -86,6 +87,11 @@ def main():
             out[k] = retargeting.retarget(human[k])
         rates.append(frames / (time.perf_counter() - start))
         solutions = out
+    # dex_retargeting's own objective value per frame (its value leaves out the smoothing term).
+    retargeting.reset()
+    for k in range(frames):
+        retargeting.retarget(human[k])
+        optimum.append(retargeting.optimizer.opt.last_optimum_value())
 
     robot = retargeting.optimizer.robot
     wrist = robot.get_link_index(WRIST)
@@ -98,6 +104,13 @@ def main():
             v = robot.get_link_pose(t)[:3, 3] - w
             errors.append(np.linalg.norm(v - SCALING * human[k, i]) * 1000.0)
     errors = np.array(errors)
+    dist = errors.reshape(frames, len(TIPS)) / 1000.0
+    delta = 0.02
+    smooth_l1 = np.where(dist < delta, 0.5 * dist**2 / delta, dist - 0.5 * delta).mean(axis=1)
+    # The full objective adds lambda |q - q_prev|^2 from the second frame on (as satdata reports it).
+    steps = np.zeros(frames)
+    steps[1:] = 4e-3 * (np.diff(solutions, axis=0) ** 2).sum(axis=1)
+    full = smooth_l1 + steps
     order = [names.index(j) for j in JOINTS]
     joint_errors = np.abs(solutions[:, order] - truth).ravel()
 
@@ -111,10 +124,14 @@ def main():
         "frames_per_second_one_thread": max(rates),
         "fingertip_vector_error_mm": {"mean": float(errors.mean()), "p95": p95(errors), "max": float(errors.max())},
         "joint_error_rad": {"mean": float(joint_errors.mean()), "p95": p95(joint_errors)},
+        "objective_data_term_mean": float(smooth_l1.mean()),
+        "objective_mean": float(full.mean()),
+        "dex_reported_objective_mean": float(np.mean(optimum)),
     }
     print(
         "dex_retargeting xhand_right: {:.0f} frames/s on one thread; fingertip-vector error mean {:.3} mm, "
-        "p95 {:.3} mm, max {:.3} mm over {} vectors; joint error vs truth mean {:.4} rad, p95 {:.4} rad".format(
+        "p95 {:.3} mm, max {:.3} mm over {} vectors; joint error vs truth mean {:.4} rad, p95 {:.4} rad; "
+        "mean objective {:.4e} (data term {:.4e}; its own value {:.4e})".format(
             result["frames_per_second_one_thread"],
             result["fingertip_vector_error_mm"]["mean"],
             result["fingertip_vector_error_mm"]["p95"],
@@ -122,6 +139,9 @@ def main():
             len(errors),
             result["joint_error_rad"]["mean"],
             result["joint_error_rad"]["p95"],
+            result["objective_mean"],
+            result["objective_data_term_mean"],
+            result["dex_reported_objective_mean"],
         )
     )
     if args.json:

@@ -74,12 +74,24 @@ fn report_accuracy(s: &Setup) {
     let mut errors = Vec::new();
     let mut joint_errors = Vec::new();
     let mut iterations = 0;
+    let mut objective = 0.0;
+    let mut data_term = 0.0;
+    let delta = s.config.huber_delta;
     let d = s.embodiment.joints.len();
     for (k, frame) in s.frames.iter().enumerate() {
         let res = r.retarget_robot_frame(frame);
         iterations += res.iterations;
+        objective += res.objective;
+        let n = r.targets().len() as f64;
         for (robot, target) in r.robot_vectors().iter().zip(r.targets()) {
-            errors.push((robot - target).norm() * 1000.0);
+            let e = (robot - target).norm();
+            errors.push(e * 1000.0);
+            // torch SmoothL1Loss(beta=delta), averaged over the vectors: dex_retargeting's value.
+            data_term += if e < delta {
+                0.5 * e * e / delta
+            } else {
+                e - 0.5 * delta
+            } / n;
         }
         for (j, q) in r.joints().iter().enumerate() {
             joint_errors.push((q - s.truth[k * d + j]).abs());
@@ -87,15 +99,18 @@ fn report_accuracy(s: &Setup) {
     }
     let e = Stats::of(&errors);
     let j = Stats::of(&joint_errors);
+    let frames = s.frames.len() as f64;
     println!(
-        "retarget/xhand_right accuracy: fingertip-vector error mean {:.3} mm, p95 {:.3} mm, max {:.3} mm over {} vectors; joint error vs truth mean {:.4} rad, p95 {:.4} rad; {:.2} iterations/frame",
+        "retarget/xhand_right accuracy: fingertip-vector error mean {:.3} mm, p95 {:.3} mm, max {:.3} mm over {} vectors; joint error vs truth mean {:.4} rad, p95 {:.4} rad; mean objective {:.4e} (data term {:.4e}); {:.2} iterations/frame",
         e.mean,
         e.p95,
         e.max,
         errors.len(),
         j.mean,
         j.p95,
-        iterations as f64 / s.frames.len() as f64
+        objective / frames,
+        data_term / frames,
+        iterations as f64 / frames
     );
 }
 

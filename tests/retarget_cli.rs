@@ -144,14 +144,20 @@ fn retarget_output_is_deterministic() {
             "--dataset",
             ds.to_str().unwrap(),
         ]);
+        // summary.json names the output files, which differ between the two runs by directory.
+        let summary = std::fs::read_to_string(out.join("summary.json"))
+            .unwrap()
+            .replace(out.to_str().unwrap(), "OUT")
+            .replace(ds.to_str().unwrap(), "DS");
         let mut files: Vec<(String, Vec<u8>)> = common::tree(&out)
             .into_iter()
             .filter(|(n, _)| n != "summary.json")
             .collect();
+        files.push(("summary.json".into(), summary.into_bytes()));
         files.extend(common::tree(&ds.join("shards")));
         bytes.push(files);
     }
-    assert_eq!(bytes[0].len(), 3 * 2 + 1);
+    assert_eq!(bytes[0].len(), 3 * 2 + 1 + 1);
     assert!(bytes[0] == bytes[1], "two runs wrote different files");
 }
 

@@ -162,9 +162,17 @@ fn resolve_setups(
     for mut config in configs {
         config.urdf_override = cmd.urdf.clone();
         if let Some(s) = cmd.scaling {
+            anyhow::ensure!(
+                s > 0.0 && s.is_finite(),
+                "--scaling must be positive, got {s}"
+            );
             config.scaling = s;
         }
         if let Some(s) = cmd.smoothing {
+            anyhow::ensure!(
+                s >= 0.0 && s.is_finite(),
+                "--smoothing must be 0 or positive, got {s}"
+            );
             config.smoothing = s;
         }
         if let Some(a) = cmd.low_pass_alpha {
@@ -406,8 +414,11 @@ pub fn run(cli: &Cli, cmd: &RetargetCommand, out: &Output) -> anyhow::Result<Exi
         dataset,
     };
     if let Some(dir) = &cmd.out {
+        // The file leaves out wall-clock figures, so the same inputs and flags give the same bytes.
         let p = dir.join("summary.json");
-        let mut text = serde_json::to_string_pretty(&report)?;
+        let mut value = serde_json::to_value(&report)?;
+        strip_timings(&mut value);
+        let mut text = serde_json::to_string_pretty(&value)?;
         text.push('\n');
         std::fs::write(&p, text).with_context(|| format!("write {}", p.display()))?;
     }
@@ -426,6 +437,20 @@ pub fn run(cli: &Cli, cmd: &RetargetCommand, out: &Output) -> anyhow::Result<Exi
             ExitCode::SUCCESS
         },
     )
+}
+
+/// Removes the wall-clock fields (`solve_seconds`, `frames_per_second`, `seconds`) everywhere.
+fn strip_timings(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(map) => {
+            for key in ["solve_seconds", "frames_per_second", "seconds"] {
+                map.remove(key);
+            }
+            map.values_mut().for_each(strip_timings);
+        }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(strip_timings),
+        _ => {}
+    }
 }
 
 fn print_report(r: &Report, out: &Output) -> anyhow::Result<()> {
