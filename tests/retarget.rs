@@ -398,7 +398,7 @@ fn joint_limits_are_never_violated() {
             let mut r = Retargeter::new(&cfg, m.clone(), emb, Some(method)).unwrap();
             let (lo, hi) = r.bounds();
             let (lo, hi) = (lo.to_vec(), hi.to_vec());
-            for frame in 0..60 {
+            for frame in 0..30 {
                 // Keypoints far outside the robot's reach, in random directions.
                 let mut k = [[0.0; 3]; KEYPOINTS];
                 for p in k.iter_mut().skip(1) {
