@@ -1,17 +1,33 @@
 #!/usr/bin/env bash
 # Runs satdata's benchmarks and, on the same data in the same run, the Python tools a user would otherwise use.
 #   bench/run.sh fps      exact FPS 10,000 -> 1,024 points: satdata vs fpsample
-#   bench/run.sh layout   shard read rates for three point-cloud layouts: satdata's reader vs pyarrow, polars
+#   bench/run.sh layout   shard read/write rates for three point-cloud layouts: satdata vs pyarrow, polars
 #   bench/run.sh robot    reading + decoding JointState and PointCloud2 from MCAP, ROS1 bag, ROS2 sqlite:
 #                         satdata vs a plain rosbags script
-#   bench/run.sh          all three
+#   bench/run.sh retarget vector retargeting of a synthetic xHand recording: satdata vs dex_retargeting
+#                         (in its own venv .venv-bench, bench/requirements-retarget.txt; needs ../shared)
+#   bench/run.sh stats    dataset statistics over >= 1 GB: satdata vs pyarrow + numpy and polars (bench/stats.sh)
+#   bench/run.sh          fps, layout and robot
 set -euo pipefail
 cd "$(dirname "$0")/.."
+what="${1:-all}"
+if [ "$what" = retarget ]; then
+  if [ ! -x .venv-bench/bin/python ] || ! .venv-bench/bin/python -c "import dex_retargeting, torch, six" 2>/dev/null; then
+    python3 -m venv .venv-bench
+    .venv-bench/bin/python -m pip install -q -r bench/requirements-retarget.txt
+  fi
+  cargo bench --bench retarget -- --noplot 2>&1 | grep -E "^retarget|thrpt:"
+  env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE .venv-bench/bin/python bench/retarget_compare.py 2>&1 \
+    | grep -v "Unable to resolve filename"
+  exit 0
+fi
+if [ "$what" = stats ]; then
+  exec bench/stats.sh
+fi
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags" 2>/dev/null; then
   python3 -m venv .venv
   .venv/bin/python -m pip install -q -r bench/requirements.txt
 fi
-what="${1:-all}"
 if [ "$what" = fps ] || [ "$what" = all ]; then
   cargo bench --bench fps -- --noplot 2>&1 | grep -E "^fps|time:"
   .venv/bin/python bench/fps_compare.py

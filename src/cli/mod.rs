@@ -3,6 +3,7 @@
 mod codebook;
 mod ingest;
 mod inspect;
+mod retarget;
 mod samples;
 mod stats;
 mod validate;
@@ -46,6 +47,8 @@ enum Command {
     Codebook(codebook::CodebookCommand),
     /// Joint-type frequency tables and charts.
     Stats(stats::StatsCommand),
+    /// Retarget hand tracking (OpenXR, Quest streamer logs, MANO-21 keypoints) to robot hand joints.
+    Retarget(Box<retarget::RetargetCommand>),
     /// Check a dataset: schema, shapes, NaN/Inf, joint limits, masks, manifest checksums.
     Validate(validate::ValidateCommand),
     /// Topics, types, counts and time range of robot logs (MCAP, ROS1 .bag, ROS2 .db3, rosbag2 directories).
@@ -95,6 +98,7 @@ pub fn main() -> ExitCode {
         Command::Stats(c) => stats::run(&cli, c, &out),
         Command::Validate(c) => validate::run(c, &out),
         Command::Inspect(c) => inspect::run(c, &out),
+        Command::Retarget(c) => retarget::run(&cli, c, &out),
         Command::Samples(c) => samples::run(&cli, c, &out),
     };
     match result {

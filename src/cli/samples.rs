@@ -80,6 +80,8 @@ pub fn run(cli: &Cli, cmd: &SamplesCommand, out: &Output) -> anyhow::Result<Exit
         write_episode(&npy.join(name), &episode)?;
         out.say(format!("wrote {}", npy.join(name).display()));
     }
+    // Quest hand tracking recordings for retargeting.
+    super::retarget::write_samples(&dir.join("quest"), &codebook, out)?;
     // Robot logs: the same session as MCAP, ROS1 bag and ROS2 sqlite3 (needs the rosbags feature).
     match satdata::sources::robot::samples::write_samples(&dir.join("robot"), &codebook) {
         Ok(files) => {
