@@ -41,4 +41,32 @@ fn main() {
     let out_dir = std::env::var("OUT_DIR").expect("cargo sets OUT_DIR");
     std::fs::write(Path::new(&out_dir).join("builtin_codebook.rs"), out)
         .expect("write generated file");
+    embed_sim_presets(root, Path::new(&out_dir));
+}
+
+/// Embeds the built-in `ingest sim` presets (`presets/sim/*.toml`).
+fn embed_sim_presets(root: &Path, out_dir: &Path) {
+    let dir = root.join("presets").join("sim");
+    println!("cargo:rerun-if-changed={}", dir.display());
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .expect("presets/sim exists")
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    let mut out = String::from("/// Built-in simulation presets: (file name relative to the repository, contents).\n");
+    out.push_str("pub const BUILTIN_SIM_PRESETS: &[(&str, &str)] = &[\n");
+    for f in &files {
+        println!("cargo:rerun-if-changed={}", f.display());
+        let name = f.file_name().expect("file name").to_string_lossy().to_string();
+        writeln!(
+            out,
+            "    (\"presets/sim/{name}\", include_str!({:?})),",
+            f.display().to_string()
+        )
+        .expect("write to string");
+    }
+    out.push_str("];\n");
+    std::fs::write(out_dir.join("builtin_sim_presets.rs"), out).expect("write generated file");
 }

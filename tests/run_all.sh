@@ -2,8 +2,9 @@
 # Runs every check of the project: formatting, clippy, and all tests of the workspace.
 # It first installs what the tests need, when missing:
 #   - fontconfig and a TrueType font (Debian packages fontconfig, fonts-dejavu-core) for chart tests;
-#   - a Python virtual environment in .venv with tests/requirements.txt (pyarrow, polars, numpy) for the
-#     tests that read shards with other tools.
+#   - the HDF5 C library (Debian package libhdf5-dev) for the `hdf5` feature (`ingest sim` on Minari / D4RL);
+#   - a Python virtual environment in .venv with tests/requirements.txt (pyarrow, polars, numpy; zarr,
+#     numcodecs, h5py) for the tests that read shards and sample stores with other tools.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -13,8 +14,14 @@ if ! command -v fc-match >/dev/null 2>&1 || [ -z "$(fc-match -f '%{file}' sans-s
   $SUDO apt-get update -qq && $SUDO apt-get install -y -qq fontconfig fonts-dejavu-core >/dev/null
 fi
 
+if ! pkg-config --exists hdf5 2>/dev/null && [ ! -f /usr/include/hdf5/serial/hdf5.h ]; then
+  echo "== installing libhdf5-dev and pkg-config (the hdf5 feature)"
+  SUDO=""; [ "$(id -u)" = 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq && $SUDO apt-get install -y -qq libhdf5-dev pkg-config >/dev/null
+fi
+
 PY="${PYTHON:-python3}"
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, zarr, numcodecs, h5py" 2>/dev/null; then
   echo "== creating .venv with tests/requirements.txt"
   "$PY" -m venv .venv
   .venv/bin/python -m pip install -q --upgrade pip

@@ -1,5 +1,7 @@
 //! The committed `samples/` are what `satdata samples generate` writes, byte for byte, and the README's
-//! main job (ingesting them) gives a valid dataset with the expected contents.
+//! main job (ingesting them) gives a valid dataset with the expected contents. `samples/sim/` (zarr and
+//! HDF5 stores in the upstream layouts) is written by the Python `zarr` / `h5py` packages through
+//! `samples/sim/make_samples.py`; tests/sim.rs regenerates and compares it.
 
 mod common;
 
@@ -12,7 +14,10 @@ fn committed_samples_are_regenerated_byte_for_byte() {
         dir.path().to_str().unwrap(),
     ]));
     let fresh = common::tree(dir.path());
-    let committed = common::tree(&common::root().join("samples"));
+    let committed: Vec<_> = common::tree(&common::root().join("samples"))
+        .into_iter()
+        .filter(|(name, _)| !name.starts_with("sim/"))
+        .collect();
     let names = |t: &[(String, Vec<u8>)]| t.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
     assert_eq!(names(&fresh), names(&committed));
     for ((name, a), (_, b)) in fresh.iter().zip(&committed) {

@@ -14,6 +14,7 @@ use satdata::resample::ResampleOptions;
 use satdata::shard::ShardWriterOptions;
 use satdata::sources::Source;
 use satdata::sources::npy::NpySource;
+use satdata::sources::sim::{FilterCounts, SimOptions, SimSource, SuccessRule};
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 
 use super::{Cli, Output};
@@ -72,6 +73,29 @@ enum SourceCommand {
         /// Episode directories, or directories holding them.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+    /// Simulated expert rollouts: DP3 / 3D ManiFlow zarr stores (data/action, data/state,
+    /// data/point_cloud, meta/episode_ends) and Minari / D4RL HDF5 datasets (the latter with the `hdf5`
+    /// feature). A preset per benchmark task (Adroit, DexArt, Bi-DexHands) maps action columns to codebook
+    /// joints; HDF5 episodes are filtered for success.
+    Sim {
+        /// Zarr store directories, Minari dataset directories or .hdf5 files.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// Built-in preset name (see presets/sim/) or a preset TOML file [default: picked by store name].
+        #[arg(long)]
+        preset: Option<String>,
+        /// Keep every HDF5 episode (no success filtering).
+        #[arg(long)]
+        keep_all: bool,
+        /// Least steps with the success signal set for an HDF5 episode to count as successful.
+        #[arg(long, default_value_t = 1)]
+        success_steps: usize,
+        /// Reward rule: keep HDF5 episodes whose return (sum of rewards) is at least this.
+        #[arg(long, allow_negative_numbers = true)]
+        min_return: Option<f64>,
         #[command(flatten)]
         common: CommonArgs,
     },
@@ -174,6 +198,7 @@ impl CommonArgs {
 
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
     let codebook = cli.codebook()?;
+    let mut filter: Option<FilterCounts> = None;
     let (source, common): (Box<dyn Source>, &CommonArgs) = match &cmd.source {
         SourceCommand::Synthetic {
             embodiments,
@@ -201,6 +226,29 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             (Box::new(SyntheticSource::new(opts, &codebook)?), common)
         }
         SourceCommand::Npy { inputs, common } => (Box::new(NpySource::new(inputs.clone())), common),
+        SourceCommand::Sim {
+            inputs,
+            preset,
+            keep_all,
+            success_steps,
+            min_return,
+            common,
+        } => {
+            let source = SimSource::new(
+                SimOptions {
+                    inputs: inputs.clone(),
+                    preset: preset.clone(),
+                    success: SuccessRule {
+                        keep_all: *keep_all,
+                        min_success_steps: *success_steps,
+                        min_return: *min_return,
+                    },
+                },
+                &codebook,
+            )?;
+            filter = Some(source.filter_counts());
+            (Box::new(source), common)
+        }
     };
     let options = common.options()?;
     let progress = progress_bar(out);
@@ -213,7 +261,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     )
     .with_context(|| format!("ingest into {}", common.out.display()))?;
     progress.finish_and_clear();
-    report(&summary, out)?;
+    report(&summary, filter.as_ref(), out)?;
     Ok(
         if summary.episodes == 0 || (common.strict && !summary.skipped.is_empty()) {
             ExitCode::FAILURE
@@ -237,9 +285,13 @@ fn progress_bar(out: &Output) -> ProgressBar {
     bar
 }
 
-fn report(s: &RunSummary, out: &Output) -> anyhow::Result<()> {
+fn report(s: &RunSummary, filter: Option<&FilterCounts>, out: &Output) -> anyhow::Result<()> {
     if out.json {
-        return out.json(s);
+        let mut v = serde_json::to_value(s)?;
+        if let (Some(f), Some(obj)) = (filter, v.as_object_mut()) {
+            obj.insert("success_filter".into(), serde_json::to_value(f)?);
+        }
+        return out.json(&v);
     }
     for skip in &s.skipped {
         eprintln!(
@@ -260,6 +312,12 @@ fn report(s: &RunSummary, out: &Output) -> anyhow::Result<()> {
         s.skipped.len(),
         s.seconds
     ));
+    if let Some(f) = filter {
+        out.say(format!(
+            "success filter: kept {} episode(s), dropped {} unsuccessful",
+            f.kept, f.dropped
+        ));
+    }
     if s.episodes == 0 {
         eprintln!("satdata: error: no episode could be written");
     }

@@ -4,6 +4,7 @@
 //! ([`Source::load`]), so one bad episode fails alone.
 
 pub mod npy;
+pub mod sim;
 pub mod synthetic;
 
 use std::path::PathBuf;

@@ -1,0 +1,473 @@
+//! Benchmark presets: how one task's action columns become codebook joints.
+//!
+//! A preset is a TOML file (the built-in ones are `presets/sim/*.toml`, compiled in; `--preset FILE` reads
+//! any other without recompiling). It names the embodiment, the instruction, one entry per action column
+//! (the joint it drives and the unit conversion) and, per store format (`[zarr]` for DP3 / 3D ManiFlow
+//! stores, `[hdf5]` for Minari / D4RL files), the control rate and which state columns are measured joint
+//! positions. See `presets/sim/README.md` for the format.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::codebook::{Codebook, Embodiment};
+use crate::episode::JointMatrix;
+use crate::sources::SourceError;
+
+include!(concat!(env!("OUT_DIR"), "/builtin_sim_presets.rs"));
+
+/// How a stored action value becomes a joint position target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unit {
+    /// A normalized actuator command a in [-1, 1] (clipped, as the environments clip it), mapped onto the
+    /// actuator's control range: lo + (a + 1) / 2 * (hi - lo).
+    Normalized,
+    /// Stored as is (already radians / metres, or a command the preset's notes explain).
+    Raw,
+    /// The joint's measured position one frame later (for controllers that integrate a velocity or
+    /// end-effector command into the next joint target); the last frame holds its own position.
+    NextState,
+}
+
+/// One action column.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionColumn {
+    /// Codebook joint name (in the preset's embodiment).
+    pub joint: String,
+    /// Unit conversion.
+    pub unit: Unit,
+    /// Control range [lo, hi] of a `normalized` column.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range: Option<[f64; 2]>,
+}
+
+/// What a store format records for this task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormatLayout {
+    /// Control rate of the recorded steps (Hz): the episode's timestamps are k / rate_hz.
+    pub rate_hz: f64,
+    /// First state column of `state_joints`.
+    #[serde(default)]
+    pub state_offset: usize,
+    /// Joints whose measured positions are state columns state_offset, state_offset + 1, ... Action joints
+    /// not listed take their converted action as position; an empty list means positions = actions.
+    #[serde(default)]
+    pub state_joints: Vec<String>,
+    /// Least state width (columns) the store must have; default state_offset + state_joints.len().
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_width: Option<usize>,
+}
+
+/// A benchmark task preset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Preset {
+    /// Preset name (`adroit_door`).
+    pub name: String,
+    /// Benchmark (`adroit`, `dexart`, `bidexhands`).
+    pub benchmark: String,
+    /// Task within the benchmark.
+    pub task: String,
+    /// Codebook embodiment.
+    pub embodiment: String,
+    /// Language instruction of every episode.
+    pub instruction: String,
+    /// Substrings of a store's name or a Minari dataset id that pick this preset when none is given.
+    #[serde(default)]
+    pub matches: Vec<String>,
+    /// Where the facts come from and what is assumed.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub notes: String,
+    /// One entry per action column, in column order.
+    pub actions: Vec<ActionColumn>,
+    /// Layout of DP3 / 3D ManiFlow zarr stores of this task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zarr: Option<FormatLayout>,
+    /// Layout of Minari / D4RL HDF5 files of this task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hdf5: Option<FormatLayout>,
+}
+
+/// Store formats a preset can describe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// DP3 / 3D ManiFlow zarr v2 store.
+    Zarr,
+    /// Minari / D4RL HDF5 file.
+    Hdf5,
+}
+
+impl Format {
+    /// The preset section name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Format::Zarr => "zarr",
+            Format::Hdf5 => "hdf5",
+        }
+    }
+}
+
+/// One episode's joint data after conversion (columns in preset action order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Converted {
+    /// Measured (or, where unknown, commanded) joint positions.
+    pub positions: JointMatrix,
+    /// Commanded joint targets.
+    pub actions: JointMatrix,
+    /// Values moved onto the codebook's joint limits.
+    pub clamped: usize,
+}
+
+impl Preset {
+    /// Parses a preset; `origin` names the file in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Preset, SourceError> {
+        toml::from_str(text).map_err(|e| SourceError::format(origin, format!("preset: {e}")))
+    }
+
+    /// Reads a preset file.
+    pub fn from_file(path: &Path) -> Result<Preset, SourceError> {
+        let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
+        Preset::parse(&text, &path.display().to_string())
+    }
+
+    /// All built-in presets, in name order.
+    pub fn builtin_all() -> Result<Vec<Preset>, SourceError> {
+        let mut all = BUILTIN_SIM_PRESETS
+            .iter()
+            .map(|(file, text)| Preset::parse(text, file))
+            .collect::<Result<Vec<_>, _>>()?;
+        all.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok(all)
+    }
+
+    /// A built-in preset by name.
+    pub fn builtin(name: &str) -> Result<Preset, SourceError> {
+        let all = Preset::builtin_all()?;
+        let names: Vec<&str> = all.iter().map(|p| p.name.as_str()).collect();
+        let known = names.join(", ");
+        all.iter().find(|p| p.name == name).cloned().ok_or_else(|| {
+            SourceError::Config(format!(
+                "no built-in preset `{name}` (built-in: {known}); or pass a preset file"
+            ))
+        })
+    }
+
+    /// A preset by built-in name, or from a file when `name_or_path` is an existing path or ends in .toml.
+    pub fn resolve(name_or_path: &str) -> Result<Preset, SourceError> {
+        let p = Path::new(name_or_path);
+        if p.is_file() || name_or_path.ends_with(".toml") {
+            Preset::from_file(p)
+        } else {
+            Preset::builtin(name_or_path)
+        }
+    }
+
+    /// The built-in preset whose `matches` occur in `store_name` (the longest match wins).
+    pub fn detect(store_name: &str) -> Result<Preset, SourceError> {
+        let all = Preset::builtin_all()?;
+        let mut best: Vec<(usize, &Preset)> = Vec::new();
+        for p in &all {
+            if let Some(len) = p
+                .matches
+                .iter()
+                .filter(|m| store_name.contains(m.as_str()))
+                .map(|m| m.len())
+                .max()
+            {
+                best.push((len, p));
+            }
+        }
+        best.sort_by(|a, b| b.0.cmp(&a.0));
+        match best.as_slice() {
+            [] => Err(SourceError::Config(format!(
+                "no built-in preset matches `{store_name}`: pass --preset NAME or --preset FILE (built-in: {})",
+                all.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ")
+            ))),
+            [(l, p), (l2, q), ..] if l == l2 => Err(SourceError::Config(format!(
+                "`{store_name}` matches both presets `{}` and `{}`: pass --preset",
+                p.name, q.name
+            ))),
+            [(_, p), ..] => Ok((*p).clone()),
+        }
+    }
+
+    /// Number of action columns (D_a).
+    pub fn width(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// The layout for `format`, or an error naming the preset.
+    pub fn layout(&self, format: Format) -> Result<&FormatLayout, SourceError> {
+        match format {
+            Format::Zarr => self.zarr.as_ref(),
+            Format::Hdf5 => self.hdf5.as_ref(),
+        }
+        .ok_or_else(|| {
+            SourceError::Config(format!(
+                "preset `{}` has no [{}] section: it does not describe {} stores of this task",
+                self.name,
+                format.as_str(),
+                format.as_str()
+            ))
+        })
+    }
+
+    /// Checks the preset against the codebook; every error names the preset and the entry.
+    pub fn validate<'a>(&self, codebook: &'a Codebook) -> Result<&'a Embodiment, SourceError> {
+        let bad = |m: String| Err(SourceError::Config(format!("preset `{}`: {m}", self.name)));
+        let emb = codebook.embodiment(&self.embodiment)?;
+        if self.actions.is_empty() {
+            return bad("no action columns".into());
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for (c, a) in self.actions.iter().enumerate() {
+            if emb.joint_index(&a.joint).is_none() {
+                return bad(format!(
+                    "action column {c}: `{}` is not a joint of embodiment `{}`",
+                    a.joint, emb.name
+                ));
+            }
+            if !seen.insert(a.joint.as_str()) {
+                return bad(format!(
+                    "action column {c}: joint `{}` is driven twice",
+                    a.joint
+                ));
+            }
+            match (a.unit, a.range) {
+                (Unit::Normalized, Some([lo, hi])) if lo < hi && lo.is_finite() && hi.is_finite() => {}
+                (Unit::Normalized, r) => {
+                    return bad(format!(
+                        "action column {c} (`{}`): a normalized column needs range = [lo, hi] with lo < hi, got {r:?}",
+                        a.joint
+                    ));
+                }
+                (_, Some(_)) => {
+                    return bad(format!(
+                        "action column {c} (`{}`): range is only used by normalized columns",
+                        a.joint
+                    ));
+                }
+                _ => {}
+            }
+        }
+        for format in [Format::Zarr, Format::Hdf5] {
+            let Ok(l) = self.layout(format) else { continue };
+            let section = format.as_str();
+            if !(l.rate_hz > 0.0 && l.rate_hz.is_finite()) {
+                return bad(format!(
+                    "[{section}] rate_hz must be positive, got {}",
+                    l.rate_hz
+                ));
+            }
+            let mut seen = std::collections::BTreeSet::new();
+            for j in &l.state_joints {
+                if emb.joint_index(j).is_none() {
+                    return bad(format!(
+                        "[{section}] state_joints: `{j}` is not a joint of embodiment `{}`",
+                        emb.name
+                    ));
+                }
+                if !seen.insert(j.as_str()) {
+                    return bad(format!("[{section}] state_joints: `{j}` listed twice"));
+                }
+            }
+            for a in &self.actions {
+                if a.unit == Unit::NextState && !l.state_joints.contains(&a.joint) {
+                    return bad(format!(
+                        "[{section}]: action joint `{}` is next_state but no state column holds it",
+                        a.joint
+                    ));
+                }
+            }
+        }
+        if self.zarr.is_none() && self.hdf5.is_none() {
+            return bad("neither a [zarr] nor an [hdf5] section".into());
+        }
+        Ok(emb)
+    }
+
+    /// Converts one episode: `actions` is frames x width (the stored action columns), `state` frames x
+    /// `state_width` when the store has a state. Values are clamped onto the codebook's joint limits
+    /// (continuous joints excepted) and the count of clamped values is returned.
+    pub fn convert(
+        &self,
+        layout: &FormatLayout,
+        emb: &Embodiment,
+        actions: &[f64],
+        state: Option<(&[f64], usize)>,
+    ) -> Result<Converted, String> {
+        let d = self.width();
+        if d == 0 || actions.len() % d != 0 {
+            return Err(format!(
+                "{} action values do not split into rows of {d}",
+                actions.len()
+            ));
+        }
+        let frames = actions.len() / d;
+        // Per column: the state column of its measured position, if any.
+        let state_col: Vec<Option<usize>> = self
+            .actions
+            .iter()
+            .map(|a| {
+                layout
+                    .state_joints
+                    .iter()
+                    .position(|j| *j == a.joint)
+                    .map(|k| layout.state_offset + k)
+            })
+            .collect();
+        let state = match state {
+            Some((values, width)) => {
+                let needed = layout
+                    .state_width
+                    .unwrap_or(layout.state_offset + layout.state_joints.len());
+                if width < needed {
+                    return Err(format!(
+                        "state has {width} columns, the preset's state layout needs {needed}"
+                    ));
+                }
+                if values.len() != frames * width {
+                    return Err(format!(
+                        "state has {} rows, actions have {frames}",
+                        values.len() / width.max(1)
+                    ));
+                }
+                Some((values, width))
+            }
+            None if state_col.iter().any(Option::is_some) => {
+                return Err("the preset reads positions from the state, but there is none".into());
+            }
+            None => None,
+        };
+        let limits: Vec<Option<(f64, f64)>> = self
+            .actions
+            .iter()
+            .map(|a| {
+                let j = &emb.joints[emb.joint_index(&a.joint).expect("validated preset")];
+                (!j.continuous).then_some((j.lower, j.upper))
+            })
+            .collect();
+        let mut clamped = 0usize;
+        let mut clamp = |c: usize, v: f64| -> f64 {
+            match limits[c] {
+                Some((lo, hi)) if v < lo || v > hi => {
+                    clamped += 1;
+                    v.clamp(lo, hi)
+                }
+                _ => v,
+            }
+        };
+        let measured = |k: usize, c: usize| -> Option<f64> {
+            let (values, width) = state?;
+            state_col[c].map(|s| values[k * width + s])
+        };
+        let mut act = Vec::with_capacity(frames * d);
+        let mut pos = Vec::with_capacity(frames * d);
+        for k in 0..frames {
+            for (c, col) in self.actions.iter().enumerate() {
+                let raw = actions[k * d + c];
+                let target = match col.unit {
+                    Unit::Raw => raw,
+                    Unit::Normalized => {
+                        let [lo, hi] = col.range.expect("validated preset");
+                        lo + (raw.clamp(-1.0, 1.0) + 1.0) / 2.0 * (hi - lo)
+                    }
+                    Unit::NextState => measured((k + 1).min(frames - 1), c)
+                        .expect("validated preset: next_state joints are state joints"),
+                };
+                let target = clamp(c, target);
+                let position = match measured(k, c) {
+                    Some(v) => clamp(c, v),
+                    None => target,
+                };
+                act.push(target);
+                pos.push(position);
+            }
+        }
+        Ok(Converted {
+            positions: JointMatrix::from_values(d, pos),
+            actions: JointMatrix::from_values(d, act),
+            clamped,
+        })
+    }
+
+    /// Where each column's position comes from, for the manifest and episode metadata.
+    pub fn position_sources(&self, layout: &FormatLayout) -> String {
+        if layout.state_joints.is_empty() {
+            return "actions".into();
+        }
+        let from_state = self
+            .actions
+            .iter()
+            .filter(|a| layout.state_joints.contains(&a.joint))
+            .count();
+        if from_state == self.width() {
+            "state".into()
+        } else {
+            format!(
+                "state ({from_state} joints), actions ({} joints)",
+                self.width() - from_state
+            )
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_presets_are_valid_and_have_the_benchmark_widths() {
+        let cb = Codebook::builtin().unwrap();
+        let all = Preset::builtin_all().unwrap();
+        for p in &all {
+            p.validate(&cb)
+                .unwrap_or_else(|e| panic!("{}: {e}", p.name));
+        }
+        let width = |n: &str| all.iter().find(|p| p.name == n).unwrap().width();
+        assert_eq!(width("adroit_pen"), 24);
+        assert_eq!(width("adroit_hammer"), 26);
+        assert_eq!(width("adroit_door"), 28);
+        assert_eq!(width("adroit_relocate"), 30);
+        for t in ["laptop", "faucet", "bucket", "toilet"] {
+            assert_eq!(width(&format!("dexart_{t}")), 22);
+        }
+        assert_eq!(width("bidexhands_handover"), 40);
+        assert_eq!(width("bidexhands_door_open_outward"), 52);
+    }
+
+    #[test]
+    fn detection_prefers_the_longest_match() {
+        assert_eq!(Preset::detect("adroit_door_expert.zarr").unwrap().name, "adroit_door");
+        assert_eq!(Preset::detect("D4RL/hammer/human-v2").unwrap().name, "adroit_hammer");
+        assert!(Preset::detect("mystery.zarr").is_err());
+    }
+
+    #[test]
+    fn normalized_columns_map_onto_the_control_range() {
+        let cb = Codebook::builtin().unwrap();
+        let p = Preset::builtin("adroit_pen").unwrap();
+        let emb = p.validate(&cb).unwrap();
+        let layout = FormatLayout {
+            rate_hz: 50.0,
+            state_offset: 0,
+            state_joints: vec![],
+            state_width: None,
+        };
+        // WRJ1 ctrlrange [-0.52, 0.17]: -1 -> -0.52 (clamped onto the joint limit -0.524 is not needed),
+        // 0 -> -0.175, 2 (clipped to 1) -> 0.17.
+        let mut a = vec![0.0; 3 * 24];
+        a[0] = -1.0;
+        a[24] = 0.0;
+        a[48] = 2.0;
+        let c = p.convert(&layout, emb, &a, None).unwrap();
+        assert!((c.actions.frame(0)[0] + 0.52).abs() < 1e-12);
+        assert!((c.actions.frame(1)[0] + 0.175).abs() < 1e-12);
+        assert!((c.actions.frame(2)[0] - 0.17).abs() < 1e-12);
+        assert_eq!(c.positions, c.actions);
+        assert!(p.convert(&layout, emb, &a[..30], None).is_err());
+    }
+}
