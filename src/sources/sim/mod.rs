@@ -84,6 +84,8 @@ pub struct FilterCounts {
 #[derive(Debug, Clone)]
 struct Store {
     path: PathBuf,
+    /// The file errors name (the store directory, or the HDF5 file inside a Minari dataset).
+    file: PathBuf,
     name: String,
     format: Format,
     preset: Preset,
@@ -156,6 +158,7 @@ impl SimSource {
                     let episodes = zarr_episodes(&zs)?;
                     Store {
                         path: path.clone(),
+                        file: path.clone(),
                         name,
                         format,
                         preset,
@@ -527,6 +530,7 @@ fn open_hdf5(
     }
     Ok(Store {
         path: path.to_path_buf(),
+        file: h.path().to_path_buf(),
         name,
         format: Format::Hdf5,
         preset,
@@ -610,7 +614,7 @@ impl Source for SimSource {
         let (episode, rows) = &store.episodes[k];
         let rows = rows
             .as_ref()
-            .map_err(|m| SourceError::format(&store.path, format!("episode {episode}: {m}")))?;
+            .map_err(|m| SourceError::format(&store.file, format!("episode {episode}: {m}")))?;
         match store.format {
             Format::Zarr => Ok(vec![self.load_zarr(store, *episode, rows)?]),
             #[cfg(feature = "hdf5")]
