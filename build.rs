@@ -55,11 +55,17 @@ fn embed_sim_presets(root: &Path, out_dir: &Path) {
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
     files.sort();
-    let mut out = String::from("/// Built-in simulation presets: (file name relative to the repository, contents).\n");
+    let mut out = String::from(
+        "/// Built-in simulation presets: (file name relative to the repository, contents).\n",
+    );
     out.push_str("pub const BUILTIN_SIM_PRESETS: &[(&str, &str)] = &[\n");
     for f in &files {
         println!("cargo:rerun-if-changed={}", f.display());
-        let name = f.file_name().expect("file name").to_string_lossy().to_string();
+        let name = f
+            .file_name()
+            .expect("file name")
+            .to_string_lossy()
+            .to_string();
         writeln!(
             out,
             "    (\"presets/sim/{name}\", include_str!({:?})),",

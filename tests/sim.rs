@@ -68,10 +68,16 @@ fn adroit_door_zarr_episodes_joints_and_a_known_frame() {
     assert_eq!(ep.frames(), 33);
     assert_eq!(ep.embodiment, "adroit");
     assert_eq!(ep.joint_names.len(), 28, "D_a = the door action width");
-    assert_eq!(&ep.joint_names[..5], ["ARTz", "ARRx", "ARRy", "ARRz", "WRJ1"]);
+    assert_eq!(
+        &ep.joint_names[..5],
+        ["ARTz", "ARRx", "ARRy", "ARRz", "WRJ1"]
+    );
     assert_eq!(ep.joint_names[27], "THJ0");
     assert_eq!(ep.timestamps[1], 0.02, "DP3 Adroit: 50 Hz");
-    assert_eq!(ep.instruction.as_deref().unwrap().split(':').next(), Some("open the door"));
+    assert_eq!(
+        ep.instruction.as_deref().unwrap().split(':').next(),
+        Some("open the door")
+    );
     // Row 40 (episode 1, frame 0) as the Python zarr package reads it: action[40][0] = 0.3130919933319092,
     // action[40][3] = 0.19901570677757263, action[40][4] = 0.32893168926239014, state[40][0] =
     // 0.09200867265462875, point_cloud[40][0] = (-0.03485897555947304, -0.058685921132564545,
@@ -90,14 +96,24 @@ fn adroit_door_zarr_episodes_joints_and_a_known_frame() {
     assert_eq!(p[4], 0.09200867265462875);
     assert_eq!(
         ep.clouds[0].cloud.xyz[0],
-        [-0.03485897555947304, -0.058685921132564545, 0.1735718846321106]
+        [
+            -0.03485897555947304,
+            -0.058685921132564545,
+            0.1735718846321106
+        ]
     );
     assert_eq!(ep.clouds.len(), 33);
     assert_eq!(ep.clouds[0].cloud.len(), 64);
     assert!(ep.clouds[0].cloud.rgb.is_none());
-    assert_eq!(ep.metadata["positions"], "state (24 joints), actions (4 joints)");
+    assert_eq!(
+        ep.metadata["positions"],
+        "state (24 joints), actions (4 joints)"
+    );
     assert!(ep.metadata["clamped_values"].starts_with(|c: char| c.is_ascii_digit()));
-    assert_eq!(ep.metadata["img"], "present in the store, not stored in shards");
+    assert_eq!(
+        ep.metadata["img"],
+        "present in the store, not stored in shards"
+    );
 }
 
 #[test]
@@ -131,7 +147,10 @@ fn sample_counts_follow_t_and_stride_and_tags_come_from_the_codebook() {
     }
     // Arm base first (ARTz is joint 2 of the adroit embodiment), then the hand.
     assert_eq!(&index.row(0)[..5], &[2, 3, 4, 5, 6]);
-    let v2 = common::ok(&common::satdata(&["validate", out.path().to_str().unwrap()]));
+    let v2 = common::ok(&common::satdata(&[
+        "validate",
+        out.path().to_str().unwrap(),
+    ]));
     assert!(v2.contains("valid"), "{v2}");
 }
 
@@ -149,7 +168,11 @@ fn dexart_colours_and_bidexhands_widths() {
     // Arm targets are the next frame's measured arm positions (state columns 0..6).
     let a = ep.actions.as_ref().unwrap();
     assert_eq!(a.frame(0)[..6], ep.positions.frame(1)[..6]);
-    assert_eq!(a.frame(29)[..6], ep.positions.frame(29)[..6], "last frame holds");
+    assert_eq!(
+        a.frame(29)[..6],
+        ep.positions.frame(29)[..6],
+        "last frame holds"
+    );
 
     let src = source(&[&sample("bidexhands_handover.zarr")], None).unwrap();
     let ep = src.load(&src.list().unwrap()[1]).unwrap().remove(0);
@@ -157,7 +180,11 @@ fn dexart_colours_and_bidexhands_widths() {
     assert_eq!(ep.joint_names.len(), 40);
     assert_eq!(ep.joint_names[0], "robot0:WRJ1");
     assert_eq!(ep.joint_names[20], "robot1:WRJ1");
-    assert_eq!(ep.positions, *ep.actions.as_ref().unwrap(), "no state layout: positions = actions");
+    assert_eq!(
+        ep.positions,
+        *ep.actions.as_ref().unwrap(),
+        "no state layout: positions = actions"
+    );
     assert_eq!(ep.timestamps[3], 3.0 / 60.0);
 }
 
@@ -169,7 +196,11 @@ fn bad_zarr_input_fails_alone_naming_store_key_and_episode() {
     // Corrupt chunk: data/action/1.0 holds rows 32..64, read by episodes 0 (0..40) and 1 (40..73).
     let corrupt = tmp.path().join("corrupt.zarr");
     copy_dir(&good, &corrupt);
-    std::fs::write(corrupt.join("data/action/1.0"), b"not a blosc frame at all, just bytes").unwrap();
+    std::fs::write(
+        corrupt.join("data/action/1.0"),
+        b"not a blosc frame at all, just bytes",
+    )
+    .unwrap();
     // Non-increasing episode_ends: [40, 30, 120] as a raw chunk.
     let ends = tmp.path().join("ends.zarr");
     copy_dir(&good, &ends);
@@ -179,7 +210,10 @@ fn bad_zarr_input_fails_alone_naming_store_key_and_episode() {
     let mut meta = meta.as_object().unwrap().clone();
     meta.insert("compressor".into(), serde_json::Value::Null);
     std::fs::write(&zarray, serde_json::to_string(&meta).unwrap()).unwrap();
-    let raw: Vec<u8> = [40i64, 30, 120].iter().flat_map(|v| v.to_le_bytes()).collect();
+    let raw: Vec<u8> = [40i64, 30, 120]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
     std::fs::write(ends.join("meta/episode_ends/0"), raw).unwrap();
     // Missing key: no data/state.
     let nostate = tmp.path().join("nostate.zarr");
@@ -200,20 +234,31 @@ fn bad_zarr_input_fails_alone_naming_store_key_and_episode() {
     for ep in ["corrupt/ep0000", "corrupt/ep0001"] {
         let r = reasons(ep);
         assert!(
-            r.contains("corrupt.zarr") && r.contains("data/action") && r.contains("chunk 1.0 is corrupt"),
+            r.contains("corrupt.zarr")
+                && r.contains("data/action")
+                && r.contains("chunk 1.0 is corrupt"),
             "{r}"
         );
-        assert!(r.contains(&format!("episode {}", &ep[ep.len() - 1..])), "{r}");
+        assert!(
+            r.contains(&format!("episode {}", &ep[ep.len() - 1..])),
+            "{r}"
+        );
     }
     let r = reasons("ends/ep0001");
     assert!(
-        r.contains("ends.zarr") && r.contains("meta/episode_ends") && r.contains("episode 1") && r.contains("must increase"),
+        r.contains("ends.zarr")
+            && r.contains("meta/episode_ends")
+            && r.contains("episode 1")
+            && r.contains("must increase"),
         "{r}"
     );
     for k in 0..3 {
         let r = reasons(&format!("nostate/ep000{k}"));
         assert!(
-            r.contains("nostate.zarr") && r.contains("data/state") && r.contains("missing array") && r.contains(&format!("episode {k}")),
+            r.contains("nostate.zarr")
+                && r.contains("data/state")
+                && r.contains("missing array")
+                && r.contains(&format!("episode {k}")),
             "{r}"
         );
     }
@@ -237,7 +282,8 @@ fn bad_zarr_input_fails_alone_naming_store_key_and_episode() {
 
 #[test]
 fn user_preset_files_need_no_recompile() {
-    let text = std::fs::read_to_string(common::root().join("presets/sim/adroit_door.toml")).unwrap();
+    let text =
+        std::fs::read_to_string(common::root().join("presets/sim/adroit_door.toml")).unwrap();
     let text = text
         .replace("name = \"adroit_door\"", "name = \"my_door\"")
         .replace("rate_hz = 50.0", "rate_hz = 25.0");
@@ -264,7 +310,10 @@ fn user_preset_files_need_no_recompile() {
     assert_eq!(v["frames"], 120, "25 Hz data at 25 fps: no resampling");
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
-    assert_eq!(manifest["sources"][0]["options"]["stores"][0]["preset"], "my_door");
+    assert_eq!(
+        manifest["sources"][0]["options"]["stores"][0]["preset"],
+        "my_door"
+    );
     // A broken preset is an error naming it.
     std::fs::write(&file, "name = \"x\"\n").unwrap();
     let o = common::satdata(&[
@@ -302,11 +351,16 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
 
 #[test]
 fn every_zarr_array_matches_the_python_zarr_reader_bit_for_bit() {
-    let Some(py) = common::python_with(&["zarr", "numcodecs"], "zarr bit-for-bit comparison") else {
+    let Some(py) = common::python_with(&["zarr", "numcodecs"], "zarr bit-for-bit comparison")
+    else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let stores = ["adroit_door_expert.zarr", "dexart_laptop_expert.zarr", "bidexhands_handover.zarr"];
+    let stores = [
+        "adroit_door_expert.zarr",
+        "dexart_laptop_expert.zarr",
+        "bidexhands_handover.zarr",
+    ];
     let mut cmd = Command::new(py);
     cmd.args(["-c", DUMP_ZARR, dir.path().to_str().unwrap()]);
     for s in stores {
@@ -315,31 +369,60 @@ fn every_zarr_array_matches_the_python_zarr_reader_bit_for_bit() {
     let o = cmd.output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let index: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("index.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("index.json")).unwrap())
+            .unwrap();
     let index = index.as_object().unwrap();
     assert_eq!(index.len(), 6 + 5 + 4, "every array of the three stores");
     for (key, info) in index {
         let (store, array) = key.split_once('/').unwrap();
         let zs = ZarrStore::open(&sample(store)).unwrap();
         let arr = zs.array(array).unwrap();
-        let shape: Vec<usize> =
-            info["shape"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+        let shape: Vec<usize> = info["shape"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as usize)
+            .collect();
         assert_eq!(arr.shape(), &shape[..], "{key}");
         let expected = std::fs::read(dir.path().join(info["file"].as_str().unwrap())).unwrap();
         let ours: Vec<u8> = match arr.meta().dtype {
-            DataType::Float(4) => arr.read_all::<f32>().unwrap().iter().flat_map(|v| v.to_le_bytes()).collect(),
-            DataType::Float(8) => arr.read_all::<f64>().unwrap().iter().flat_map(|v| v.to_le_bytes()).collect(),
-            DataType::Int(8) => arr.read_all::<i64>().unwrap().iter().flat_map(|v| v.to_le_bytes()).collect(),
-            DataType::UInt(1) => arr.read_all::<f64>().unwrap().iter().map(|v| *v as u8).collect(),
+            DataType::Float(4) => arr
+                .read_all::<f32>()
+                .unwrap()
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect(),
+            DataType::Float(8) => arr
+                .read_all::<f64>()
+                .unwrap()
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect(),
+            DataType::Int(8) => arr
+                .read_all::<i64>()
+                .unwrap()
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect(),
+            DataType::UInt(1) => arr
+                .read_all::<f64>()
+                .unwrap()
+                .iter()
+                .map(|v| *v as u8)
+                .collect(),
             other => panic!("{key}: unexpected dtype {other:?}"),
         };
-        assert!(ours == expected, "{key}: satdata's values differ from zarr's");
+        assert!(
+            ours == expected,
+            "{key}: satdata's values differ from zarr's"
+        );
     }
 }
 
 #[test]
 fn committed_sim_samples_are_regenerated_byte_for_byte() {
-    let Some(py) = common::python_with(&["zarr", "numcodecs", "h5py"], "sim sample regeneration") else {
+    let Some(py) = common::python_with(&["zarr", "numcodecs", "h5py"], "sim sample regeneration")
+    else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -357,7 +440,10 @@ fn committed_sim_samples_are_regenerated_byte_for_byte() {
     let names = |t: &[(String, Vec<u8>)]| t.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
     assert_eq!(names(&fresh), names(&committed));
     for ((name, a), (_, b)) in fresh.iter().zip(&committed) {
-        assert!(a == b, "samples/sim/{name} differs from what make_samples.py writes; regenerate it");
+        assert!(
+            a == b,
+            "samples/sim/{name} differs from what make_samples.py writes; regenerate it"
+        );
     }
     let total: usize = committed.iter().map(|(_, b)| b.len()).sum();
     assert!(total < 400 << 10, "samples/sim is {total} bytes");
@@ -379,7 +465,11 @@ mod hdf5 {
             ["door-human-v2/episode_0", "door-human-v2/episode_2"]
         );
         let ep = src.load(&keys[1]).unwrap().remove(0);
-        assert_eq!(ep.frames(), 18, "T actions (the T + 1st observation is dropped)");
+        assert_eq!(
+            ep.frames(),
+            18,
+            "T actions (the T + 1st observation is dropped)"
+        );
         assert_eq!(ep.joint_names.len(), 28);
         assert_eq!(ep.timestamps[1], 0.01, "Minari Adroit: 100 Hz");
         assert_eq!(ep.metadata["dataset_id"], "D4RL/door/human-v2");
@@ -389,7 +479,10 @@ mod hdf5 {
         let raw = h.episode(2).unwrap();
         assert_eq!(ep.positions.frame(5)[1], raw.observations[5 * 39]);
         assert_eq!(ep.positions.frame(5)[4], raw.observations[5 * 39 + 3]);
-        assert_eq!(ep.positions.frame(5)[0], ep.actions.as_ref().unwrap().frame(5)[0]);
+        assert_eq!(
+            ep.positions.frame(5)[0],
+            ep.actions.as_ref().unwrap().frame(5)[0]
+        );
 
         // The CLI prints the counts; --keep-all keeps everything.
         let out = tempfile::tempdir().unwrap();
@@ -409,7 +502,10 @@ mod hdf5 {
             common::ok(&common::satdata(&args))
         };
         let text = run(&[]);
-        assert!(text.contains("success filter: kept 2 episode(s), dropped 2 unsuccessful"), "{text}");
+        assert!(
+            text.contains("success filter: kept 2 episode(s), dropped 2 unsuccessful"),
+            "{text}"
+        );
         let text = run(&["--keep-all"]);
         assert!(text.contains("kept 4 episode(s), dropped 0"), "{text}");
         // The reward rule: the successful episodes return 90 and 81, the others less than 0.
@@ -423,7 +519,10 @@ mod hdf5 {
         assert_eq!(src.filter_counts().dropped, 1);
         let keys = src.list().unwrap();
         assert_eq!(keys.len(), 2);
-        let lens: Vec<usize> = keys.iter().map(|k| src.load(k).unwrap()[0].frames()).collect();
+        let lens: Vec<usize> = keys
+            .iter()
+            .map(|k| src.load(k).unwrap()[0].frames())
+            .collect();
         assert_eq!(lens, [15, 20]);
         let ep = src.load(&keys[0]).unwrap().remove(0);
         assert_eq!(ep.joint_names.len(), 26);
@@ -454,12 +553,18 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
         let dir = tempfile::tempdir().unwrap();
         let file = sample("door-human-v2/data/main_data.hdf5");
         let o = Command::new(py)
-            .args(["-c", DUMP_H5, dir.path().to_str().unwrap(), file.to_str().unwrap()])
+            .args([
+                "-c",
+                DUMP_H5,
+                dir.path().to_str().unwrap(),
+                file.to_str().unwrap(),
+            ])
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let index: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.path().join("index.json")).unwrap()).unwrap();
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("index.json")).unwrap())
+                .unwrap();
         let read = |name: &str| -> Vec<f64> {
             let info = &index[name];
             std::fs::read(dir.path().join(info["file"].as_str().unwrap()))
@@ -477,13 +582,31 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
             let obs = read(&format!("{g}/observations"));
             assert_eq!(obs.len(), (steps + 1) * 39);
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&e.observations), bits(&obs[..steps * 39]), "{g}/observations");
-            assert_eq!(bits(&e.actions), bits(&read(&format!("{g}/actions"))), "{g}/actions");
-            assert_eq!(bits(&e.rewards), bits(&read(&format!("{g}/rewards"))), "{g}/rewards");
+            assert_eq!(
+                bits(&e.observations),
+                bits(&obs[..steps * 39]),
+                "{g}/observations"
+            );
+            assert_eq!(
+                bits(&e.actions),
+                bits(&read(&format!("{g}/actions"))),
+                "{g}/actions"
+            );
+            assert_eq!(
+                bits(&e.rewards),
+                bits(&read(&format!("{g}/rewards"))),
+                "{g}/rewards"
+            );
             let success = read(&format!("{g}/infos/success"));
             let s = h.summary(k).unwrap();
-            assert_eq!(s.success_steps, Some(success.iter().filter(|v| **v != 0.0).count()));
-            assert_eq!(s.episode_return, read(&format!("{g}/rewards")).iter().sum::<f64>());
+            assert_eq!(
+                s.success_steps,
+                Some(success.iter().filter(|v| **v != 0.0).count())
+            );
+            assert_eq!(
+                s.episode_return,
+                read(&format!("{g}/rewards")).iter().sum::<f64>()
+            );
         }
     }
 
@@ -522,12 +645,30 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
         let s = common::build(&[&src], out.path(), &o);
         assert_eq!(s.episodes, 2);
         assert_eq!(s.skipped.len(), 2);
-        let r0 = &s.skipped.iter().find(|k| k.episode.ends_with("episode_0")).unwrap().reason;
+        let r0 = &s
+            .skipped
+            .iter()
+            .find(|k| k.episode.ends_with("episode_0"))
+            .unwrap()
+            .reason;
         assert!(
-            r0.contains("main_data.hdf5") && r0.contains("episode 0") && r0.contains("actions") && r0.contains("26 columns"),
+            r0.contains("main_data.hdf5")
+                && r0.contains("episode 0")
+                && r0.contains("actions")
+                && r0.contains("26 columns"),
             "{r0}"
         );
-        let r2 = &s.skipped.iter().find(|k| k.episode.ends_with("episode_2")).unwrap().reason;
-        assert!(r2.contains("main_data.hdf5") && r2.contains("episode_2/actions") && r2.contains("missing"), "{r2}");
+        let r2 = &s
+            .skipped
+            .iter()
+            .find(|k| k.episode.ends_with("episode_2"))
+            .unwrap()
+            .reason;
+        assert!(
+            r2.contains("main_data.hdf5")
+                && r2.contains("episode_2/actions")
+                && r2.contains("missing"),
+            "{r2}"
+        );
     }
 }

@@ -92,7 +92,8 @@ impl Hdf5Store {
         } else {
             path.to_path_buf()
         };
-        let file = File::open(&file_path).map_err(|e| err(&file_path, "/", format!("cannot open as HDF5: {e}")))?;
+        let file = File::open(&file_path)
+            .map_err(|e| err(&file_path, "/", format!("cannot open as HDF5: {e}")))?;
         let mut dataset_id = read_string_attr(&file, "dataset_id");
         if dataset_id.is_none() {
             let meta = file_path.with_file_name("metadata.json");
@@ -201,7 +202,10 @@ impl Hdf5Store {
             return Err(err(
                 &self.path,
                 &key(&prefix, "observations"),
-                format!("{obs_rows} rows for {steps} actions: expected {steps} or {}", steps + 1),
+                format!(
+                    "{obs_rows} rows for {steps} actions: expected {steps} or {}",
+                    steps + 1
+                ),
             ));
         }
         observations.truncate(steps * obs_width);
@@ -254,16 +258,23 @@ impl Hdf5Store {
         let shape = ds.shape();
         let n = shape.first().copied().unwrap_or(0);
         if shape.len() != 1 && !(shape.len() == 2 && shape[1] == 1) {
-            return Err(err(&self.path, &k, format!("shape {shape:?}, expected (steps,)")));
+            return Err(err(
+                &self.path,
+                &k,
+                format!("shape {shape:?}, expected (steps,)"),
+            ));
         }
         let values = if is_bool(&ds) {
-            read_bools(&ds, rows.clone(), n).map_err(|e| err(&self.path, &k, e))?
+            read_bools(&ds, rows.clone(), n)
+                .map_err(|e| err(&self.path, &k, e))?
                 .into_iter()
                 .map(|b| f64::from(u8::from(b)))
                 .collect()
         } else {
             match rows {
-                Some(r) => ds.read_slice_1d::<f64, _>(r).map(|a| a.iter().copied().collect()),
+                Some(r) => ds
+                    .read_slice_1d::<f64, _>(r)
+                    .map(|a| a.iter().copied().collect()),
                 None => ds.read_raw::<f64>(),
             }
             .map_err(|e| err(&self.path, &k, e.to_string()))?
@@ -285,7 +296,9 @@ impl Hdf5Store {
             return Err(err(
                 &self.path,
                 &k,
-                format!("shape {shape:?}, expected (steps, columns) (dict observation spaces are not supported)"),
+                format!(
+                    "shape {shape:?}, expected (steps, columns) (dict observation spaces are not supported)"
+                ),
             ));
         }
         let width = shape[1];
@@ -377,10 +390,15 @@ fn d4rl_episodes(file: &File, path: &Path) -> Result<Vec<Range<usize>>, Hdf5Erro
                     .map(|b| f64::from(u8::from(b)))
                     .collect()
             } else {
-                ds.read_raw::<f64>().map_err(|e| err(path, name, e.to_string()))?
+                ds.read_raw::<f64>()
+                    .map_err(|e| err(path, name, e.to_string()))?
             };
             if flags.len() != n {
-                return Err(err(path, name, format!("{} steps, actions have {n}", flags.len())));
+                return Err(err(
+                    path,
+                    name,
+                    format!("{} steps, actions have {n}", flags.len()),
+                ));
             }
             for (e, f) in ends.iter_mut().zip(flags) {
                 *e |= f != 0.0;
@@ -388,7 +406,11 @@ fn d4rl_episodes(file: &File, path: &Path) -> Result<Vec<Range<usize>>, Hdf5Erro
         }
     }
     if !any {
-        return Err(err(path, "timeouts", "a D4RL file needs terminals or timeouts to split episodes"));
+        return Err(err(
+            path,
+            "timeouts",
+            "a D4RL file needs terminals or timeouts to split episodes",
+        ));
     }
     let mut out = Vec::new();
     let mut start = 0;

@@ -212,14 +212,22 @@ impl SimSource {
             .collect()
     }
 
-    fn load_zarr(&self, store: &Store, episode: usize, rows: &Range<usize>) -> Result<Episode, SourceError> {
+    fn load_zarr(
+        &self,
+        store: &Store,
+        episode: usize,
+        rows: &Range<usize>,
+    ) -> Result<Episode, SourceError> {
         let layout = store.preset.layout(Format::Zarr)?;
         let at = Some((episode, rows));
         let zs = ZarrStore::open(&store.path).map_err(|e| zarr_error(e, None))?;
         let bad = |key: &str, message: String| {
             SourceError::format(
                 &store.path,
-                format!("episode {episode} (rows {}..{}): {key}: {message}", rows.start, rows.end),
+                format!(
+                    "episode {episode} (rows {}..{}): {key}: {message}",
+                    rows.start, rows.end
+                ),
             )
         };
         let action = zs.array("data/action").map_err(|e| zarr_error(e, at))?;
@@ -234,7 +242,9 @@ impl SimSource {
                 ),
             ));
         }
-        let actions: Vec<f64> = action.read_rows(rows.clone()).map_err(|e| zarr_error(e, at))?;
+        let actions: Vec<f64> = action
+            .read_rows(rows.clone())
+            .map_err(|e| zarr_error(e, at))?;
         let state = if layout.state_joints.is_empty() {
             None
         } else {
@@ -250,18 +260,41 @@ impl SimSource {
                 ));
             }
             let width = s.shape()[1];
-            Some((s.read_rows::<f64>(rows.clone()).map_err(|e| zarr_error(e, at))?, width))
+            Some((
+                s.read_rows::<f64>(rows.clone())
+                    .map_err(|e| zarr_error(e, at))?,
+                width,
+            ))
         };
         let converted = store
             .preset
-            .convert(layout, &store.embodiment, &actions, state.as_ref().map(|(v, w)| (&v[..], *w)))
-            .map_err(|m| bad(if m.starts_with("state") { "data/state" } else { "data/action" }, m))?;
+            .convert(
+                layout,
+                &store.embodiment,
+                &actions,
+                state.as_ref().map(|(v, w)| (&v[..], *w)),
+            )
+            .map_err(|m| {
+                bad(
+                    if m.starts_with("state") {
+                        "data/state"
+                    } else {
+                        "data/action"
+                    },
+                    m,
+                )
+            })?;
         let frames = rows.len();
         let timestamps: Vec<f64> = (0..frames).map(|k| k as f64 / layout.rate_hz).collect();
         let clouds = if zs.has_array("data/point_cloud") {
-            let pc = zs.array("data/point_cloud").map_err(|e| zarr_error(e, at))?;
+            let pc = zs
+                .array("data/point_cloud")
+                .map_err(|e| zarr_error(e, at))?;
             let shape = pc.shape().to_vec();
-            if shape.len() != 3 || shape[0] != action.shape()[0] || !(shape[2] == 3 || shape[2] == 6) {
+            if shape.len() != 3
+                || shape[0] != action.shape()[0]
+                || !(shape[2] == 3 || shape[2] == 6)
+            {
                 return Err(bad(
                     "data/point_cloud",
                     format!(
@@ -291,7 +324,12 @@ impl SimSource {
             source: "sim".into(),
             domain: Domain::Sim,
             embodiment: store.embodiment.name.clone(),
-            joint_names: store.preset.actions.iter().map(|a| a.joint.clone()).collect(),
+            joint_names: store
+                .preset
+                .actions
+                .iter()
+                .map(|a| a.joint.clone())
+                .collect(),
             timestamps,
             positions: converted.positions,
             actions: Some(converted.actions),
@@ -305,8 +343,17 @@ impl SimSource {
         Ok(episode)
     }
 
-    fn metadata(&self, store: &Store, episode: usize, rate: f64, clamped: usize) -> BTreeMap<String, String> {
-        let layout = store.preset.layout(store.format).expect("checked when opened");
+    fn metadata(
+        &self,
+        store: &Store,
+        episode: usize,
+        rate: f64,
+        clamped: usize,
+    ) -> BTreeMap<String, String> {
+        let layout = store
+            .preset
+            .layout(store.format)
+            .expect("checked when opened");
         let mut m = BTreeMap::new();
         m.insert("benchmark".into(), store.preset.benchmark.clone());
         m.insert("task".into(), store.preset.task.clone());
@@ -333,7 +380,10 @@ impl SimSource {
         let e = h.episode(k).map_err(hdf5_error)?;
         let d = store.preset.width();
         let bad = |key: &str, message: String| {
-            SourceError::format(h.path(), format!("episode {k} ({}): {key}: {message}", summary.name))
+            SourceError::format(
+                h.path(),
+                format!("episode {k} ({}): {key}: {message}", summary.name),
+            )
         };
         if e.action_width != d {
             return Err(bad(
@@ -348,7 +398,16 @@ impl SimSource {
         let converted = store
             .preset
             .convert(layout, &store.embodiment, &e.actions, state)
-            .map_err(|m| bad(if m.starts_with("state") { "observations" } else { "actions" }, m))?;
+            .map_err(|m| {
+                bad(
+                    if m.starts_with("state") {
+                        "observations"
+                    } else {
+                        "actions"
+                    },
+                    m,
+                )
+            })?;
         let frames = e.actions.len() / d;
         let mut metadata = self.metadata(store, k, layout.rate_hz, converted.clamped);
         metadata.insert("group".into(), summary.name.clone());
@@ -364,7 +423,12 @@ impl SimSource {
             source: "sim".into(),
             domain: Domain::Sim,
             embodiment: store.embodiment.name.clone(),
-            joint_names: store.preset.actions.iter().map(|a| a.joint.clone()).collect(),
+            joint_names: store
+                .preset
+                .actions
+                .iter()
+                .map(|a| a.joint.clone())
+                .collect(),
             timestamps: (0..frames).map(|i| i as f64 / layout.rate_hz).collect(),
             positions: converted.positions,
             actions: Some(converted.actions),
@@ -392,8 +456,12 @@ fn unique_name(stores: &[Store], name: &str) -> String {
 
 /// Episode row ranges from `meta/episode_ends`; an end that does not follow the previous one (or lies
 /// beyond the data) makes that episode alone unreadable.
-fn zarr_episodes(zs: &ZarrStore) -> Result<Vec<(usize, Result<Range<usize>, String>)>, SourceError> {
-    let ends_arr = zs.array("meta/episode_ends").map_err(|e| zarr_error(e, None))?;
+fn zarr_episodes(
+    zs: &ZarrStore,
+) -> Result<Vec<(usize, Result<Range<usize>, String>)>, SourceError> {
+    let ends_arr = zs
+        .array("meta/episode_ends")
+        .map_err(|e| zarr_error(e, None))?;
     if ends_arr.shape().len() != 1 {
         return Err(zarr_error(
             ZarrError {

@@ -184,7 +184,10 @@ impl Preset {
         match best.as_slice() {
             [] => Err(SourceError::Config(format!(
                 "no built-in preset matches `{store_name}`: pass --preset NAME or --preset FILE (built-in: {})",
-                all.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ")
+                all.iter()
+                    .map(|p| p.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))),
             [(l, p), (l2, q), ..] if l == l2 => Err(SourceError::Config(format!(
                 "`{store_name}` matches both presets `{}` and `{}`: pass --preset",
@@ -237,7 +240,8 @@ impl Preset {
                 ));
             }
             match (a.unit, a.range) {
-                (Unit::Normalized, Some([lo, hi])) if lo < hi && lo.is_finite() && hi.is_finite() => {}
+                (Unit::Normalized, Some([lo, hi]))
+                    if lo < hi && lo.is_finite() && hi.is_finite() => {}
                 (Unit::Normalized, r) => {
                     return bad(format!(
                         "action column {c} (`{}`): a normalized column needs range = [lo, hi] with lo < hi, got {r:?}",
@@ -441,8 +445,14 @@ mod tests {
 
     #[test]
     fn detection_prefers_the_longest_match() {
-        assert_eq!(Preset::detect("adroit_door_expert.zarr").unwrap().name, "adroit_door");
-        assert_eq!(Preset::detect("D4RL/hammer/human-v2").unwrap().name, "adroit_hammer");
+        assert_eq!(
+            Preset::detect("adroit_door_expert.zarr").unwrap().name,
+            "adroit_door"
+        );
+        assert_eq!(
+            Preset::detect("D4RL/hammer/human-v2").unwrap().name,
+            "adroit_hammer"
+        );
         assert!(Preset::detect("mystery.zarr").is_err());
     }
 

@@ -535,7 +535,9 @@ impl ZarrArray {
         let decoded = match self.meta.compressor {
             Compressor::None => Ok(raw),
             Compressor::Blosc => blosc_decompress(&raw),
-            Compressor::Zstd => zstd::bulk::decompress(&raw, nbytes).map_err(|e| format!("zstd: {e}")),
+            Compressor::Zstd => {
+                zstd::bulk::decompress(&raw, nbytes).map_err(|e| format!("zstd: {e}"))
+            }
             Compressor::Zlib => {
                 let mut v = Vec::with_capacity(nbytes);
                 flate2::read::ZlibDecoder::new(&raw[..])
@@ -580,7 +582,8 @@ pub fn blosc_decompress(src: &[u8]) -> Result<Vec<u8>, String> {
     let mut nbytes = 0usize;
     // SAFETY: c-blosc reads at most `src.len()` bytes of `src` (it checks the header's compressed size
     // against it) and writes `nbytes` through the pointer.
-    let rc = unsafe { blosc_src::blosc_cbuffer_validate(src.as_ptr().cast(), src.len(), &mut nbytes) };
+    let rc =
+        unsafe { blosc_src::blosc_cbuffer_validate(src.as_ptr().cast(), src.len(), &mut nbytes) };
     if rc < 0 {
         return Err(format!(
             "not a valid Blosc frame ({} bytes; the header's sizes do not match the chunk file)",
@@ -678,7 +681,11 @@ mod tests {
         for i in 0..5 {
             for j in 0..3 {
                 for k in 0..2 {
-                    let expect = if (i / 2, j / 2, k) == (1, 1, 1) { -1.0 } else { value(i, j, k) };
+                    let expect = if (i / 2, j / 2, k) == (1, 1, 1) {
+                        -1.0
+                    } else {
+                        value(i, j, k)
+                    };
                     assert_eq!(all[(i * 3 + j) * 2 + k], expect, "({i},{j},{k})");
                 }
             }
