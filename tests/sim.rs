@@ -80,7 +80,7 @@ fn adroit_door_zarr_episodes_joints_and_a_known_frame() {
     );
     // Row 40 (episode 1, frame 0) as the Python zarr package reads it: action[40][0] = 0.3130919933319092,
     // action[40][3] = 0.19901570677757263, action[40][4] = 0.32893168926239014, state[40][0] =
-    // 0.09200867265462875, point_cloud[40][0] = (-0.03485897555947304, -0.058685921132564545,
+    // 0.09200867265462875, point_cloud[40][0] = (-0.03485897555947304, -0.05868592,
     // 0.1735718846321106).
     let a = ep.actions.as_ref().unwrap().frame(0);
     let p = ep.positions.frame(0);
@@ -96,11 +96,7 @@ fn adroit_door_zarr_episodes_joints_and_a_known_frame() {
     assert_eq!(p[4], 0.09200867265462875);
     assert_eq!(
         ep.clouds[0].cloud.xyz[0],
-        [
-            -0.03485897555947304,
-            -0.058685921132564545,
-            0.1735718846321106
-        ]
+        [-0.034858976, -0.05868592, 0.17357188]
     );
     assert_eq!(ep.clouds.len(), 33);
     assert_eq!(ep.clouds[0].cloud.len(), 64);
@@ -628,8 +624,10 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let mut opts = SuccessRule::default();
-        opts.keep_all = true;
+        let opts = SuccessRule {
+            keep_all: true,
+            ..SuccessRule::default()
+        };
         let src = SimSource::new(
             SimOptions {
                 inputs: vec![ds.clone()],

@@ -80,6 +80,10 @@ pub struct FilterCounts {
     pub dropped: usize,
 }
 
+/// Per episode of a store: its index there and its rows (zarr) or index range (HDF5), or why it cannot be
+/// read.
+type EpisodeTable = Vec<(usize, Result<Range<usize>, String>)>;
+
 /// One input store, opened.
 #[derive(Debug, Clone)]
 struct Store {
@@ -91,7 +95,7 @@ struct Store {
     preset: Preset,
     embodiment: Embodiment,
     /// Per episode: its rows (zarr) or index (HDF5), or why it cannot be read.
-    episodes: Vec<(usize, Result<Range<usize>, String>)>,
+    episodes: EpisodeTable,
     counts: FilterCounts,
 }
 
@@ -456,9 +460,7 @@ fn unique_name(stores: &[Store], name: &str) -> String {
 
 /// Episode row ranges from `meta/episode_ends`; an end that does not follow the previous one (or lies
 /// beyond the data) makes that episode alone unreadable.
-fn zarr_episodes(
-    zs: &ZarrStore,
-) -> Result<Vec<(usize, Result<Range<usize>, String>)>, SourceError> {
+fn zarr_episodes(zs: &ZarrStore) -> Result<EpisodeTable, SourceError> {
     let ends_arr = zs
         .array("meta/episode_ends")
         .map_err(|e| zarr_error(e, None))?;

@@ -180,7 +180,7 @@ impl Preset {
                 best.push((len, p));
             }
         }
-        best.sort_by(|a, b| b.0.cmp(&a.0));
+        best.sort_by_key(|b| std::cmp::Reverse(b.0));
         match best.as_slice() {
             [] => Err(SourceError::Config(format!(
                 "no built-in preset matches `{store_name}`: pass --preset NAME or --preset FILE (built-in: {})",
@@ -304,7 +304,7 @@ impl Preset {
         state: Option<(&[f64], usize)>,
     ) -> Result<Converted, String> {
         let d = self.width();
-        if d == 0 || actions.len() % d != 0 {
+        if d == 0 || !actions.len().is_multiple_of(d) {
             return Err(format!(
                 "{} action values do not split into rows of {d}",
                 actions.len()
