@@ -6,8 +6,9 @@
 #                         satdata vs a plain rosbags script
 #   bench/run.sh retarget vector retargeting of a synthetic xHand recording: satdata vs dex_retargeting
 #                         (in its own venv .venv-bench, bench/requirements-retarget.txt; needs ../shared)
+#   bench/run.sh sim      zarr -> shards (ingest sim), frames/s: satdata vs zarr + numpy + pyarrow
 #   bench/run.sh stats    dataset statistics over >= 1 GB: satdata vs pyarrow + numpy and polars (bench/stats.sh)
-#   bench/run.sh          fps, layout and robot
+#   bench/run.sh          fps, layout, robot and sim
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what="${1:-all}"
@@ -24,7 +25,7 @@ fi
 if [ "$what" = stats ]; then
   exec bench/stats.sh
 fi
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags, zarr" 2>/dev/null; then
   python3 -m venv .venv
   .venv/bin/python -m pip install -q -r bench/requirements.txt
 fi
@@ -39,4 +40,9 @@ fi
 if [ "$what" = robot ] || [ "$what" = all ]; then
   cargo bench --bench robot_decode --features rosbags -- --noplot 2>&1 | grep -E "^robot|time:|thrpt:"
   .venv/bin/python bench/robot_compare.py
+fi
+if [ "$what" = sim ] || [ "$what" = all ]; then
+  [ -f target/bench-data/sim_bench.zarr/.zgroup ] || .venv/bin/python bench/sim_compare.py make
+  cargo bench --bench sim_ingest -- --noplot 2>&1 | grep -E "^sim_ingest|time:|thrpt:"
+  .venv/bin/python bench/sim_compare.py convert
 fi

@@ -93,13 +93,17 @@ fn codebook_agrees_with_the_reference_table_or_says_why() {
         let e = cb.embodiment(ours).unwrap();
         let origin = cb.origin(ours).unwrap();
         let rows = &table[hand];
+        // A difference is explained on the joint's own line or on the composite part line that adds it.
         let explains = |j: usize| -> bool {
-            let loc = &origin.joint_locations[j];
-            let text =
-                std::fs::read_to_string(common::root().join(&loc.file)).expect("codebook file");
-            text.lines()
-                .nth(loc.line - 1)
-                .is_some_and(|l| l.contains("# differs from reference:"))
+            let has_comment = |loc: &satdata::codebook::Location| {
+                let text =
+                    std::fs::read_to_string(common::root().join(&loc.file)).expect("codebook file");
+                text.lines()
+                    .nth(loc.line - 1)
+                    .is_some_and(|l| l.contains("# differs from reference:"))
+            };
+            has_comment(&origin.joint_locations[j])
+                || origin.part_locations[j].as_ref().is_some_and(has_comment)
         };
         let mut report = |j: Option<usize>, what: String| match j {
             Some(j) if explains(j) => explained += 1,

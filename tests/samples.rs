@@ -1,5 +1,7 @@
 //! The committed `samples/` are what `satdata samples generate` writes, byte for byte, and the README's
-//! main job (ingesting them) gives a valid dataset with the expected contents.
+//! main job (ingesting them) gives a valid dataset with the expected contents. `samples/sim/` (zarr and
+//! HDF5 stores in the upstream layouts) is written by the Python `zarr` / `h5py` packages through
+//! `samples/sim/make_samples.py`; tests/sim.rs regenerates and compares it.
 
 mod common;
 
@@ -9,7 +11,11 @@ fn committed_samples_are_regenerated_byte_for_byte() {
     let run = common::satdata(&["samples", "generate", dir.path().to_str().unwrap()]);
     common::ok(&run);
     let fresh = common::tree(dir.path());
-    let mut committed = common::tree(&common::root().join("samples"));
+    // samples/sim is written by samples/sim/make_samples.py and checked by tests/sim.rs.
+    let mut committed: Vec<_> = common::tree(&common::root().join("samples"))
+        .into_iter()
+        .filter(|(name, _)| !name.starts_with("sim/"))
+        .collect();
     // The robot logs (samples/robot) are written through rosbags; a build without the `rosbags` feature or
     // the rosbags venv skips them, and so does this comparison.
     let stderr = String::from_utf8_lossy(&run.stderr);

@@ -217,6 +217,8 @@ struct PendingJoint {
     side: Side,
     /// (file index, byte offset) of the joint line, or of the part line that brought it in.
     at: (usize, usize),
+    /// (file index, byte offset) of the line that declares the joint itself.
+    declared: (usize, usize),
 }
 
 struct Resolved {
@@ -359,7 +361,12 @@ pub(crate) fn build(
                 joint_locations: r
                     .joints
                     .iter()
-                    .map(|j| files[j.at.0].location(j.at.1))
+                    .map(|j| files[j.declared.0].location(j.declared.1))
+                    .collect(),
+                part_locations: r
+                    .joints
+                    .iter()
+                    .map(|j| (j.at != j.declared).then(|| files[j.at.0].location(j.at.1)))
                     .collect(),
             },
         ));
@@ -639,6 +646,7 @@ impl Loader<'_> {
             continuous: raw.continuous,
             side,
             at: (i, at),
+            declared: (i, at),
         })
     }
 }

@@ -289,9 +289,10 @@ pub struct Origin {
     pub file: String,
     /// True for the files compiled into satdata.
     pub builtin: bool,
-    /// Where each joint was declared: its own line, the line of the composite part that brought it in,
-    /// or, for mirrored hands, the joint's line in the mirrored file.
+    /// Where each joint is declared: its own line (for mirrored hands, its line in the mirrored file).
     pub joint_locations: Vec<Location>,
+    /// For joints of composites: the line of the part that brought the joint in.
+    pub part_locations: Vec<Option<Location>>,
 }
 
 /// The loaded, validated codebook.

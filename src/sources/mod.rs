@@ -5,6 +5,7 @@
 
 pub mod npy;
 pub mod robot;
+pub mod sim;
 pub mod synthetic;
 
 use std::path::PathBuf;
