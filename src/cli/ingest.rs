@@ -13,6 +13,9 @@ use satdata::pointcloud::{CloudOptions, CropBox};
 use satdata::resample::ResampleOptions;
 use satdata::shard::ShardWriterOptions;
 use satdata::sources::Source;
+use satdata::sources::human::depth::{DepthOptions, Intrinsics};
+use satdata::sources::human::hand_model::Side;
+use satdata::sources::human::{HumanFormat, HumanOptions, HumanSource};
 use satdata::sources::npy::NpySource;
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 
@@ -72,6 +75,56 @@ enum SourceCommand {
         /// Episode directories, or directories holding them.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+    /// Human demonstrations as mano_right / mano_left episodes: MANO sequences (HOI4D root, ARCTIC
+    /// *.mano.npy, the generic MANO *.npz, DexYCB labels_*.npz) and 21 hand keypoints (Aria MPS
+    /// hand_tracking_results*.csv, Ego-Exo4D hand *.json, *.npy (T, 21, 3), DexCap frame_<N>/ recordings),
+    /// with point clouds from depth images where the layout has them (HOI4D, DexCap). The format is
+    /// detected from each input (directories are searched) unless --format is given.
+    Human {
+        /// Files or directories.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// Force the format: hoi4d, arctic, mano-npz, dexycb, aria, egoexo4d, keypoints-npy, dexcap.
+        #[arg(long)]
+        format: Option<HumanFormat>,
+        /// Frame rate of numbered frames (Hz) [default: per format, see human/datasets.toml; npy 30].
+        #[arg(long)]
+        rate: Option<f64>,
+        /// The hand of single-hand inputs (npy keypoints, DexYCB): right or left [default: right; npy:
+        /// `left` in the file name means left].
+        #[arg(long)]
+        side: Option<Side>,
+        /// Hands to ingest.
+        #[arg(long, value_delimiter = ',', default_value = "right,left")]
+        hands: Vec<Side>,
+        /// Aria MPS: frames whose tracking confidence is below this have no hand (MPS writes -1).
+        #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+        min_confidence: f64,
+        /// Your MANO model file(s) (MANO_RIGHT.pkl, MANO_LEFT.pkl, or their directory): needed for PCA
+        /// poses (DexYCB, npz *_pose_pca); adds ARCTIC's mean pose. Never needed for axis-angle poses.
+        #[arg(long = "mano-model")]
+        mano_models: Vec<PathBuf>,
+        /// Instruction for every episode (overrides HOI4D's task definitions).
+        #[arg(long)]
+        instruction: Option<String>,
+        /// Do not read depth images.
+        #[arg(long)]
+        no_clouds: bool,
+        /// Metres per depth unit.
+        #[arg(long, default_value_t = 0.001)]
+        depth_scale: f64,
+        /// Depth range kept: near,far (m).
+        #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.1, 2.0])]
+        depth_range: Vec<f64>,
+        /// Keep every N-th depth pixel in both directions; 0 = automatic (about 20,000 pixels per image).
+        #[arg(long, default_value_t = 0)]
+        depth_stride: usize,
+        /// Depth camera intrinsics fx,fy,cx,cy (pixels), overriding the layout's.
+        #[arg(long, value_delimiter = ',', num_args = 4)]
+        intrinsics: Option<Vec<f64>>,
         #[command(flatten)]
         common: CommonArgs,
     },
@@ -201,6 +254,57 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             (Box::new(SyntheticSource::new(opts, &codebook)?), common)
         }
         SourceCommand::Npy { inputs, common } => (Box::new(NpySource::new(inputs.clone())), common),
+        SourceCommand::Human {
+            inputs,
+            format,
+            rate,
+            side,
+            hands,
+            min_confidence,
+            mano_models,
+            instruction,
+            no_clouds,
+            depth_scale,
+            depth_range,
+            depth_stride,
+            intrinsics,
+            common,
+        } => {
+            let intrinsics = match intrinsics.as_deref() {
+                None => None,
+                Some([fx, fy, cx, cy]) if *fx > 0.0 && *fy > 0.0 => Some(Intrinsics {
+                    fx: *fx,
+                    fy: *fy,
+                    cx: *cx,
+                    cy: *cy,
+                }),
+                Some(v) => anyhow::bail!(
+                    "--intrinsics takes fx,fy,cx,cy with positive focal lengths, got {v:?}"
+                ),
+            };
+            let (min_depth, max_depth) = match depth_range.as_slice() {
+                [a, b] if *a >= 0.0 && b > a => (*a, *b),
+                v => anyhow::bail!("--depth-range takes near,far with 0 <= near < far, got {v:?}"),
+            };
+            let opts = HumanOptions {
+                format: *format,
+                rate: *rate,
+                side: *side,
+                hands: hands.clone(),
+                min_confidence: *min_confidence,
+                mano_models: mano_models.clone(),
+                instruction: instruction.clone(),
+                clouds: !no_clouds,
+                depth: DepthOptions {
+                    scale: *depth_scale,
+                    min_depth,
+                    max_depth,
+                    stride: *depth_stride,
+                },
+                intrinsics,
+            };
+            (Box::new(HumanSource::new(inputs.clone(), opts)?), common)
+        }
     };
     let options = common.options()?;
     let progress = progress_bar(out);

@@ -80,6 +80,9 @@ pub fn run(cli: &Cli, cmd: &SamplesCommand, out: &Output) -> anyhow::Result<Exit
         write_episode(&npy.join(name), &episode)?;
         out.say(format!("wrote {}", npy.join(name).display()));
     }
+    for path in satdata::sources::human::samples::generate(&dir.join("human"))? {
+        out.say(format!("wrote {}", path.display()));
+    }
     Ok(ExitCode::SUCCESS)
 }
 
