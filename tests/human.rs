@@ -587,7 +587,11 @@ fn dexycb_labels_need_the_model_and_zero_poses_are_no_hand() {
         mano_models: vec![model],
         ..HumanOptions::default()
     };
-    let s = ingest(&[cam.clone()], opts.clone(), &dir.path().join("out2"));
+    let s = ingest(
+        std::slice::from_ref(&cam),
+        opts.clone(),
+        &dir.path().join("out2"),
+    );
     assert_eq!((s.episodes, s.gaps), (1, 1));
     let src = HumanSource::new(vec![cam], opts).unwrap();
     let e = src.load(&src.list().unwrap()[0]).unwrap().remove(0);

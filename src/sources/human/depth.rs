@@ -174,7 +174,7 @@ pub fn back_project(
 pub fn read_trajectory_log(path: &Path) -> Result<Vec<DMat4>, SourceError> {
     let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
     let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
-    if lines.len() % 5 != 0 {
+    if !lines.len().is_multiple_of(5) {
         return Err(SourceError::format(
             path,
             format!(

@@ -246,7 +246,11 @@ impl HandSkeleton {
                 let x = DVec3::from(f.directions[k]).normalize_or_zero();
                 let flex = DVec3::from(f.flexion);
                 let f_perp = (flex - x * flex.dot(x)).normalize_or_zero();
-                if x == DVec3::ZERO || f_perp == DVec3::ZERO || !(f.bones[k] > 0.0) {
+                if x == DVec3::ZERO
+                    || f_perp == DVec3::ZERO
+                    || f.bones[k].is_nan()
+                    || f.bones[k] <= 0.0
+                {
                     return Err(format!(
                         "finger {} bone {}: direction, flexion and length must be non-degenerate",
                         f.name,
@@ -385,7 +389,7 @@ impl HandSkeleton {
                 let (a, b) = (f.keypoints[k], f.keypoints[k + 1]);
                 let d = p[b] - p[a];
                 let len = d.length();
-                if !(len > 1e-9) {
+                if len.is_nan() || len <= 1e-9 {
                     return Err(KeypointError::ZeroBone(a, b));
                 }
                 let frame = f.frames[k];

@@ -375,8 +375,7 @@ pub fn read_keypoints_npy(
         (0..t).map(|f| f as f64 / rate).collect()
     };
     let mut frames = Vec::new();
-    for f in 0..t {
-        let v = &a.values[f * 63..f * 63 + 63];
+    for (f, (v, &time)) in a.values.chunks_exact(63).zip(&times).enumerate() {
         if v.iter().all(|x| x.is_nan()) {
             continue;
         }
@@ -393,7 +392,7 @@ pub fn read_keypoints_npy(
         }
         frames.push(KeypointFrame {
             index: f,
-            time: times[f],
+            time,
             points: std::array::from_fn(|k| DVec3::new(v[k * 3], v[k * 3 + 1], v[k * 3 + 2])),
         });
     }

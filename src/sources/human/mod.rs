@@ -700,29 +700,13 @@ impl HumanSource {
         );
         let mut samples = Vec::with_capacity(track.frames.len());
         for f in &track.frames {
-            let global = hand_model::rotation_from_axis_angle(f.global);
-            let rotations: [DMat3; JOINTS] = std::array::from_fn(|j| {
-                hand_model::rotation_from_axis_angle(DVec3::new(
-                    f.pose[3 * j],
-                    f.pose[3 * j + 1],
-                    f.pose[3 * j + 2],
-                ))
-            });
-            let angles = skeleton.angles_from_mano(&rotations, side);
-            let mut frame = skeleton.wrist_frame_from_global(&global, side);
-            let mut position = f.trans;
-            if let Some(poses) = poses {
-                let pose = poses.get(f.index).ok_or_else(|| {
+            let pose = match poses {
+                Some(poses) => Some(poses.get(f.index).ok_or_else(|| {
                     SourceError::format(path, format!("frame {}: no camera pose", f.index))
-                })?;
-                frame = DMat3::from_mat4(*pose) * frame;
-                position = pose.transform_point3(position);
-            }
-            samples.push(HandSample {
-                time: f.time,
-                wrist: hand_model::wrist_channels(&frame, position),
-                angles,
-            });
+                })?),
+                None => None,
+            };
+            samples.push(mano_sample(skeleton, f, side, pose));
         }
         build_episode(unit, side, samples, true, clouds, meta, path)
     }
@@ -745,24 +729,59 @@ impl HumanSource {
         );
         let mut samples = Vec::with_capacity(track.frames.len());
         for f in &track.frames {
-            let err = |e: hand_model::KeypointError| {
+            samples.push(keypoint_sample(skeleton, f, side).map_err(|e| {
                 SourceError::format(
                     path,
                     format!("frame {}: {} hand: {e}", f.index, side.as_str()),
                 )
-            };
-            let angles = skeleton
-                .angles_from_keypoints(&f.points, side)
-                .map_err(err)?;
-            let frame = hand_model::wrist_frame(&f.points, side).map_err(err)?;
-            samples.push(HandSample {
-                time: f.time,
-                wrist: hand_model::wrist_channels(&frame, f.points[hand_model::WRIST]),
-                angles,
-            });
+            })?);
         }
         build_episode(unit, side, samples, false, clouds, meta, path)
     }
+}
+
+/// The channels of one MANO frame; `camera_pose` (camera -> world) moves the wrist into a world frame.
+pub fn mano_sample(
+    skeleton: &HandSkeleton,
+    f: &mano::ManoFrame,
+    side: Side,
+    camera_pose: Option<&DMat4>,
+) -> HandSample {
+    let global = hand_model::rotation_from_axis_angle(f.global);
+    let rotations: [DMat3; JOINTS] = std::array::from_fn(|j| {
+        hand_model::rotation_from_axis_angle(DVec3::new(
+            f.pose[3 * j],
+            f.pose[3 * j + 1],
+            f.pose[3 * j + 2],
+        ))
+    });
+    let angles = skeleton.angles_from_mano(&rotations, side);
+    let mut frame = skeleton.wrist_frame_from_global(&global, side);
+    let mut position = f.trans;
+    if let Some(pose) = camera_pose {
+        frame = DMat3::from_mat4(*pose) * frame;
+        position = pose.transform_point3(position);
+    }
+    HandSample {
+        time: f.time,
+        wrist: hand_model::wrist_channels(&frame, position),
+        angles,
+    }
+}
+
+/// The channels of one keypoint frame (twist is zero: keypoints do not observe it).
+pub fn keypoint_sample(
+    skeleton: &HandSkeleton,
+    f: &keypoints::KeypointFrame,
+    side: Side,
+) -> Result<HandSample, hand_model::KeypointError> {
+    let angles = skeleton.angles_from_keypoints(&f.points, side)?;
+    let frame = hand_model::wrist_frame(&f.points, side)?;
+    Ok(HandSample {
+        time: f.time,
+        wrist: hand_model::wrist_channels(&frame, f.points[hand_model::WRIST]),
+        angles,
+    })
 }
 
 /// One frame of a hand episode.

@@ -85,7 +85,7 @@ fn decode_floats(data: &[u8], shape: &[usize], big: bool) -> Result<Vec<f64>, St
     if n == 0 {
         return Ok(Vec::new());
     }
-    if data.len() % n != 0 {
+    if !data.len().is_multiple_of(n) {
         return Err(format!(
             "array of shape {shape:?} has {} data bytes, not a whole number of items",
             data.len()

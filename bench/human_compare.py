@@ -1,0 +1,57 @@
+"""Times the Python way of turning a depth image into an FPS point cloud on the data of
+`cargo bench --bench human` (target/bench-data/human_depth_640x480.png, 640x480 uint16 mm, and its
+intrinsics): Pillow decode + NumPy back-projection at the same pixel strides and depth range (0.1-2 m),
+then farthest point sampling to 1,024 points with fpsample (exact `fps_sampling` and the approximate
+`bucket_fps_kdline_sampling`) and with a NumPy FPS loop."""
+
+import json
+import time
+from pathlib import Path
+
+import fpsample
+import numpy as np
+from PIL import Image
+
+root = Path(__file__).resolve().parent.parent
+png = root / "target/bench-data/human_depth_640x480.png"
+k = json.loads((root / "target/bench-data/human_depth_640x480.json").read_text())
+
+
+def best_ms(f, repeat=5):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t)
+    return min(times) * 1e3, out
+
+
+def back_project(depth, stride):
+    d = depth[::stride, ::stride].astype(np.float32) * 0.001
+    v, u = np.mgrid[0 : depth.shape[0] : stride, 0 : depth.shape[1] : stride]
+    keep = (depth[::stride, ::stride] != 0) & (d >= 0.1) & (d <= 2.0)
+    z = d[keep]
+    x = (u[keep] - k["cx"]) / k["fx"] * z
+    y = (v[keep] - k["cy"]) / k["fy"] * z
+    return np.stack([x, y, z], axis=1).astype(np.float32)
+
+
+def numpy_fps(p, n):
+    d = np.full(len(p), np.inf, dtype=np.float32)
+    out = [0]
+    for _ in range(n - 1):
+        d = np.minimum(d, ((p - p[out[-1]]) ** 2).sum(axis=1, dtype=np.float32))
+        out.append(int(np.argmax(d)))
+    return np.array(out)
+
+
+decode_ms, depth = best_ms(lambda: np.asarray(Image.open(png), dtype=np.uint16))
+print(f"numpy {np.__version__}, Pillow decode of the 640x480 PNG: {decode_ms:.2f} ms")
+print("stride points  backproject_ms  fps_sampling_ms  bucket_kdline_h5_ms  numpy_fps_ms  total_exact_ms")
+for stride in (4, 2, 1):
+    bp_ms, cloud = best_ms(lambda: back_project(depth, stride))
+    exact_ms, _ = best_ms(lambda: fpsample.fps_sampling(cloud, 1024, start_idx=0), repeat=3)
+    kd_ms, _ = best_ms(lambda: fpsample.bucket_fps_kdline_sampling(cloud, 1024, h=5, start_idx=0), repeat=3)
+    np_ms, _ = best_ms(lambda: numpy_fps(cloud, 1024), repeat=2)
+    total = decode_ms + bp_ms + exact_ms
+    print(f"{stride:6} {len(cloud):6} {bp_ms:15.2f} {exact_ms:16.2f} {kd_ms:20.2f} {np_ms:13.2f} {total:15.2f}")
