@@ -7,8 +7,9 @@
 #   bench/run.sh retarget vector retargeting of a synthetic xHand recording: satdata vs dex_retargeting
 #                         (in its own venv .venv-bench, bench/requirements-retarget.txt; needs ../shared)
 #   bench/run.sh sim      zarr -> shards (ingest sim), frames/s: satdata vs zarr + numpy + pyarrow
+#   bench/run.sh human    MANO/keypoints -> joints, 640x480 depth -> FPS 1,024 points: satdata vs NumPy + fpsample
 #   bench/run.sh stats    dataset statistics over >= 1 GB: satdata vs pyarrow + numpy and polars (bench/stats.sh)
-#   bench/run.sh          fps, layout, robot and sim
+#   bench/run.sh          fps, layout, robot, sim and human
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what="${1:-all}"
@@ -25,7 +26,7 @@ fi
 if [ "$what" = stats ]; then
   exec bench/stats.sh
 fi
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags, zarr" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags, zarr, PIL" 2>/dev/null; then
   python3 -m venv .venv
   .venv/bin/python -m pip install -q -r bench/requirements.txt
 fi
@@ -45,4 +46,8 @@ if [ "$what" = sim ] || [ "$what" = all ]; then
   [ -f target/bench-data/sim_bench.zarr/.zgroup ] || .venv/bin/python bench/sim_compare.py make
   cargo bench --bench sim_ingest -- --noplot 2>&1 | grep -E "^sim_ingest|time:|thrpt:"
   .venv/bin/python bench/sim_compare.py convert
+fi
+if [ "$what" = human ] || [ "$what" = all ]; then
+  cargo bench --bench human -- --noplot 2>&1 | grep -E "^human|time:|thrpt:"
+  .venv/bin/python bench/human_compare.py
 fi

@@ -91,6 +91,10 @@ pub fn run(cli: &Cli, cmd: &SamplesCommand, out: &Output) -> anyhow::Result<Exit
         }
         Err(e) => eprintln!("satdata: skipped the robot samples: {e}"),
     }
+    // Human demonstrations in the upstream layouts (HOI4D, ARCTIC, npz, Aria, Ego-Exo4D, npy, DexCap).
+    for path in satdata::sources::human::samples::generate(&dir.join("human"))? {
+        out.say(format!("wrote {}", path.display()));
+    }
     Ok(ExitCode::SUCCESS)
 }
 
