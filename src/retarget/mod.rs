@@ -98,6 +98,17 @@ impl RetargetError {
     }
 }
 
+impl From<crate::npy::NpyError> for RetargetError {
+    fn from(e: crate::npy::NpyError) -> Self {
+        match e {
+            crate::npy::NpyError::Io { path, source } => RetargetError::Io { path, source },
+            crate::npy::NpyError::Format { path, message } => {
+                RetargetError::Input { path, message }
+            }
+        }
+    }
+}
+
 /// Which hand.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,

@@ -51,6 +51,15 @@ pub enum SourceError {
     Codebook(#[from] crate::codebook::CodebookError),
 }
 
+impl From<crate::npy::NpyError> for SourceError {
+    fn from(e: crate::npy::NpyError) -> Self {
+        match e {
+            crate::npy::NpyError::Io { path, source } => SourceError::Io { path, source },
+            crate::npy::NpyError::Format { path, message } => SourceError::Format { path, message },
+        }
+    }
+}
+
 impl SourceError {
     /// A format error for `path`.
     pub fn format(path: impl Into<PathBuf>, message: impl Into<String>) -> SourceError {

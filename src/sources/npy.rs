@@ -14,11 +14,8 @@
 //! The input is either one episode directory or a directory of them (taken in name order).
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
 
 use super::{EpisodeKey, Source, SourceError};
@@ -119,41 +116,11 @@ impl Source for NpySource {
     }
 }
 
-/// An n-dimensional array read from a `.npy` file, as f64.
-pub struct NpyArray {
-    /// Shape.
-    pub shape: Vec<usize>,
-    /// Values in C order.
-    pub values: Vec<f64>,
-}
+pub use crate::npy::NpyArray;
 
 /// Reads a float32 or float64 `.npy` file.
 pub fn read_npy(path: &Path) -> Result<NpyArray, SourceError> {
-    let bytes = std::fs::read(path).map_err(SourceError::io(path))?;
-    let npy = npyz::NpyFile::new(&bytes[..])
-        .map_err(|e| SourceError::format(path, format!("not a .npy file: {e}")))?;
-    if npy.order() != npyz::Order::C {
-        return Err(SourceError::format(
-            path,
-            "Fortran-order arrays are not supported: save with np.ascontiguousarray",
-        ));
-    }
-    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
-    let dtype = npy.dtype().descr();
-    let values = match npy.try_data::<f64>() {
-        Ok(data) => data.into_iter().collect::<Result<Vec<f64>, _>>(),
-        Err(npy) => match npy.try_data::<f32>() {
-            Ok(data) => data.into_iter().map(|v| v.map(f64::from)).collect(),
-            Err(_) => {
-                return Err(SourceError::format(
-                    path,
-                    format!("dtype {dtype}: expected float32 or float64"),
-                ));
-            }
-        },
-    }
-    .map_err(|e| SourceError::format(path, format!("truncated data: {e}")))?;
-    Ok(NpyArray { shape, values })
+    Ok(crate::npy::read(path)?)
 }
 
 /// Writes a little-endian `.npy` file.
@@ -162,17 +129,7 @@ pub fn write_npy<T: npyz::AutoSerialize + Copy>(
     shape: &[usize],
     values: &[T],
 ) -> Result<(), SourceError> {
-    let file = File::create(path).map_err(SourceError::io(path))?;
-    let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
-    let mut w = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(&shape)
-        .writer(BufWriter::new(file))
-        .begin_nd()
-        .map_err(SourceError::io(path))?;
-    w.extend(values.iter().copied())
-        .map_err(SourceError::io(path))?;
-    w.finish().map_err(SourceError::io(path))
+    Ok(crate::npy::write(path, shape, values)?)
 }
 
 fn read_episode(dir: &Path, id: &str) -> Result<Episode, SourceError> {

@@ -55,23 +55,6 @@ pub fn read(path: &Path, hand: Hand, rate: Option<f64>) -> Result<Recording, Ret
 
 /// Reads a float32 or float64 C-order `.npy` file: (shape, values).
 pub fn read_f64_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>), RetargetError> {
-    let bytes = std::fs::read(path).map_err(RetargetError::io(path))?;
-    let bad = |m: String| RetargetError::input(path, m);
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("not a .npy file: {e}")))?;
-    if npy.order() != npyz::Order::C {
-        return Err(bad(
-            "Fortran-order arrays are not supported: save with np.ascontiguousarray".into(),
-        ));
-    }
-    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
-    let dtype = npy.dtype().descr();
-    let values = match npy.try_data::<f64>() {
-        Ok(data) => data.into_iter().collect::<Result<Vec<f64>, _>>(),
-        Err(npy) => match npy.try_data::<f32>() {
-            Ok(data) => data.into_iter().map(|v| v.map(f64::from)).collect(),
-            Err(_) => return Err(bad(format!("dtype {dtype}: expected float32 or float64"))),
-        },
-    }
-    .map_err(|e| bad(format!("truncated data: {e}")))?;
-    Ok((shape, values))
+    let a = crate::npy::read(path)?;
+    Ok((a.shape, a.values))
 }
