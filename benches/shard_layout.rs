@@ -20,7 +20,9 @@ use parquet::arrow::ArrowWriter;
 use satdata::codebook::Codebook;
 use satdata::pipeline::{IngestOptions, ingest};
 use satdata::shard::writer::writer_properties;
-use satdata::shard::{ShardReader, ShardWriterOptions};
+use satdata::shard::{
+    Sample, SampleView, ShapeParams, ShardReader, ShardWriter, ShardWriterOptions,
+};
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 
 fn data_dir() -> PathBuf {
@@ -198,7 +200,33 @@ fn bench(c: &mut Criterion) {
     w.throughput(Throughput::Elements(rows as u64));
     w.sample_size(10);
     let out = dir.join("write.parquet");
-    w.bench_function("binary_zstd3", |b| b.iter(|| write(&out, &batches)));
+    w.bench_function("arrow_writer_one_thread", |b| {
+        b.iter(|| write(&out, &batches))
+    });
+    let samples: Vec<Sample> = batches
+        .iter()
+        .flat_map(|b| SampleView::new(b, &out).samples().expect("samples"))
+        .collect();
+    let params = ShapeParams {
+        horizon: 64,
+        obs_horizon: 2,
+        points: 1024,
+    };
+    let shard_dir = dir.join("write-shards");
+    w.bench_function("shard_writer", |b| {
+        b.iter_batched(
+            || samples.clone(),
+            |samples| {
+                let mut sw = ShardWriter::create(&shard_dir, params, ShardWriterOptions::default())
+                    .expect("writer");
+                for s in samples {
+                    sw.write(s).expect("write");
+                }
+                sw.finish().expect("finish")
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
     w.finish();
 }
 

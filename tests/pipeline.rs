@@ -11,7 +11,7 @@ use satdata::episode::Episode;
 use satdata::pointcloud::farthest_point_sampling_reference;
 use satdata::shard::validate::{ValidateOptions, validate_dataset};
 use satdata::shard::view::decode_points;
-use satdata::shard::{Dataset, SampleView, ShardReader};
+use satdata::shard::{Dataset, SampleView, ShapeParams, ShardReader, ShardWriter};
 use satdata::sources::npy::{NpySource, write_episode};
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 
@@ -118,12 +118,43 @@ fn same_input_gives_byte_identical_datasets_and_shards_roll() {
     assert_eq!(sa.samples, sb.samples);
     assert_eq!(common::tree(a.path()), common::tree(b.path()));
 
+    // Row groups are encoded in parallel, one per thread: the bytes do not depend on the thread count.
+    for threads in [1, 3] {
+        let c = tempfile::tempdir().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let sc = pool.install(|| common::build(&[&src], c.path(), &opts));
+        assert_eq!(sc.samples, sa.samples);
+        assert_eq!(
+            common::tree(a.path()),
+            common::tree(c.path()),
+            "{threads} threads"
+        );
+    }
+
     // Sample ids run across shards; every shard is listed; no temporary file is left.
     let ds = Dataset::open(a.path()).unwrap();
     let mut next = 0u64;
     for (entry, reader) in ds.manifest.shards.iter().zip(ds.readers().unwrap()) {
         assert_eq!(reader.num_rows(), entry.rows);
         assert_eq!(reader.num_row_groups(), entry.row_groups);
+        // Every row group is full but the dataset's last one.
+        let groups = reader.num_row_groups();
+        let last = ds.manifest.shards.last().map(|l| l.file == entry.file);
+        for g in 0..groups {
+            let rows = reader.row_group_rows(g);
+            if last == Some(true) && g + 1 == groups {
+                assert!(
+                    (1..=32).contains(&rows),
+                    "{}: last row group {rows}",
+                    entry.file
+                );
+            } else {
+                assert_eq!(rows, 32, "{}: row group {g}", entry.file);
+            }
+        }
         for batch in reader.batches(Some(&["sample_id"]), 1000).unwrap() {
             let batch = batch.unwrap();
             assert_eq!(batch.num_columns(), 1);
@@ -155,6 +186,49 @@ fn same_input_gives_byte_identical_datasets_and_shards_roll() {
     let files: Vec<String> = common::tree(a.path()).into_iter().map(|(p, _)| p).collect();
     assert!(files.iter().all(|f| !f.ends_with(".tmp")), "{files:?}");
     assert!(validate_dataset(a.path(), &ValidateOptions::default()).is_empty());
+}
+
+#[test]
+fn rows_read_back_as_samples_rewrite_to_the_same_shards() {
+    // Episodes with and without clouds, with colours, over several shards.
+    let src = synthetic(&["shadow_right", "mano_right", "dexcap"], 2);
+    let mut opts = common::small_options();
+    opts.writer.row_group_rows = 32;
+    opts.writer.max_shard_bytes = 60_000;
+    let a = tempfile::tempdir().unwrap();
+    let summary = common::build(&[&src], a.path(), &opts);
+    let ds = Dataset::open(a.path()).unwrap();
+    let params = ShapeParams {
+        horizon: opts.chunk.horizon,
+        obs_horizon: opts.chunk.obs_horizon,
+        points: opts.clouds.points,
+    };
+    let b = tempfile::tempdir().unwrap();
+    let mut writer = ShardWriter::create(b.path(), params, opts.writer).unwrap();
+    let mut with_clouds = 0;
+    for reader in ds.readers().unwrap() {
+        for batch in reader.batches(None, 50).unwrap() {
+            let batch = batch.unwrap();
+            let samples = SampleView::new(&batch, reader.path()).samples().unwrap();
+            assert_eq!(samples.len(), batch.num_rows());
+            for s in samples {
+                with_clouds += usize::from(s.clouds.is_some());
+                writer.write(s).unwrap();
+            }
+        }
+    }
+    assert!(with_clouds > 0);
+    let shards = writer.finish().unwrap();
+    assert_eq!(shards, ds.manifest.shards);
+    assert_eq!(shards.iter().map(|s| s.rows).sum::<u64>(), summary.samples);
+    for s in &shards {
+        assert_eq!(
+            std::fs::read(a.path().join(&s.file)).unwrap(),
+            std::fs::read(b.path().join(&s.file)).unwrap(),
+            "{}",
+            s.file
+        );
+    }
 }
 
 fn write_npy_episodes(dir: &Path) {

@@ -3,13 +3,17 @@
 use std::path::Path;
 
 use arrow_array::cast::AsArray;
-use arrow_array::types::{Float32Type, UInt8Type, UInt16Type, UInt32Type};
+use std::sync::Arc;
+
+use arrow_array::types::{Float32Type, Float64Type, UInt8Type, UInt16Type, UInt32Type};
 use arrow_array::{
     Array, ArrowPrimitiveType, FixedSizeBinaryArray, ListArray, PrimitiveArray, RecordBatch,
 };
 use arrow_schema::DataType;
 
-use super::ShardError;
+use super::{JointTokens, Sample, ShardError};
+use crate::episode::Domain;
+use crate::pointcloud::PreparedCloud;
 
 /// A record batch of samples with typed column access.
 pub struct SampleView<'a> {
@@ -225,6 +229,111 @@ impl<'a> SampleView<'a> {
     /// The `point_counts` column.
     pub fn point_counts(&self) -> Result<FixedColumn<'a, UInt32Type>, ShardError> {
         self.fixed::<UInt32Type>("point_counts")
+    }
+
+    /// The rows as [`Sample`]s, ready for a `ShardWriter` (to merge, filter or re-shard datasets; the writer
+    /// numbers the samples anew). Needs every column. A cloud frame with no points comes back as `None`;
+    /// colours come back for every frame of a row that has them.
+    pub fn samples(&self) -> Result<Vec<Sample>, ShardError> {
+        let strings = |name: &str| -> Result<Vec<Arc<str>>, ShardError> {
+            self.strings(name)?
+                .into_iter()
+                .map(|v| v.map(Arc::from).ok_or_else(|| self.err(name, "null value")))
+                .collect()
+        };
+        let (episode, source, domain, embodiment) = (
+            strings("episode_id")?,
+            strings("source")?,
+            self.strings("domain")?,
+            strings("embodiment")?,
+        );
+        let instruction = self.strings("instruction")?;
+        let embodiment_id = self.primitive::<UInt16Type>("embodiment_id")?;
+        let start_frame = self.primitive::<UInt32Type>("start_frame")?;
+        let start_time = self.primitive::<Float64Type>("start_time")?;
+        let segment_frames = self.primitive::<UInt32Type>("segment_frames")?;
+        let fps = self.primitive::<Float32Type>("fps")?;
+        let (actions, mask, state) = (
+            self.actions()?,
+            self.action_mask()?,
+            self.list::<Float32Type>("state")?,
+        );
+        let tags = [
+            self.tags("joint_index")?,
+            self.tags("joint_embodiment")?,
+            self.tags("joint_function")?,
+            self.tags("joint_rotation")?,
+        ];
+        let sides = self.sides()?;
+        let counts = self.point_counts()?;
+        let (points, colors) = (self.binary("points")?, self.binary("colors")?);
+        let frames = self
+            .column("point_counts")?
+            .as_fixed_size_list_opt()
+            .map_or(0, |f| f.value_length() as usize);
+        let n = if frames == 0 {
+            0
+        } else {
+            points.value_length() as usize / (frames * 12)
+        };
+        let mut out = Vec::with_capacity(self.rows());
+        for i in 0..self.rows() {
+            let domain: Domain = domain[i]
+                .as_deref()
+                .unwrap_or_default()
+                .parse()
+                .map_err(|e: String| self.err("domain", format!("row {i}: {e}")))?;
+            let clouds = match counts.row(i) {
+                Some(c) if points.is_valid(i) => {
+                    let xyz = decode_points(points.value(i));
+                    let rgb = colors.is_valid(i).then(|| colors.value(i));
+                    Some(
+                        c.iter()
+                            .enumerate()
+                            .map(|(k, &count)| {
+                                (count > 0).then(|| {
+                                    Arc::new(PreparedCloud {
+                                        xyz: xyz[k * n..(k + 1) * n].to_vec(),
+                                        rgb: rgb.map(|b| {
+                                            b[k * n * 3..(k + 1) * n * 3]
+                                                .chunks_exact(3)
+                                                .map(|q| [q[0], q[1], q[2]])
+                                                .collect()
+                                        }),
+                                        count: count as usize,
+                                    })
+                                })
+                            })
+                            .collect(),
+                    )
+                }
+                _ => None,
+            };
+            out.push(Sample {
+                episode_id: episode[i].clone(),
+                source: source[i].clone(),
+                domain,
+                embodiment_id: embodiment_id.value(i),
+                embodiment: embodiment[i].clone(),
+                start_frame: start_frame.value(i),
+                start_time: start_time.value(i),
+                segment_frames: segment_frames.value(i),
+                fps: fps.value(i),
+                tokens: Arc::new(JointTokens {
+                    index: tags[0].row(i).to_vec(),
+                    embodiment: tags[1].row(i).to_vec(),
+                    function: tags[2].row(i).to_vec(),
+                    rotation: tags[3].row(i).to_vec(),
+                    side: sides.row(i).to_vec(),
+                }),
+                actions: actions.row(i).to_vec(),
+                action_mask: mask[i].clone(),
+                state: state.row(i).to_vec(),
+                clouds,
+                instruction: instruction[i].as_deref().map(Arc::from),
+            });
+        }
+        Ok(out)
     }
 }
 

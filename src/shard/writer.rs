@@ -2,8 +2,12 @@
 //!
 //! Samples are buffered into row groups of `row_group_rows`; a shard is closed after the row group that
 //! brings it to `max_shard_bytes`. Each shard is written as `shards/.NAME.tmp`, hashed while it is written,
-//! synced and renamed to `shards/NAME` only when complete. Nothing in the output depends on time, thread
-//! scheduling or hash-map order, so the same samples give byte-identical shards.
+//! synced and renamed to `shards/NAME` only when complete.
+//!
+//! Several full row groups are encoded and compressed at once, one per rayon thread, and then appended to
+//! the file in order. Each row group is encoded on its own, from its own rows, so nothing in the output
+//! depends on the number of threads, their scheduling, time or hash-map order: the same samples give
+//! byte-identical shards.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -19,9 +23,12 @@ use arrow_array::{
 use arrow_buffer::{Buffer, NullBuffer, OffsetBuffer, ScalarBuffer};
 use arrow_schema::{DataType, FieldRef, SchemaRef};
 use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_writer::{ArrowColumnChunk, ArrowRowGroupWriterFactory, compute_leaves};
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::ColumnPath;
+use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 
 use super::manifest::ShardEntry;
@@ -68,12 +75,26 @@ impl<W: Write> Write for HashingWriter<W> {
     }
 }
 
+type ShardSink = HashingWriter<BufWriter<File>>;
+
 struct OpenShard {
     name: String,
     tmp: PathBuf,
-    writer: ArrowWriter<HashingWriter<BufWriter<File>>>,
+    writer: SerializedFileWriter<ShardSink>,
+    columns: ArrowRowGroupWriterFactory,
     rows: u64,
     row_groups: usize,
+}
+
+/// One row group, encoded and compressed, waiting to be appended to a shard.
+struct EncodedRowGroup {
+    rows: u64,
+    columns: Vec<ArrowColumnChunk>,
+}
+
+/// Row groups encoded in parallel at most: one per thread, bounded so that the buffered samples stay small.
+fn row_groups_per_batch() -> usize {
+    rayon::current_num_threads().clamp(1, 8)
 }
 
 /// Writes samples into rolling Parquet shards under `DATASET/shards/`.
@@ -123,12 +144,12 @@ impl ShardWriter {
         self.next_sample_id + self.pending.len() as u64
     }
 
-    /// Queues one sample; writes a row group when enough are queued.
+    /// Queues one sample; encodes and writes row groups when enough are queued for every thread.
     pub fn write(&mut self, sample: Sample) -> Result<(), ShardError> {
         check_sample(&sample, &self.params)?;
         self.pending.push(sample);
-        if self.pending.len() >= self.options.row_group_rows.max(1) {
-            self.flush_row_group()?;
+        if self.pending.len() >= self.options.row_group_rows.max(1) * row_groups_per_batch() {
+            self.flush_pending()?;
         }
         Ok(())
     }
@@ -136,34 +157,57 @@ impl ShardWriter {
     /// Writes what is queued, closes the last shard and returns all shards.
     pub fn finish(mut self) -> Result<Vec<ShardEntry>, ShardError> {
         if !self.pending.is_empty() {
-            self.flush_row_group()?;
+            self.flush_pending()?;
         }
         self.close_shard()?;
         Ok(self.finished)
     }
 
-    fn flush_row_group(&mut self) -> Result<(), ShardError> {
+    /// Encodes the queued samples as row groups of `row_group_rows` (the last one may be shorter), in
+    /// parallel, and appends them to the shards in order.
+    fn flush_pending(&mut self) -> Result<(), ShardError> {
         let samples = std::mem::take(&mut self.pending);
         let first_id = self.next_sample_id;
         self.next_sample_id += samples.len() as u64;
-        let batch = build_batch(&self.schema, &self.params, first_id, &samples)
-            .map_err(ShardError::arrow(&self.shards_dir))?;
         if self.current.is_none() {
             self.open_shard()?;
         }
-        let shard = self.current.as_mut().expect("opened above");
-        shard
-            .writer
-            .write(&batch)
-            .map_err(ShardError::parquet(&shard.tmp))?;
-        shard
-            .writer
-            .flush()
-            .map_err(ShardError::parquet(&shard.tmp))?;
-        shard.rows += samples.len() as u64;
-        shard.row_groups += 1;
-        if shard.writer.bytes_written() as u64 >= self.options.max_shard_bytes {
-            self.close_shard()?;
+        let shard = self.current.as_ref().expect("opened above");
+        let rows_per_group = self.options.row_group_rows.max(1);
+        let groups: Vec<(u64, &[Sample])> = samples
+            .chunks(rows_per_group)
+            .enumerate()
+            .map(|(i, rows)| (first_id + (i * rows_per_group) as u64, rows))
+            .collect();
+        // Column writers depend only on the schema and the writer properties, which every shard shares,
+        // so row groups encoded here may be appended to the next shard when this one fills up.
+        let encoded: Vec<EncodedRowGroup> = groups
+            .par_iter()
+            .map(|&(first, rows)| {
+                encode_row_group(&self.schema, &self.params, &shard.columns, first, rows)
+                    .map_err(|e| e.in_file(&shard.tmp))
+            })
+            .collect::<Result<_, _>>()?;
+        for group in encoded {
+            if self.current.is_none() {
+                self.open_shard()?;
+            }
+            let shard = self.current.as_mut().expect("opened above");
+            let mut row_group = shard
+                .writer
+                .next_row_group()
+                .map_err(ShardError::parquet(&shard.tmp))?;
+            for column in group.columns {
+                column
+                    .append_to_row_group(&mut row_group)
+                    .map_err(ShardError::parquet(&shard.tmp))?;
+            }
+            row_group.close().map_err(ShardError::parquet(&shard.tmp))?;
+            shard.rows += group.rows;
+            shard.row_groups += 1;
+            if shard.writer.bytes_written() as u64 >= self.options.max_shard_bytes {
+                self.close_shard()?;
+            }
         }
         Ok(())
     }
@@ -177,12 +221,17 @@ impl ShardWriter {
             hasher: Sha256::new(),
             bytes: 0,
         };
-        let writer = ArrowWriter::try_new(sink, self.schema.clone(), Some(self.properties.clone()))
-            .map_err(ShardError::parquet(&tmp))?;
+        // `ArrowWriter` converts the schema and stores it (ARROW:schema) in the footer's metadata; its
+        // lower-level parts then let row groups be encoded in parallel.
+        let (writer, columns) =
+            ArrowWriter::try_new(sink, self.schema.clone(), Some(self.properties.clone()))
+                .and_then(ArrowWriter::into_serialized_writer)
+                .map_err(ShardError::parquet(&tmp))?;
         self.current = Some(OpenShard {
             name,
             tmp,
             writer,
+            columns,
             rows: 0,
             row_groups: 0,
         });
@@ -220,6 +269,57 @@ impl ShardWriter {
         });
         Ok(())
     }
+}
+
+/// Why encoding a row group failed: building its Arrow columns, or encoding them as Parquet.
+enum EncodeError {
+    Arrow(arrow_schema::ArrowError),
+    Parquet(parquet::errors::ParquetError),
+}
+
+impl EncodeError {
+    fn in_file(self, path: &Path) -> ShardError {
+        match self {
+            EncodeError::Arrow(e) => ShardError::arrow(path)(e),
+            EncodeError::Parquet(e) => ShardError::parquet(path)(e),
+        }
+    }
+}
+
+/// Builds the Arrow columns of `rows` (sample ids from `first_id`) and encodes and compresses them as one
+/// Parquet row group.
+fn encode_row_group(
+    schema: &SchemaRef,
+    params: &ShapeParams,
+    factory: &ArrowRowGroupWriterFactory,
+    first_id: u64,
+    rows: &[Sample],
+) -> Result<EncodedRowGroup, EncodeError> {
+    let batch = build_batch(schema, params, first_id, rows).map_err(EncodeError::Arrow)?;
+    let mut writers = factory
+        .create_column_writers(0)
+        .map_err(EncodeError::Parquet)?;
+    let mut next = 0;
+    for (field, column) in schema.fields().iter().zip(batch.columns()) {
+        for leaf in compute_leaves(field, column).map_err(EncodeError::Parquet)? {
+            let writer = writers.get_mut(next).ok_or_else(|| {
+                EncodeError::Parquet(parquet::errors::ParquetError::General(
+                    "the schema has more leaf columns than the file has column writers".into(),
+                ))
+            })?;
+            writer.write(&leaf).map_err(EncodeError::Parquet)?;
+            next += 1;
+        }
+    }
+    let columns = writers
+        .into_iter()
+        .map(|w| w.close())
+        .collect::<Result<_, _>>()
+        .map_err(EncodeError::Parquet)?;
+    Ok(EncodedRowGroup {
+        rows: rows.len() as u64,
+        columns,
+    })
 }
 
 /// The Parquet settings of every shard: zstd, row groups of `row_group_rows`, dictionary encoding only for

@@ -1,16 +1,19 @@
-//! Statistics over datasets with polars lazy scans: composition, data-weighted joint-type frequency,
-//! exact normalization statistics per (embodiment, joint), and chunk-level health.
+//! Statistics over datasets: composition and data-weighted joint-type frequency with polars lazy scans
+//! (only the columns a query needs), exact normalization statistics per (embodiment, joint) and chunk-level
+//! health in one parallel pass over the row groups ([`super::values`]).
 //!
-//! Each dataset is scanned lazily (only the columns a query needs); aggregates of several datasets (a
-//! mixture) are merged, and values whose quantiles are needed are concatenated across datasets before the
-//! group-by, so quantiles are exact over the whole mixture (linear interpolation between order statistics,
-//! as numpy's default).
+//! Aggregates of several datasets (a mixture) are merged, and the values whose quantiles are needed are
+//! gathered across datasets, so quantiles are exact over the whole mixture (linear interpolation between
+//! order statistics, as numpy's default).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+use super::values::{JointValues, ShardFile, summarize, tally};
 
 use crate::codebook::{CodebookSnapshot, Vocabulary};
 use crate::shard::{Dataset, ShardError, ShardReader};
@@ -255,7 +258,6 @@ struct Opened {
     dir: PathBuf,
     files: Vec<PathBuf>,
     fps: f64,
-    horizon: usize,
     points: usize,
     codebook: CodebookSnapshot,
 }
@@ -295,7 +297,6 @@ fn opened(
         dir: dir.to_path_buf(),
         files,
         fps: ds.manifest.params.fps,
-        horizon: ds.manifest.params.horizon,
         points: ds.manifest.params.points,
         codebook: ds.manifest.codebook,
     })
@@ -370,8 +371,18 @@ pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetSt
     let composition = composition(&opened, options.by)?;
     let rows: u64 = composition.iter().map(|r| r.samples).sum();
     let frequency = frequency(&opened)?;
-    let normalization = normalization(&opened, datasets)?;
-    let health = health(&opened)?;
+    let files: Vec<ShardFile> = opened
+        .iter()
+        .flat_map(|o| {
+            o.files.iter().map(|path| ShardFile {
+                path: path.clone(),
+                points: o.points,
+            })
+        })
+        .collect();
+    let tally = tally(&files)?;
+    let health = tally.health();
+    let normalization = normalization(&opened, datasets, tally.joints);
     Ok(DatasetStats {
         datasets: datasets.iter().map(|d| d.display().to_string()).collect(),
         missing_shards: missing,
@@ -528,120 +539,28 @@ fn frequency(opened: &[Opened]) -> Result<Vec<DataFrequencyRow>, StatsError> {
 }
 
 /// Long frames (embodiment_id, joint_index, value) of one kind of value, over all datasets.
-fn values(opened: &[Opened], kind: &str) -> Result<LazyFrame, StatsError> {
-    let mut frames = Vec::new();
-    for o in opened {
-        let lf = scan(o).map_err(query_err(&o.dir))?;
-        let t = o.horizon as IdxSize;
-        let lf = match kind {
-            "position" => lf
-                .select([
-                    col("embodiment_id"),
-                    col("joint_index"),
-                    col("state").alias("value"),
-                ])
-                .explode(names(&["joint_index", "value"]), EXPLODE),
-            _ => {
-                let steps = lf
-                    .select([
-                        col("embodiment_id"),
-                        col("joint_index"),
-                        col("actions"),
-                        col("action_mask"),
-                    ])
-                    .explode(names(&["joint_index", "actions"]), EXPLODE)
-                    .with_columns([
-                        col("actions").arr().to_list(),
-                        col("action_mask").arr().to_list(),
-                    ])
-                    .explode(names(&["actions", "action_mask"]), EXPLODE)
-                    .with_row_index("row", None);
-                if kind == "action" {
-                    steps.filter(col("action_mask")).select([
-                        col("embodiment_id"),
-                        col("joint_index"),
-                        col("actions").alias("value"),
-                    ])
-                } else {
-                    // Rows run token by token, T steps each: a step's delta is its value minus the previous
-                    // row's, valid when the step is not the first of its token and is itself valid (masks
-                    // are a valid prefix, so the previous step is valid too).
-                    steps
-                        .with_columns([
-                            (col("actions") - col("actions").shift(lit(1))).alias("value")
-                        ])
-                        .filter((col("row") % lit(t)).gt(lit(0)).and(col("action_mask")))
-                        .select([col("embodiment_id"), col("joint_index"), col("value")])
-                }
-            }
-        };
-        frames.push(lf);
-    }
-    concat(frames, UnionArgs::default()).map_err(query_err(&opened[0].dir))
-}
-
-fn summaries(opened: &[Opened], kind: &str) -> Result<BTreeMap<(u16, u16), Summary>, StatsError> {
-    let lf = values(opened, kind)?
-        .filter(col("value").is_finite())
-        .with_columns([col("value").cast(DataType::Float64)])
-        .group_by([col("embodiment_id"), col("joint_index")])
-        .agg([
-            len().alias("count"),
-            col("value").min().alias("min"),
-            col("value").max().alias("max"),
-            col("value").mean().alias("mean"),
-            col("value").std(1).alias("std"),
-            col("value")
-                .quantile(lit(0.01), QuantileMethod::Linear)
-                .alias("q01"),
-            col("value")
-                .quantile(lit(0.5), QuantileMethod::Linear)
-                .alias("q50"),
-            col("value")
-                .quantile(lit(0.99), QuantileMethod::Linear)
-                .alias("q99"),
-        ]);
-    let path = &opened[0].dir;
-    let df = lf.collect().map_err(|e| {
-        // Name the file at fault, if one is.
-        for o in opened {
-            if let Err(err @ StatsError::Query { .. }) =
-                run(o, |lf| lf.select([col("state"), col("actions")]))
-            {
-                return err;
-            }
-        }
-        query_err(path)(e)
-    })?;
-    let get = |n: &str| numbers(&df, n, path);
-    let (e, j, count) = (get("embodiment_id")?, get("joint_index")?, get("count")?);
-    let (min, max, mean, std) = (get("min")?, get("max")?, get("mean")?, get("std")?);
-    let (q01, q50, q99) = (get("q01")?, get("q50")?, get("q99")?);
-    let mut out = BTreeMap::new();
-    for i in 0..df.height() {
-        out.insert(
-            (e[i] as u16, j[i] as u16),
-            Summary {
-                count: count[i] as u64,
-                min: min[i],
-                max: max[i],
-                mean: mean[i],
-                std: if std[i].is_nan() { 0.0 } else { std[i] },
-                q01: q01[i],
-                q50: q50[i],
-                q99: q99[i],
-            },
-        );
-    }
-    Ok(out)
-}
-
-fn normalization(opened: &[Opened], datasets: &[PathBuf]) -> Result<Normalization, StatsError> {
-    let position = summaries(opened, "position")?;
-    let action = summaries(opened, "action")?;
-    let delta = summaries(opened, "delta")?;
+/// Normalization statistics from the values the pass gathered (summaries of the joints in parallel).
+fn normalization(
+    opened: &[Opened],
+    datasets: &[PathBuf],
+    joints: BTreeMap<(u16, u16), JointValues>,
+) -> Normalization {
+    type Summaries = (Option<Summary>, Option<Summary>, Option<Summary>);
+    let mut joints: Vec<((u16, u16), JointValues)> = joints.into_iter().collect();
+    let summaries: Vec<((u16, u16), Summaries)> = joints
+        .par_iter_mut()
+        .map(|(key, v)| {
+            let s = (
+                summarize(&mut v.position),
+                summarize(&mut v.action),
+                summarize(&mut v.delta),
+            );
+            (*key, s)
+        })
+        .collect();
     let mut embodiments: BTreeMap<u16, EmbodimentNormalization> = BTreeMap::new();
-    for &(e, j) in position.keys() {
+    for ((e, j), (position, action, delta)) in summaries {
+        let Some(position) = position else { continue };
         let emb = opened.iter().find_map(|o| o.codebook.embodiment(e));
         let entry = embodiments
             .entry(e)
@@ -656,127 +575,18 @@ fn normalization(opened: &[Opened], datasets: &[PathBuf]) -> Result<Normalizatio
             name: joint.map_or_else(|| format!("#{j}"), |x| x.name.clone()),
             lower: joint.map_or(f64::NAN, |x| x.lower),
             upper: joint.map_or(f64::NAN, |x| x.upper),
-            position: position[&(e, j)].clone(),
-            action: action.get(&(e, j)).cloned(),
-            delta: delta.get(&(e, j)).cloned(),
+            position,
+            action,
+            delta,
         });
     }
-    Ok(Normalization {
+    Normalization {
         format: "satdata-normalization".into(),
         version: 1,
         quantiles: "exact: linear interpolation between order statistics (numpy's default)".into(),
         datasets: datasets.iter().map(|d| d.display().to_string()).collect(),
         embodiments: embodiments.into_values().collect(),
-    })
-}
-
-fn health(opened: &[Opened]) -> Result<Health, StatsError> {
-    let mut samples = 0u64;
-    let (mut steps, mut valid) = (0u64, 0u64);
-    let mut hist: BTreeMap<u16, u64> = BTreeMap::new();
-    let (mut with_clouds, mut frames, mut empty_frames, mut fill_sum) = (0u64, 0u64, 0u64, 0f64);
-    let mut with_instruction = 0u64;
-    let mut instructions: BTreeSet<String> = BTreeSet::new();
-    let mut non_finite = 0u64;
-    for o in opened {
-        let rows = run(o, |lf| {
-            lf.select([
-                len().alias("rows"),
-                col("point_counts").is_not_null().sum().alias("with_clouds"),
-                col("instruction")
-                    .is_not_null()
-                    .sum()
-                    .alias("with_instruction"),
-            ])
-        })?;
-        let n = numbers(&rows, "rows", &o.dir)?[0] as u64;
-        samples += n;
-        with_clouds += numbers(&rows, "with_clouds", &o.dir)?[0] as u64;
-        with_instruction += numbers(&rows, "with_instruction", &o.dir)?[0] as u64;
-        let masks = run(o, |lf| {
-            lf.select([col("action_mask").arr().to_list()])
-                .explode(names(&["action_mask"]), EXPLODE)
-                .select([
-                    len().alias("steps"),
-                    col("action_mask").sum().alias("valid"),
-                ])
-        })?;
-        steps += numbers(&masks, "steps", &o.dir)?[0] as u64;
-        valid += numbers(&masks, "valid", &o.dir)?[0] as u64;
-        let h = run(o, |lf| {
-            lf.group_by([col("num_joints")]).agg([len().alias("n")])
-        })?;
-        for (d, c) in numbers(&h, "num_joints", &o.dir)?
-            .into_iter()
-            .zip(numbers(&h, "n", &o.dir)?)
-        {
-            *hist.entry(d as u16).or_default() += c as u64;
-        }
-        let points = o.points as f64;
-        let pc = run(o, |lf| {
-            lf.select([col("point_counts").arr().to_list()])
-                .explode(names(&["point_counts"]), EXPLODE)
-                .select([
-                    len().alias("frames"),
-                    col("point_counts").eq(lit(0u32)).sum().alias("empty"),
-                    col("point_counts")
-                        .cast(DataType::Float64)
-                        .sum()
-                        .alias("points"),
-                ])
-        })?;
-        let f = numbers(&pc, "frames", &o.dir)?[0] as u64;
-        let e = numbers(&pc, "empty", &o.dir)?[0] as u64;
-        frames += f;
-        empty_frames += e;
-        fill_sum += numbers(&pc, "points", &o.dir)?[0] / points;
-        let ins = run(o, |lf| {
-            lf.select([col("instruction").cast(DataType::String).unique()])
-        })?;
-        instructions.extend(
-            strings(&ins, "instruction", &o.dir)?
-                .into_iter()
-                .filter(|s| !s.is_empty()),
-        );
-        let bad_actions = run(o, |lf| {
-            lf.select([col("actions")])
-                .explode(names(&["actions"]), EXPLODE)
-                .select([col("actions").arr().to_list()])
-                .explode(names(&["actions"]), EXPLODE)
-                .select([col("actions").is_finite().not().sum().alias("n")])
-        })?;
-        let bad_state = run(o, |lf| {
-            lf.select([col("state")])
-                .explode(names(&["state"]), EXPLODE)
-                .select([col("state").is_finite().not().sum().alias("n")])
-        })?;
-        non_finite += numbers(&bad_actions, "n", &o.dir)?[0] as u64
-            + numbers(&bad_state, "n", &o.dir)?[0] as u64;
     }
-    let nonempty = frames - empty_frames;
-    Ok(Health {
-        samples,
-        padded_step_share: if steps > 0 {
-            1.0 - valid as f64 / steps as f64
-        } else {
-            0.0
-        },
-        joint_count_histogram: hist,
-        point_cloud_coverage: with_clouds as f64 / samples.max(1) as f64,
-        empty_frame_share: if frames > 0 {
-            empty_frames as f64 / frames as f64
-        } else {
-            0.0
-        },
-        point_fill: if nonempty > 0 {
-            fill_sum / nonempty as f64
-        } else {
-            0.0
-        },
-        instruction_coverage: with_instruction as f64 / samples.max(1) as f64,
-        instructions: instructions.len() as u64,
-        non_finite,
-    })
 }
 
 /// Writes `normalization` to `DATASET/stats/normalization.json` (temporary file, then rename).

@@ -5,6 +5,8 @@
 pub mod dataset;
 pub mod frequency;
 pub mod plot;
+#[cfg(feature = "stats")]
+mod values;
 
 /// How a table is printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

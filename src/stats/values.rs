@@ -1,0 +1,288 @@
+//! Normalization statistics and chunk health in one parallel pass over the shards.
+//!
+//! These need every action value (about 1,500 per sample), so instead of exploding the nested columns in a
+//! query engine, the row groups of every shard are decoded with satdata's own reader, in parallel (rayon),
+//! and each (embodiment, joint) collects its finite values as f32. Row groups are merged in file order and
+//! quantiles come from order statistics of the merged values, so the result is exact and does not depend on
+//! the number of threads.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+
+use arrow_array::types::UInt16Type;
+use rayon::prelude::*;
+
+use super::dataset::{Health, StatsError, Summary};
+use crate::shard::{SampleView, ShardReader};
+
+/// Columns the pass reads.
+const COLUMNS: [&str; 7] = [
+    "embodiment_id",
+    "joint_index",
+    "state",
+    "actions",
+    "action_mask",
+    "point_counts",
+    "instruction",
+];
+
+/// Values of one (embodiment, joint): positions, valid action steps, per-step deltas.
+#[derive(Default)]
+pub(super) struct JointValues {
+    pub position: Vec<f32>,
+    pub action: Vec<f32>,
+    pub delta: Vec<f32>,
+}
+
+/// What the pass gathers from a set of row groups.
+#[derive(Default)]
+pub(super) struct Tally {
+    pub joints: BTreeMap<(u16, u16), JointValues>,
+    samples: u64,
+    steps: u64,
+    valid_steps: u64,
+    histogram: BTreeMap<u16, u64>,
+    with_clouds: u64,
+    frames: u64,
+    empty_frames: u64,
+    /// Sum over non-empty frames of real points / N.
+    fill: f64,
+    with_instruction: u64,
+    instructions: BTreeSet<String>,
+    non_finite: u64,
+}
+
+impl Tally {
+    /// Appends `other` (the row groups after this one's).
+    fn merge(&mut self, other: Tally) {
+        for (key, v) in other.joints {
+            let mine = self.joints.entry(key).or_default();
+            mine.position.extend_from_slice(&v.position);
+            mine.action.extend_from_slice(&v.action);
+            mine.delta.extend_from_slice(&v.delta);
+        }
+        self.samples += other.samples;
+        self.steps += other.steps;
+        self.valid_steps += other.valid_steps;
+        for (d, n) in other.histogram {
+            *self.histogram.entry(d).or_default() += n;
+        }
+        self.with_clouds += other.with_clouds;
+        self.frames += other.frames;
+        self.empty_frames += other.empty_frames;
+        self.fill += other.fill;
+        self.with_instruction += other.with_instruction;
+        self.instructions.extend(other.instructions);
+        self.non_finite += other.non_finite;
+    }
+
+    /// The chunk-level health figures.
+    pub fn health(&self) -> Health {
+        let share = |a: u64, b: u64| if b > 0 { a as f64 / b as f64 } else { 0.0 };
+        let nonempty = self.frames - self.empty_frames;
+        Health {
+            samples: self.samples,
+            padded_step_share: if self.steps > 0 {
+                1.0 - share(self.valid_steps, self.steps)
+            } else {
+                0.0
+            },
+            joint_count_histogram: self.histogram.clone(),
+            point_cloud_coverage: share(self.with_clouds, self.samples),
+            empty_frame_share: share(self.empty_frames, self.frames),
+            point_fill: if nonempty > 0 {
+                self.fill / nonempty as f64
+            } else {
+                0.0
+            },
+            instruction_coverage: share(self.with_instruction, self.samples),
+            instructions: self.instructions.len() as u64,
+            non_finite: self.non_finite,
+        }
+    }
+}
+
+/// One shard file of a dataset whose clouds have `points` points per frame.
+pub(super) struct ShardFile {
+    pub path: PathBuf,
+    pub points: usize,
+}
+
+/// Reads every row group of `files` in parallel and gathers values and health counters.
+pub(super) fn tally(files: &[ShardFile]) -> Result<Tally, StatsError> {
+    let readers: Vec<(ShardReader, usize)> = files
+        .iter()
+        .map(|f| Ok((ShardReader::open(&f.path)?, f.points)))
+        .collect::<Result<_, StatsError>>()?;
+    let groups: Vec<(usize, usize)> = readers
+        .iter()
+        .enumerate()
+        .flat_map(|(r, (reader, _))| (0..reader.num_row_groups()).map(move |g| (r, g)))
+        .collect();
+    // Windows of row groups: decoded in parallel, merged in order, so that at most one window's values are
+    // held twice.
+    let window = rayon::current_num_threads().max(1) * 2;
+    let mut total = Tally::default();
+    for chunk in groups.chunks(window) {
+        let parts: Vec<Tally> = chunk
+            .par_iter()
+            .map(|&(r, g)| {
+                let (reader, points) = &readers[r];
+                row_group(reader, g, *points)
+            })
+            .collect::<Result<_, _>>()?;
+        for part in parts {
+            total.merge(part);
+        }
+    }
+    Ok(total)
+}
+
+fn row_group(reader: &ShardReader, index: usize, points: usize) -> Result<Tally, StatsError> {
+    let batch = reader.read_row_group(index, Some(&COLUMNS))?;
+    let view = SampleView::new(&batch, reader.path());
+    let embodiment = view.primitive::<UInt16Type>("embodiment_id")?;
+    let joints = view.tags("joint_index")?;
+    let state = view.list::<arrow_array::types::Float32Type>("state")?;
+    let actions = view.actions()?;
+    let masks = view.action_mask()?;
+    let counts = view.point_counts()?;
+    let instructions = view.strings("instruction")?;
+    let mut t = Tally::default();
+    for i in 0..view.rows() {
+        let e = embodiment.value(i);
+        let index = joints.row(i);
+        let (state, actions, mask) = (state.row(i), actions.row(i), &masks[i]);
+        let horizon = mask.len();
+        t.samples += 1;
+        *t.histogram.entry(index.len() as u16).or_default() += 1;
+        t.steps += (horizon * index.len()) as u64;
+        t.valid_steps += (mask.iter().filter(|&&m| m).count() * index.len()) as u64;
+        t.non_finite += state
+            .iter()
+            .chain(actions)
+            .filter(|v| !v.is_finite())
+            .count() as u64;
+        for (k, &j) in index.iter().enumerate() {
+            let v = t.joints.entry((e, j)).or_default();
+            if let Some(&p) = state.get(k).filter(|p| p.is_finite()) {
+                v.position.push(p);
+            }
+            let Some(trajectory) = actions.get(k * horizon..(k + 1) * horizon) else {
+                continue;
+            };
+            for (s, (&a, &valid)) in trajectory.iter().zip(mask).enumerate() {
+                if !valid {
+                    continue;
+                }
+                if a.is_finite() {
+                    v.action.push(a);
+                }
+                // Masks are a valid prefix, so the step before a valid step is valid too.
+                if s > 0 {
+                    let d = a - trajectory[s - 1];
+                    if d.is_finite() {
+                        v.delta.push(d);
+                    }
+                }
+            }
+        }
+        if let Some(c) = counts.row(i) {
+            t.with_clouds += 1;
+            t.frames += c.len() as u64;
+            for &n in c {
+                if n == 0 {
+                    t.empty_frames += 1;
+                } else {
+                    t.fill += f64::from(n) / points.max(1) as f64;
+                }
+            }
+        }
+        if let Some(text) = &instructions[i] {
+            t.with_instruction += 1;
+            if !text.is_empty() && !t.instructions.contains(text) {
+                t.instructions.insert(text.clone());
+            }
+        }
+    }
+    Ok(t)
+}
+
+/// Exact summary of `values` (reordered in place): None when there are none.
+pub(super) fn summarize(values: &mut [f32]) -> Option<Summary> {
+    let n = values.len();
+    if n == 0 {
+        return None;
+    }
+    let (mut min, mut max, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+    for &v in values.iter() {
+        let v = f64::from(v);
+        min = min.min(v);
+        max = max.max(v);
+        sum += v;
+    }
+    let mean = sum / n as f64;
+    let std = if n > 1 {
+        let ss: f64 = values.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum();
+        (ss / (n - 1) as f64).sqrt()
+    } else {
+        0.0
+    };
+    Some(Summary {
+        count: n as u64,
+        min,
+        max,
+        mean,
+        std,
+        q01: quantile(values, 0.01),
+        q50: quantile(values, 0.5),
+        q99: quantile(values, 0.99),
+    })
+}
+
+/// The `q` quantile with linear interpolation between order statistics (numpy's default), by selection.
+fn quantile(values: &mut [f32], q: f64) -> f64 {
+    let pos = q * (values.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let frac = pos - lo as f64;
+    let (_, &mut below, above) = values.select_nth_unstable_by(lo, f32::total_cmp);
+    let below = f64::from(below);
+    if frac == 0.0 || above.is_empty() {
+        return below;
+    }
+    let next = above.iter().copied().fold(f32::INFINITY, f32::min);
+    below + (f64::from(next) - below) * frac
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sorted_quantile(v: &[f64], q: f64) -> f64 {
+        let pos = q * (v.len() - 1) as f64;
+        let lo = pos.floor() as usize;
+        let hi = pos.ceil() as usize;
+        v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+    }
+
+    #[test]
+    fn quantiles_by_selection_match_the_sorted_definition() {
+        for n in [1usize, 2, 3, 10, 101, 1000] {
+            let values: Vec<f32> = (0..n)
+                .map(|i| ((i * 7919) % 1009) as f32 * 0.01 - 3.0)
+                .collect();
+            let mut sorted: Vec<f64> = values.iter().map(|&v| f64::from(v)).collect();
+            sorted.sort_by(f64::total_cmp);
+            let mut work = values.clone();
+            let s = summarize(&mut work).unwrap();
+            assert_eq!(s.count as usize, n);
+            assert_eq!(s.min, sorted[0]);
+            assert_eq!(s.max, sorted[n - 1]);
+            for (got, q) in [(s.q01, 0.01), (s.q50, 0.5), (s.q99, 0.99)] {
+                let want = sorted_quantile(&sorted, q);
+                assert!((got - want).abs() < 1e-12, "n {n} q {q}: {got} vs {want}");
+            }
+        }
+        assert!(summarize(&mut []).is_none());
+    }
+}
