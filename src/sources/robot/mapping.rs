@@ -67,6 +67,10 @@ pub struct Mapping {
     pub max_interval: f64,
     /// JointState topics; the first is the reference whose stamps become the episode's frames.
     pub joints: Vec<JointTopic>,
+    /// Pose topics that drive floating wrists (interpolated to the reference stamps like a second joint
+    /// topic).
+    #[serde(default)]
+    pub poses: Vec<PoseTopic>,
     /// Point clouds.
     #[serde(default)]
     pub cloud: Option<CloudTopic>,
@@ -123,6 +127,48 @@ pub struct JointEntry {
     #[serde(default)]
     pub offset: Option<f64>,
 }
+
+/// A `geometry_msgs/PoseStamped` or `TransformStamped` topic giving the pose of a floating wrist: it fills
+/// the embodiment's nine channels `{prefix}wrist_tx`, `_ty`, `_tz` (m) and `{prefix}wrist_rot6d_0` .. `_5`
+/// (the first two columns of the rotation matrix), as the `floating_wrist_6d` part names them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseTopic {
+    /// Topic name.
+    pub topic: String,
+    /// Prefix of the wrist channels in the embodiment (`left_` for `left_wrist_tx`, ...; empty for none).
+    #[serde(default)]
+    pub prefix: String,
+    /// A fixed transform applied to every pose (dataset frame from the pose's frame).
+    #[serde(default)]
+    pub extrinsic: Option<Extrinsic>,
+}
+
+/// Channel names of a floating wrist, after its prefix, in the order a pose fills them.
+pub const WRIST_CHANNELS: [&str; 9] = [
+    "wrist_tx",
+    "wrist_ty",
+    "wrist_tz",
+    "wrist_rot6d_0",
+    "wrist_rot6d_1",
+    "wrist_rot6d_2",
+    "wrist_rot6d_3",
+    "wrist_rot6d_4",
+    "wrist_rot6d_5",
+];
+
+/// Rotation axes the nine channels must carry, in the same order.
+const WRIST_AXES: [&str; 9] = [
+    "translation_x",
+    "translation_y",
+    "translation_z",
+    "rot6d_0",
+    "rot6d_1",
+    "rot6d_2",
+    "rot6d_3",
+    "rot6d_4",
+    "rot6d_5",
+];
 
 /// A fixed transform: translation (m) and rotation quaternion (x, y, z, w).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -254,14 +300,17 @@ pub struct ResolvedMapping {
     pub mapping: Mapping,
     /// Per joint topic (in file order): its resolved names.
     pub topics: Vec<(String, Vec<ResolvedJoint>)>,
+    /// Per pose topic (in file order): the nine codebook joints it fills.
+    pub poses: Vec<(String, Vec<String>)>,
 }
 
 impl ResolvedMapping {
-    /// Codebook joint names, in mapping order (topic by topic).
+    /// Codebook joint names, in mapping order: joint topic by joint topic, then pose topic by pose topic.
     pub fn joint_names(&self) -> Vec<String> {
         self.topics
             .iter()
             .flat_map(|(_, js)| js.iter().map(|j| j.joint.clone()))
+            .chain(self.poses.iter().flat_map(|(_, js)| js.iter().cloned()))
             .collect()
     }
 }
@@ -357,6 +406,54 @@ impl Mapping {
             }
             topics.push((t.topic.clone(), resolved));
         }
+        let mut poses = Vec::new();
+        for p in &self.poses {
+            if !seen_topics.insert(p.topic.as_str()) {
+                return bad(format!(
+                    "topic {} is listed twice in [[joints]] and [[poses]]",
+                    p.topic
+                ));
+            }
+            if let Some(x) = &p.extrinsic {
+                check_extrinsic(x).map_err(|m| {
+                    SourceError::format(path, format!("mapping file: [[poses]] {}: {m}", p.topic))
+                })?;
+            }
+            let mut names = Vec::new();
+            for (channel, axis) in WRIST_CHANNELS.iter().zip(WRIST_AXES) {
+                let name = format!("{}{channel}", p.prefix);
+                let Some(j) = emb.joint_index(&name).map(|i| &emb.joints[i]) else {
+                    return bad(format!(
+                        "[[poses]] {}: embodiment `{}` has no joint `{name}` (prefix `{}`): a pose needs the nine floating-wrist channels {}",
+                        p.topic,
+                        emb.name,
+                        p.prefix,
+                        WRIST_CHANNELS
+                            .map(|c| format!("{}{c}", p.prefix))
+                            .join(", ")
+                    ));
+                };
+                let tagged = codebook
+                    .vocabulary()
+                    .rotation(j.rotation)
+                    .map(|r| r.name.as_str());
+                if tagged != Some(axis) {
+                    return bad(format!(
+                        "[[poses]] {}: joint `{name}` has rotation axis `{}`, expected `{axis}`",
+                        p.topic,
+                        tagged.unwrap_or("?")
+                    ));
+                }
+                if let Some(prev) = seen_joints.insert(name.clone(), p.topic.clone()) {
+                    return bad(format!(
+                        "joint `{name}` is mapped twice (topics {prev} and {})",
+                        p.topic
+                    ));
+                }
+                names.push(name);
+            }
+            poses.push((p.topic.clone(), names));
+        }
         if let Some(c) = &self.cloud {
             if c.frame.is_some() && c.extrinsic.is_some() {
                 return bad(format!(
@@ -365,13 +462,9 @@ impl Mapping {
                 ));
             }
             if let Some(x) = &c.extrinsic {
-                let n = x.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
-                if !(n > 1e-9 && n.is_finite()) || x.translation.iter().any(|v| !v.is_finite()) {
-                    return bad(format!(
-                        "[cloud] {}: extrinsic needs a finite translation and a non-zero rotation quaternion (x, y, z, w)",
-                        c.topic
-                    ));
-                }
+                check_extrinsic(x).map_err(|m| {
+                    SourceError::format(path, format!("mapping file: [cloud] {}: {m}", c.topic))
+                })?;
             }
             if c.tf_tolerance.is_nan() || c.tf_tolerance < 0.0 {
                 return bad("[cloud] tf_tolerance must not be negative".into());
@@ -397,8 +490,20 @@ impl Mapping {
             path: path.to_path_buf(),
             mapping: self,
             topics,
+            poses,
         })
     }
+}
+
+fn check_extrinsic(x: &Extrinsic) -> Result<(), String> {
+    let n = x.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(n > 1e-9 && n.is_finite()) || x.translation.iter().any(|v| !v.is_finite()) {
+        return Err(
+            "extrinsic needs a finite translation and a non-zero rotation quaternion (x, y, z, w)"
+                .into(),
+        );
+    }
+    Ok(())
 }
 
 #[cfg(test)]

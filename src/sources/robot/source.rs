@@ -166,6 +166,9 @@ impl RobotSource {
         for (topic, _) in &self.mapping.topics {
             request.windowed.insert(topic.clone());
         }
+        for (topic, _) in &self.mapping.poses {
+            request.windowed.insert(topic.clone());
+        }
         let cloud = m.cloud.as_ref();
         if let Some(c) = cloud {
             request.windowed.insert(c.topic.clone());
@@ -198,6 +201,35 @@ impl RobotSource {
                 .unwrap_or(&[]);
             streams.push(self.joint_stream(recording, topic, joints, msgs)?);
         }
+        for (p, (topic, _)) in m.poses.iter().zip(&self.mapping.poses) {
+            require_topic(recording, &read.topics, topic, "[[poses]] topic")?;
+            let ty = &read.topics[topic].0;
+            let kind = match MessageType::from_name(ty) {
+                Some(k @ (MessageType::PoseStamped | MessageType::TransformStamped)) => k,
+                _ => {
+                    return Err(SourceError::format(
+                        &recording.path,
+                        format!(
+                            "topic {topic} has type `{ty}`, expected {} or {}",
+                            MessageType::PoseStamped.name(),
+                            MessageType::TransformStamped.name()
+                        ),
+                    ));
+                }
+            };
+            let msgs = by_topic
+                .get(topic.as_str())
+                .map(Vec::as_slice)
+                .unwrap_or(&[]);
+            streams.push(self.pose_stream(recording, topic, kind, p.extrinsic, msgs)?);
+        }
+        let stream_topics: Vec<&str> = self
+            .mapping
+            .topics
+            .iter()
+            .map(|(t, _)| t.as_str())
+            .chain(self.mapping.poses.iter().map(|(t, _)| t.as_str()))
+            .collect();
         let (reference, others) = streams
             .split_first()
             .expect("the mapping has a joint topic");
@@ -225,9 +257,9 @@ impl RobotSource {
             row[..reference.width]
                 .copy_from_slice(&reference.values[k * reference.width..(k + 1) * reference.width]);
             let mut col = reference.width;
-            for (s, (topic, _)) in others.iter().zip(&self.mapping.topics[1..]) {
+            for (s, topic) in others.iter().zip(&stream_topics[1..]) {
                 if !s.sample(t, max_ns, &mut row[col..col + s.width]) {
-                    *dropped.entry(topic.as_str()).or_insert(0) += 1;
+                    *dropped.entry(topic).or_insert(0) += 1;
                     continue 'frames;
                 }
                 col += s.width;
@@ -423,6 +455,73 @@ impl RobotSource {
         Ok(episode)
     }
 
+    /// A pose topic as a nine-channel stream: wrist translation (m) and 6D rotation, in the dataset frame.
+    fn pose_stream(
+        &self,
+        recording: &Recording,
+        topic: &str,
+        kind: MessageType,
+        extrinsic: Option<super::mapping::Extrinsic>,
+        msgs: &[&RawMessage],
+    ) -> Result<JointStream, SourceError> {
+        let clock = self.mapping.mapping.clock;
+        let fixed = extrinsic.map(|x| {
+            Rigid::from_transform(&decode::Transform {
+                translation: x.translation,
+                rotation: x.rotation,
+            })
+        });
+        let mut s = JointStream {
+            width: 9,
+            times: Vec::with_capacity(msgs.len()),
+            values: Vec::with_capacity(msgs.len() * 9),
+            pose: true,
+        };
+        for (k, raw) in msgs.iter().enumerate() {
+            let (header, pose) = match decode::decode(kind, &raw.data, raw.encoding)
+                .map_err(|e| message_error(recording, topic, k, raw.log_time, e))?
+            {
+                Message::PoseStamped(p) => (p.header, p.pose),
+                Message::TransformStamped(t) => (t.header, t.transform),
+                _ => unreachable!("decoded as a pose"),
+            };
+            let at = |what: String| {
+                SourceError::format(
+                    &recording.path,
+                    format!(
+                        "topic {topic}: message {k} (log time {:.3} s): {what}",
+                        raw.log_time as f64 * 1e-9
+                    ),
+                )
+            };
+            let t = message_time(clock, header.stamp, raw.log_time).map_err(at)?;
+            if let Some(&prev) = s.times.last()
+                && t <= prev
+            {
+                return Err(at(format!(
+                    "stamps must increase: {:.6} s follows {:.6} s",
+                    t as f64 * 1e-9,
+                    prev as f64 * 1e-9
+                )));
+            }
+            let n = pose.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(n > 1e-6 && n.is_finite()) || pose.translation.iter().any(|v| !v.is_finite()) {
+                return Err(at(format!(
+                    "pose needs a finite position and a non-zero orientation quaternion, got position {:?}, orientation {:?}",
+                    pose.translation, pose.rotation
+                )));
+            }
+            let mut x = Rigid::from_transform(&pose);
+            if let Some(f) = &fixed {
+                x = f.then_after(&x);
+            }
+            s.values.extend_from_slice(&x.translation);
+            s.values.extend_from_slice(&x.rot6d());
+            s.times.push(t);
+        }
+        Ok(s)
+    }
+
     fn joint_stream(
         &self,
         recording: &Recording,
@@ -436,6 +535,7 @@ impl RobotSource {
             width,
             times: Vec::with_capacity(msgs.len()),
             values: Vec::with_capacity(msgs.len() * width),
+            pose: false,
         };
         // Column of each mapped name, cached while the message's names stay the same.
         let mut names: Vec<String> = Vec::new();
@@ -507,11 +607,13 @@ impl RobotSource {
     }
 }
 
-/// One joint topic's samples: stamps (ns) and mapped values (`width` per sample).
+/// One joint or pose topic's samples: stamps (ns) and mapped values (`width` per sample).
 struct JointStream {
     width: usize,
     times: Vec<i64>,
     values: Vec<f64>,
+    /// A pose stream: translation, then a 6D rotation that is re-orthonormalized after interpolation.
+    pose: bool,
 }
 
 impl JointStream {
@@ -539,7 +641,28 @@ impl JointStream {
         for k in 0..w {
             out[k] = v0[k] + (v1[k] - v0[k]) * a;
         }
+        if self.pose {
+            orthonormalize_rot6d(&mut out[3..9]);
+        }
         true
+    }
+}
+
+/// Gram-Schmidt on the two columns of a 6D rotation.
+fn orthonormalize_rot6d(r: &mut [f64]) {
+    let norm = |v: &[f64]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let na = norm(&r[0..3]);
+    if na < 1e-12 {
+        return;
+    }
+    r[0..3].iter_mut().for_each(|v| *v /= na);
+    let dot = r[0] * r[3] + r[1] * r[4] + r[2] * r[5];
+    for k in 0..3 {
+        r[3 + k] -= dot * r[k];
+    }
+    let nb = norm(&r[3..6]);
+    if nb >= 1e-12 {
+        r[3..6].iter_mut().for_each(|v| *v /= nb);
     }
 }
 

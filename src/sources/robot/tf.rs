@@ -61,6 +61,13 @@ impl Rigid {
         }
     }
 
+    /// The 6D rotation representation: the first two columns of the rotation matrix.
+    pub fn rot6d(&self) -> [f64; 6] {
+        let x = rotate(self.rotation, [1.0, 0.0, 0.0]);
+        let y = rotate(self.rotation, [0.0, 1.0, 0.0]);
+        [x[0], x[1], x[2], y[0], y[1], y[2]]
+    }
+
     /// Interpolates between `a` (at 0) and `b` (at 1).
     pub fn interpolate(a: &Rigid, b: &Rigid, alpha: f64) -> Rigid {
         let lerp = |x: f64, y: f64| x + (y - x) * alpha;
