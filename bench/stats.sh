@@ -16,6 +16,6 @@ du -sh "$ds"
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy" 2>/dev/null; then
   python3 -m venv .venv && .venv/bin/python -m pip install -q -r tests/requirements.txt
 fi
-for i in 1 2; do "$bin" stats "$ds" --quiet --normalization /tmp/satdata-bench-norm.json; done
-"$bin" stats "$ds" --normalization /tmp/satdata-bench-norm.json > /dev/null
+for i in 1 2; do "$bin" stats "$ds" --quiet --normalization target/bench-data/stats-normalization.json; done
+"$bin" stats "$ds" --normalization target/bench-data/stats-normalization.json > /dev/null
 .venv/bin/python bench/stats_compare.py "$ds"
