@@ -160,7 +160,10 @@ fn mano_and_keypoint_paths_recover_the_known_angles_within_a_degree() {
             // Wrist: position and the 6D rotation of the documented wrist frame, equal on both paths.
             let frame_truth = skeleton.wrist_frame_from_global(&truth.global, *side);
             let want = hand_model::wrist_channels(&frame_truth, truth.wrist);
-            for (i, name) in satdata::sources::human::WRIST_CHANNELS.iter().enumerate() {
+            for (i, (name, _)) in satdata::codebook::FLOATING_WRIST_CHANNELS
+                .iter()
+                .enumerate()
+            {
                 for (path, v) in [("MANO", values), ("keypoints", kp_values)] {
                     let got = f64::from(v[*name]);
                     assert!(

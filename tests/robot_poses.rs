@@ -12,74 +12,9 @@ use satdata::sources::Source;
 use satdata::sources::robot::RobotSource;
 use satdata::sources::robot::mapping::Mapping;
 use satdata::sources::robot::samples::{self, SampleMessage};
-use serde::Serialize;
+use satdata::sources::robot::tf::Rigid;
 
 const T0_NS: u64 = 1_700_000_000_000_000_000;
-
-#[derive(Serialize)]
-struct Time {
-    sec: i32,
-    nanosec: u32,
-}
-
-#[derive(Serialize)]
-struct Header {
-    stamp: Time,
-    frame_id: String,
-}
-
-#[derive(Serialize)]
-struct JointStateOut {
-    header: Header,
-    name: Vec<String>,
-    position: Vec<f64>,
-    velocity: Vec<f64>,
-    effort: Vec<f64>,
-}
-
-#[derive(Serialize)]
-struct Point {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-#[derive(Serialize)]
-struct Quaternion {
-    x: f64,
-    y: f64,
-    z: f64,
-    w: f64,
-}
-
-#[derive(Serialize)]
-struct PoseStampedOut {
-    header: Header,
-    position: Point,
-    orientation: Quaternion,
-}
-
-#[derive(Serialize)]
-struct TransformStampedOut {
-    header: Header,
-    child_frame_id: String,
-    translation: Point,
-    rotation: Quaternion,
-}
-
-fn header(t_ns: u64) -> Header {
-    Header {
-        stamp: Time {
-            sec: (t_ns / 1_000_000_000) as i32,
-            nanosec: (t_ns % 1_000_000_000) as u32,
-        },
-        frame_id: "mocap".into(),
-    }
-}
-
-fn cdr<T: Serialize>(v: &T) -> Vec<u8> {
-    cdr::serialize::<_, _, cdr::CdrLe>(v, cdr::Infinite).unwrap()
-}
 
 /// The wrist motion: position (m) and a rotation about z by `yaw` then about x by `roll`.
 fn wrist(side: usize, t: f64) -> ([f64; 3], [f64; 4]) {
@@ -161,72 +96,41 @@ fn write_recording(dir: &Path, cb: &Codebook) -> (std::path::PathBuf, std::path:
         .collect();
     let mut messages: Vec<SampleMessage> = Vec::new();
     let ns = |t: f64| T0_NS + (t * 1e9).round() as u64;
+    let names: Vec<String> = hand.iter().map(|n| n.to_string()).collect();
+    let mut push = |topic: &str, ty: &str, t: f64, data: Vec<u8>| {
+        messages.push((topic.into(), ty.into(), ns(t), data));
+    };
     for k in 0..60 {
         let t = 0.1 + k as f64 / 30.0;
-        let msg = JointStateOut {
-            header: header(ns(t)),
-            name: hand.iter().map(|n| n.to_string()).collect(),
-            position: mid.clone(),
-            velocity: Vec::new(),
-            effort: Vec::new(),
-        };
-        messages.push((
-            "/hands/joint_states".into(),
-            "sensor_msgs/msg/JointState".into(),
-            ns(t),
-            cdr(&msg),
-        ));
+        let data = samples::joint_state_cdr(ns(t), &names, &mid).unwrap();
+        push("/hands/joint_states", "sensor_msgs/msg/JointState", t, data);
     }
     for k in 0..130 {
         let t = 0.05 + k as f64 / 60.0;
-        let (p, q) = wrist(0, t);
-        let msg = PoseStampedOut {
-            header: header(ns(t)),
-            position: Point {
-                x: p[0],
-                y: p[1],
-                z: p[2],
-            },
-            orientation: Quaternion {
-                x: q[0],
-                y: q[1],
-                z: q[2],
-                w: q[3],
-            },
+        let (translation, rotation) = wrist(0, t);
+        let pose = Rigid {
+            rotation,
+            translation,
         };
-        messages.push((
-            "/left_wrist".into(),
-            "geometry_msgs/msg/PoseStamped".into(),
-            ns(t),
-            cdr(&msg),
-        ));
+        let data = samples::pose_stamped_cdr(ns(t), "mocap", &pose).unwrap();
+        push("/left_wrist", "geometry_msgs/msg/PoseStamped", t, data);
     }
     for k in 0..100 {
         let t = 0.07 + k as f64 / 45.0;
-        let (p, q) = wrist(1, t);
+        let (translation, q) = wrist(1, t);
         // Flip the quaternion's sign on odd messages: the same rotation.
         let f = if k % 2 == 1 { -1.0 } else { 1.0 };
-        let msg = TransformStampedOut {
-            header: header(ns(t)),
-            child_frame_id: "right_wrist".into(),
-            translation: Point {
-                x: p[0],
-                y: p[1],
-                z: p[2],
-            },
-            rotation: Quaternion {
-                x: f * q[0],
-                y: f * q[1],
-                z: f * q[2],
-                w: f * q[3],
-            },
+        let pose = Rigid {
+            rotation: q.map(|v| f * v),
+            translation,
         };
-        messages.push((
-            "/right_wrist".into(),
-            "geometry_msgs/msg/TransformStamped".into(),
-            ns(t),
-            cdr(&msg),
-        ));
+        let data = samples::transform_stamped_cdr(ns(t), "mocap", "right_wrist", &pose).unwrap();
+        push(
+            "/right_wrist",
+            "geometry_msgs/msg/TransformStamped",
+            t,
+            data,
+        );
     }
     messages.sort_by_key(|m| m.2);
     let file = dir.join("dexcap.mcap");

@@ -325,6 +325,20 @@ impl CodebookSnapshot {
     }
 }
 
+/// The joints of the `floating_wrist_6d` part, in order, as (joint name, rotation axis): the channels that
+/// sources with wrist poses fill (human hands, robot pose topics), after the part's prefix.
+pub const FLOATING_WRIST_CHANNELS: [(&str, &str); 9] = [
+    ("wrist_tx", "translation_x"),
+    ("wrist_ty", "translation_y"),
+    ("wrist_tz", "translation_z"),
+    ("wrist_rot6d_0", "rot6d_0"),
+    ("wrist_rot6d_1", "rot6d_1"),
+    ("wrist_rot6d_2", "rot6d_2"),
+    ("wrist_rot6d_3", "rot6d_3"),
+    ("wrist_rot6d_4", "rot6d_4"),
+    ("wrist_rot6d_5", "rot6d_5"),
+];
+
 /// Finds runs of six rotation ids that are the 6D components 0..5 in order; returns their positions.
 pub fn rot6d_groups(rotations: &[u16], vocabulary: &Vocabulary) -> Vec<[usize; 6]> {
     let mut out = Vec::new();
@@ -522,6 +536,27 @@ pub fn env_dirs() -> Vec<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floating_wrist_channels_are_the_parts_joints() {
+        let cb = Codebook::builtin().expect("built-in codebook is valid");
+        for (embodiment, prefix) in [
+            ("mano_right", ""),
+            ("dexcap", "left_"),
+            ("dexcap", "right_"),
+        ] {
+            let e = cb.embodiment(embodiment).expect("embodiment");
+            for (name, axis) in FLOATING_WRIST_CHANNELS {
+                let name = format!("{prefix}{name}");
+                let j = &e.joints[e.joint_index(&name).expect(&name)];
+                let tagged = cb
+                    .vocabulary()
+                    .rotation(j.rotation)
+                    .map(|r| r.name.as_str());
+                assert_eq!(tagged, Some(axis), "{embodiment} {name}");
+            }
+        }
+    }
 
     #[test]
     fn builtin_codebook_loads_and_ids_are_stable() {

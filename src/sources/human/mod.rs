@@ -41,6 +41,7 @@ use self::hand_model::{HandSkeleton, JOINTS, Side};
 use self::keypoints::KeypointTrack;
 use self::mano::{ManoModels, ManoTrack};
 use super::{EpisodeKey, Source, SourceError};
+use crate::codebook::FLOATING_WRIST_CHANNELS;
 use crate::episode::{CloudFrame, Domain, Episode, JointMatrix};
 
 /// The input layouts the human source reads.
@@ -795,22 +796,12 @@ pub struct HandSample {
     pub angles: hand_model::HandAngles,
 }
 
-/// Codebook names of the 9 floating-wrist channels.
-pub const WRIST_CHANNELS: [&str; 9] = [
-    "wrist_tx",
-    "wrist_ty",
-    "wrist_tz",
-    "wrist_rot6d_0",
-    "wrist_rot6d_1",
-    "wrist_rot6d_2",
-    "wrist_rot6d_3",
-    "wrist_rot6d_4",
-    "wrist_rot6d_5",
-];
-
 /// The joint names of a hand episode: the wrist channels, then bend, splay (and twist) per MANO joint.
 pub fn episode_joint_names(twist: bool) -> Vec<String> {
-    let mut names: Vec<String> = WRIST_CHANNELS.iter().map(|s| s.to_string()).collect();
+    let mut names: Vec<String> = FLOATING_WRIST_CHANNELS
+        .iter()
+        .map(|(name, _)| name.to_string())
+        .collect();
     for j in 0..JOINTS {
         for c in 0..if twist { 3 } else { 2 } {
             names.push(hand_model::joint_name(j, c));

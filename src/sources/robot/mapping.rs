@@ -34,7 +34,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::codebook::Codebook;
+use crate::codebook::{Codebook, FLOATING_WRIST_CHANNELS};
 use crate::episode::Domain;
 use crate::sources::SourceError;
 
@@ -143,32 +143,6 @@ pub struct PoseTopic {
     #[serde(default)]
     pub extrinsic: Option<Extrinsic>,
 }
-
-/// Channel names of a floating wrist, after its prefix, in the order a pose fills them.
-pub const WRIST_CHANNELS: [&str; 9] = [
-    "wrist_tx",
-    "wrist_ty",
-    "wrist_tz",
-    "wrist_rot6d_0",
-    "wrist_rot6d_1",
-    "wrist_rot6d_2",
-    "wrist_rot6d_3",
-    "wrist_rot6d_4",
-    "wrist_rot6d_5",
-];
-
-/// Rotation axes the nine channels must carry, in the same order.
-const WRIST_AXES: [&str; 9] = [
-    "translation_x",
-    "translation_y",
-    "translation_z",
-    "rot6d_0",
-    "rot6d_1",
-    "rot6d_2",
-    "rot6d_3",
-    "rot6d_4",
-    "rot6d_5",
-];
 
 /// A fixed transform: translation (m) and rotation quaternion (x, y, z, w).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -420,7 +394,7 @@ impl Mapping {
                 })?;
             }
             let mut names = Vec::new();
-            for (channel, axis) in WRIST_CHANNELS.iter().zip(WRIST_AXES) {
+            for (channel, axis) in FLOATING_WRIST_CHANNELS {
                 let name = format!("{}{channel}", p.prefix);
                 let Some(j) = emb.joint_index(&name).map(|i| &emb.joints[i]) else {
                     return bad(format!(
@@ -428,8 +402,8 @@ impl Mapping {
                         p.topic,
                         emb.name,
                         p.prefix,
-                        WRIST_CHANNELS
-                            .map(|c| format!("{}{c}", p.prefix))
+                        FLOATING_WRIST_CHANNELS
+                            .map(|(c, _)| format!("{}{c}", p.prefix))
                             .join(", ")
                     ));
                 };

@@ -120,6 +120,18 @@ struct TransformStampedOut {
 }
 
 #[derive(Serialize)]
+struct PoseOut {
+    position: Vector3,
+    orientation: Quaternion,
+}
+
+#[derive(Serialize)]
+struct PoseStampedOut {
+    header: Header,
+    pose: PoseOut,
+}
+
+#[derive(Serialize)]
 struct TfMessageOut {
     transforms: Vec<TransformStampedOut>,
 }
@@ -171,24 +183,69 @@ pub fn optical_in_link() -> Rigid {
     }
 }
 
+fn vector(v: [f64; 3]) -> Vector3 {
+    Vector3 {
+        x: v[0],
+        y: v[1],
+        z: v[2],
+    }
+}
+
+fn quaternion(q: [f64; 4]) -> Quaternion {
+    Quaternion {
+        x: q[0],
+        y: q[1],
+        z: q[2],
+        w: q[3],
+    }
+}
+
 fn transform_out(parent: &str, child: &str, t_ns: u64, r: &Rigid) -> TransformStampedOut {
     TransformStampedOut {
         header: header(t_ns, parent),
         child_frame_id: child.into(),
         transform: TransformOut {
-            translation: Vector3 {
-                x: r.translation[0],
-                y: r.translation[1],
-                z: r.translation[2],
-            },
-            rotation: Quaternion {
-                x: r.rotation[0],
-                y: r.rotation[1],
-                z: r.rotation[2],
-                w: r.rotation[3],
-            },
+            translation: vector(r.translation),
+            rotation: quaternion(r.rotation),
         },
     }
+}
+
+/// CDR bytes (ROS2) of a `sensor_msgs/JointState` with positions only, stamped `t_ns`.
+pub fn joint_state_cdr(
+    t_ns: u64,
+    names: &[String],
+    position: &[f64],
+) -> Result<Vec<u8>, SourceError> {
+    cdr(&JointStateOut {
+        header: header(t_ns, ""),
+        name: names.to_vec(),
+        position: position.to_vec(),
+        velocity: Vec::new(),
+        effort: Vec::new(),
+    })
+}
+
+/// CDR bytes (ROS2) of a `geometry_msgs/PoseStamped`: pose `r` in `frame`, stamped `t_ns`. The quaternion is
+/// written as given.
+pub fn pose_stamped_cdr(t_ns: u64, frame: &str, r: &Rigid) -> Result<Vec<u8>, SourceError> {
+    cdr(&PoseStampedOut {
+        header: header(t_ns, frame),
+        pose: PoseOut {
+            position: vector(r.translation),
+            orientation: quaternion(r.rotation),
+        },
+    })
+}
+
+/// CDR bytes (ROS2) of a `geometry_msgs/TransformStamped`: `child` in `parent` is `r`, stamped `t_ns`.
+pub fn transform_stamped_cdr(
+    t_ns: u64,
+    parent: &str,
+    child: &str,
+    r: &Rigid,
+) -> Result<Vec<u8>, SourceError> {
+    cdr(&transform_out(parent, child, t_ns, r))
 }
 
 /// The sample mapping, resolved.

@@ -347,16 +347,7 @@ impl RobotSource {
                 .unwrap_or(&[]);
             let mut last: Option<i64> = None;
             for (k, raw) in msgs.iter().enumerate() {
-                let err = |e: String| {
-                    SourceError::format(
-                        &recording.path,
-                        format!(
-                            "topic {}: message {k} (log time {:.3} s): {e}",
-                            c.topic,
-                            raw.log_time as f64 * 1e-9
-                        ),
-                    )
-                };
+                let err = |e: String| message_error(recording, &c.topic, k, raw.log_time, e);
                 let msg = match decode::decode(MessageType::PointCloud2, &raw.data, raw.encoding)
                     .map_err(|e| err(e.to_string()))?
                 {
@@ -485,25 +476,9 @@ impl RobotSource {
                 Message::TransformStamped(t) => (t.header, t.transform),
                 _ => unreachable!("decoded as a pose"),
             };
-            let at = |what: String| {
-                SourceError::format(
-                    &recording.path,
-                    format!(
-                        "topic {topic}: message {k} (log time {:.3} s): {what}",
-                        raw.log_time as f64 * 1e-9
-                    ),
-                )
-            };
+            let at = |what: String| message_error(recording, topic, k, raw.log_time, what);
             let t = message_time(clock, header.stamp, raw.log_time).map_err(at)?;
-            if let Some(&prev) = s.times.last()
-                && t <= prev
-            {
-                return Err(at(format!(
-                    "stamps must increase: {:.6} s follows {:.6} s",
-                    t as f64 * 1e-9,
-                    prev as f64 * 1e-9
-                )));
-            }
+            s.check_next(t, clock).map_err(at)?;
             let n = pose.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
             if !(n > 1e-6 && n.is_finite()) || pose.translation.iter().any(|v| !v.is_finite()) {
                 return Err(at(format!(
@@ -547,29 +522,9 @@ impl RobotSource {
                 Message::JointState(j) => j,
                 _ => unreachable!("decoded as sensor_msgs/JointState"),
             };
-            let at = |what: String| {
-                SourceError::format(
-                    &recording.path,
-                    format!(
-                        "topic {topic}: message {k} (log time {:.3} s): {what}",
-                        raw.log_time as f64 * 1e-9
-                    ),
-                )
-            };
+            let at = |what: String| message_error(recording, topic, k, raw.log_time, what);
             let t = message_time(clock, js.header.stamp, raw.log_time).map_err(at)?;
-            if let Some(&prev) = s.times.last()
-                && t <= prev
-            {
-                return Err(at(format!(
-                    "{} stamps must increase: {:.6} s follows {:.6} s",
-                    match clock {
-                        Clock::Header => "header",
-                        Clock::Log => "log",
-                    },
-                    t as f64 * 1e-9,
-                    prev as f64 * 1e-9
-                )));
-            }
+            s.check_next(t, clock).map_err(at)?;
             if js.name != names {
                 cols.clear();
                 for j in joints {
@@ -617,6 +572,22 @@ struct JointStream {
 }
 
 impl JointStream {
+    /// Checks that a sample at `t` may follow the ones so far: stamps must increase.
+    fn check_next(&self, t: i64, clock: Clock) -> Result<(), String> {
+        match self.times.last() {
+            Some(&prev) if t <= prev => Err(format!(
+                "{} stamps must increase: {:.6} s follows {:.6} s",
+                match clock {
+                    Clock::Header => "header",
+                    Clock::Log => "log",
+                },
+                t as f64 * 1e-9,
+                prev as f64 * 1e-9
+            )),
+            _ => Ok(()),
+        }
+    }
+
     /// Values at `t`, interpolated between the samples around it if they are at most `max_ns` apart;
     /// false if the stream does not cover `t`.
     fn sample(&self, t: i64, max_ns: i64, out: &mut [f64]) -> bool {
@@ -735,7 +706,7 @@ fn message_error(
     topic: &str,
     k: usize,
     log_time: u64,
-    e: decode::DecodeError,
+    e: impl std::fmt::Display,
 ) -> SourceError {
     SourceError::format(
         &recording.path,
