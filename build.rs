@@ -1,6 +1,6 @@
-//! Embeds the codebook data files (`codebook/`) and the shard schema (`schemas/`) into the library, so the
-//! binary works from any directory while the data stays in data files; with the `rosbags` feature, links the
-//! embedded Python.
+//! Embeds the codebook data files (`codebook/`) and the built-in simulation presets (`presets/sim/`) into the
+//! library, so the binary works from any directory while the data stays in data files; with the `rosbags`
+//! feature, links the embedded Python.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -12,72 +12,51 @@ fn main() {
     pyo3_build_config::add_libpython_rpath_link_args();
     let root = std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
     let root = Path::new(&root);
+    let out_dir = std::env::var("OUT_DIR").expect("cargo sets OUT_DIR");
+    let out_dir = Path::new(&out_dir);
     println!("cargo:rerun-if-changed=codebook");
     println!("cargo:rerun-if-changed=schemas");
-
-    let dir = root.join("codebook").join("embodiments");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .expect("codebook/embodiments exists")
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .collect();
-    files.sort();
-
-    let mut out = String::from(
-        "/// Built-in embodiment files: (file name relative to the repository, contents).\n",
+    embed_toml_dir(
+        root,
+        "codebook/embodiments",
+        "BUILTIN_EMBODIMENTS",
+        "Built-in embodiment files",
+        &out_dir.join("builtin_codebook.rs"),
     );
-    out.push_str("pub const BUILTIN_EMBODIMENTS: &[(&str, &str)] = &[\n");
-    for f in &files {
-        let name = f
-            .file_name()
-            .expect("file name")
-            .to_string_lossy()
-            .to_string();
-        println!("cargo:rerun-if-changed={}", f.display());
-        writeln!(
-            out,
-            "    (\"codebook/embodiments/{name}\", include_str!({:?})),",
-            f.display().to_string()
-        )
-        .expect("write to string");
-    }
-    out.push_str("];\n");
-    let out_dir = std::env::var("OUT_DIR").expect("cargo sets OUT_DIR");
-    std::fs::write(Path::new(&out_dir).join("builtin_codebook.rs"), out)
-        .expect("write generated file");
-    embed_sim_presets(root, Path::new(&out_dir));
+    embed_toml_dir(
+        root,
+        "presets/sim",
+        "BUILTIN_SIM_PRESETS",
+        "Built-in simulation presets",
+        &out_dir.join("builtin_sim_presets.rs"),
+    );
 }
 
-/// Embeds the built-in `ingest sim` presets (`presets/sim/*.toml`).
-fn embed_sim_presets(root: &Path, out_dir: &Path) {
-    let dir = root.join("presets").join("sim");
-    println!("cargo:rerun-if-changed={}", dir.display());
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .expect("presets/sim exists")
+/// Writes `out`: a constant `name` listing every `*.toml` file of `root/dir` (sorted) as (path relative to the
+/// repository, contents), and asks cargo to rerun when any of them changes.
+fn embed_toml_dir(root: &Path, dir: &str, name: &str, doc: &str, out: &Path) {
+    let path = root.join(dir);
+    println!("cargo:rerun-if-changed={}", path.display());
+    let mut files: Vec<_> = std::fs::read_dir(&path)
+        .unwrap_or_else(|e| panic!("{dir}: {e}"))
         .filter_map(|e| e.ok())
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
     files.sort();
-    let mut out = String::from(
-        "/// Built-in simulation presets: (file name relative to the repository, contents).\n",
+    let mut text = format!(
+        "/// {doc}: (file name relative to the repository, contents).\npub const {name}: &[(&str, &str)] = &[\n"
     );
-    out.push_str("pub const BUILTIN_SIM_PRESETS: &[(&str, &str)] = &[\n");
     for f in &files {
         println!("cargo:rerun-if-changed={}", f.display());
-        let name = f
-            .file_name()
-            .expect("file name")
-            .to_string_lossy()
-            .to_string();
+        let file = f.file_name().expect("file name").to_string_lossy();
         writeln!(
-            out,
-            "    (\"presets/sim/{name}\", include_str!({:?})),",
+            text,
+            "    (\"{dir}/{file}\", include_str!({:?})),",
             f.display().to_string()
         )
         .expect("write to string");
     }
-    out.push_str("];\n");
-    std::fs::write(out_dir.join("builtin_sim_presets.rs"), out).expect("write generated file");
+    text.push_str("];\n");
+    std::fs::write(out, text).expect("write generated file");
 }

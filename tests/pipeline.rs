@@ -8,6 +8,7 @@ use std::path::Path;
 use arrow_array::types::{Float32Type, UInt32Type, UInt64Type};
 use satdata::codebook::Codebook;
 use satdata::episode::Episode;
+use satdata::pipeline::IngestOptions;
 use satdata::pointcloud::farthest_point_sampling_reference;
 use satdata::shard::validate::{ValidateOptions, validate_dataset};
 use satdata::shard::view::decode_points;
@@ -104,12 +105,18 @@ fn synthetic_dataset_reads_back_with_the_generated_values() {
     assert_eq!(checked, 60);
 }
 
-#[test]
-fn same_input_gives_byte_identical_datasets_and_shards_roll() {
+/// Three embodiments (clouds with colours) and options that roll them over several shards of 32-row groups.
+fn rolling_mixture() -> (SyntheticSource, IngestOptions) {
     let src = synthetic(&["shadow_right", "mano_right", "dexcap"], 2);
     let mut opts = common::small_options();
     opts.writer.row_group_rows = 32;
     opts.writer.max_shard_bytes = 60_000;
+    (src, opts)
+}
+
+#[test]
+fn same_input_gives_byte_identical_datasets_and_shards_roll() {
+    let (src, opts) = rolling_mixture();
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
     let sa = common::build(&[&src], a.path(), &opts);
@@ -190,11 +197,7 @@ fn same_input_gives_byte_identical_datasets_and_shards_roll() {
 
 #[test]
 fn rows_read_back_as_samples_rewrite_to_the_same_shards() {
-    // Episodes with and without clouds, with colours, over several shards.
-    let src = synthetic(&["shadow_right", "mano_right", "dexcap"], 2);
-    let mut opts = common::small_options();
-    opts.writer.row_group_rows = 32;
-    opts.writer.max_shard_bytes = 60_000;
+    let (src, opts) = rolling_mixture();
     let a = tempfile::tempdir().unwrap();
     let summary = common::build(&[&src], a.path(), &opts);
     let ds = Dataset::open(a.path()).unwrap();

@@ -276,6 +276,18 @@ impl<'a> SampleView<'a> {
         } else {
             points.value_length() as usize / (frames * 12)
         };
+        if points.value_length() as usize != frames * n * 12
+            || colors.value_length() as usize != frames * n * 3
+        {
+            return Err(self.err(
+                "points",
+                format!(
+                    "{} bytes of points and {} of colours per row do not hold {frames} frames of the same N",
+                    points.value_length(),
+                    colors.value_length()
+                ),
+            ));
+        }
         let mut out = Vec::with_capacity(self.rows());
         for i in 0..self.rows() {
             let domain: Domain = domain[i]

@@ -184,8 +184,14 @@ impl ShardWriter {
         let encoded: Vec<EncodedRowGroup> = groups
             .par_iter()
             .map(|&(first, rows)| {
-                encode_row_group(&self.schema, &self.params, &shard.columns, first, rows)
-                    .map_err(|e| e.in_file(&shard.tmp))
+                encode_row_group(
+                    &self.schema,
+                    &self.params,
+                    &shard.columns,
+                    first,
+                    rows,
+                    &shard.tmp,
+                )
             })
             .collect::<Result<_, _>>()?;
         for group in encoded {
@@ -271,21 +277,6 @@ impl ShardWriter {
     }
 }
 
-/// Why encoding a row group failed: building its Arrow columns, or encoding them as Parquet.
-enum EncodeError {
-    Arrow(arrow_schema::ArrowError),
-    Parquet(parquet::errors::ParquetError),
-}
-
-impl EncodeError {
-    fn in_file(self, path: &Path) -> ShardError {
-        match self {
-            EncodeError::Arrow(e) => ShardError::arrow(path)(e),
-            EncodeError::Parquet(e) => ShardError::parquet(path)(e),
-        }
-    }
-}
-
 /// Builds the Arrow columns of `rows` (sample ids from `first_id`) and encodes and compresses them as one
 /// Parquet row group.
 fn encode_row_group(
@@ -294,20 +285,19 @@ fn encode_row_group(
     factory: &ArrowRowGroupWriterFactory,
     first_id: u64,
     rows: &[Sample],
-) -> Result<EncodedRowGroup, EncodeError> {
-    let batch = build_batch(schema, params, first_id, rows).map_err(EncodeError::Arrow)?;
-    let mut writers = factory
-        .create_column_writers(0)
-        .map_err(EncodeError::Parquet)?;
+    path: &Path,
+) -> Result<EncodedRowGroup, ShardError> {
+    let batch = build_batch(schema, params, first_id, rows).map_err(ShardError::arrow(path))?;
+    let parquet = |e| ShardError::parquet(path)(e);
+    let mut writers = factory.create_column_writers(0).map_err(parquet)?;
     let mut next = 0;
     for (field, column) in schema.fields().iter().zip(batch.columns()) {
-        for leaf in compute_leaves(field, column).map_err(EncodeError::Parquet)? {
-            let writer = writers.get_mut(next).ok_or_else(|| {
-                EncodeError::Parquet(parquet::errors::ParquetError::General(
-                    "the schema has more leaf columns than the file has column writers".into(),
-                ))
+        for leaf in compute_leaves(field, column).map_err(parquet)? {
+            let writer = writers.get_mut(next).ok_or_else(|| ShardError::Parquet {
+                path: path.to_path_buf(),
+                message: "the schema has more leaf columns than the file has column writers".into(),
             })?;
-            writer.write(&leaf).map_err(EncodeError::Parquet)?;
+            writer.write(&leaf).map_err(parquet)?;
             next += 1;
         }
     }
@@ -315,7 +305,7 @@ fn encode_row_group(
         .into_iter()
         .map(|w| w.close())
         .collect::<Result<_, _>>()
-        .map_err(EncodeError::Parquet)?;
+        .map_err(parquet)?;
     Ok(EncodedRowGroup {
         rows: rows.len() as u64,
         columns,

@@ -24,6 +24,11 @@ pub struct EpisodeKey {
     pub path: Option<PathBuf>,
 }
 
+/// Input paths as the manifest lists them.
+pub fn display_paths(paths: &[PathBuf]) -> Vec<String> {
+    paths.iter().map(|p| p.display().to_string()).collect()
+}
+
 /// Errors of reading source data; each names the file (and the episode, key or field) at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum SourceError {

@@ -64,10 +64,7 @@ impl Source for NpySource {
         "npy"
     }
     fn inputs(&self) -> Vec<String> {
-        self.inputs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect()
+        crate::sources::display_paths(&self.inputs)
     }
     fn options(&self) -> serde_json::Value {
         serde_json::Value::Object(Default::default())

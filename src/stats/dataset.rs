@@ -257,6 +257,8 @@ pub struct StatsOptions {
 struct Opened {
     dir: PathBuf,
     files: Vec<PathBuf>,
+    /// The shards of `files`, opened (footer read) once.
+    readers: Vec<ShardReader>,
     fps: f64,
     points: usize,
     codebook: CodebookSnapshot,
@@ -269,6 +271,7 @@ fn opened(
 ) -> Result<Opened, StatsError> {
     let ds = Dataset::open(dir)?;
     let mut files = Vec::new();
+    let mut readers = Vec::new();
     for path in ds.shard_paths() {
         if !path.exists() {
             if options.allow_missing {
@@ -292,10 +295,12 @@ fn opened(
             });
         }
         files.push(path);
+        readers.push(reader);
     }
     Ok(Opened {
         dir: dir.to_path_buf(),
         files,
+        readers,
         fps: ds.manifest.params.fps,
         points: ds.manifest.params.points,
         codebook: ds.manifest.codebook,
@@ -374,8 +379,8 @@ pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetSt
     let files: Vec<ShardFile> = opened
         .iter()
         .flat_map(|o| {
-            o.files.iter().map(|path| ShardFile {
-                path: path.clone(),
+            o.readers.iter().map(|reader| ShardFile {
+                reader,
                 points: o.points,
             })
         })

@@ -7,7 +7,6 @@
 //! the number of threads.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
 
 use arrow_array::types::UInt16Type;
 use rayon::prelude::*;
@@ -102,22 +101,17 @@ impl Tally {
     }
 }
 
-/// One shard file of a dataset whose clouds have `points` points per frame.
-pub(super) struct ShardFile {
-    pub path: PathBuf,
+/// One shard of a dataset whose clouds have `points` points per frame.
+pub(super) struct ShardFile<'a> {
+    pub reader: &'a ShardReader,
     pub points: usize,
 }
 
 /// Reads every row group of `files` in parallel and gathers values and health counters.
-pub(super) fn tally(files: &[ShardFile]) -> Result<Tally, StatsError> {
-    let readers: Vec<(ShardReader, usize)> = files
+pub(super) fn tally(files: &[ShardFile<'_>]) -> Result<Tally, StatsError> {
+    let groups: Vec<(&ShardFile<'_>, usize)> = files
         .iter()
-        .map(|f| Ok((ShardReader::open(&f.path)?, f.points)))
-        .collect::<Result<_, StatsError>>()?;
-    let groups: Vec<(usize, usize)> = readers
-        .iter()
-        .enumerate()
-        .flat_map(|(r, (reader, _))| (0..reader.num_row_groups()).map(move |g| (r, g)))
+        .flat_map(|f| (0..f.reader.num_row_groups()).map(move |g| (f, g)))
         .collect();
     // Windows of row groups: decoded in parallel, merged in order, so that at most one window's values are
     // held twice.
@@ -126,10 +120,7 @@ pub(super) fn tally(files: &[ShardFile]) -> Result<Tally, StatsError> {
     for chunk in groups.chunks(window) {
         let parts: Vec<Tally> = chunk
             .par_iter()
-            .map(|&(r, g)| {
-                let (reader, points) = &readers[r];
-                row_group(reader, g, *points)
-            })
+            .map(|&(f, g)| row_group(f.reader, g, f.points))
             .collect::<Result<_, _>>()?;
         for part in parts {
             total.merge(part);

@@ -989,10 +989,7 @@ impl Source for HumanSource {
         "human"
     }
     fn inputs(&self) -> Vec<String> {
-        self.inputs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect()
+        crate::sources::display_paths(&self.inputs)
     }
     fn options(&self) -> serde_json::Value {
         serde_json::to_value(&self.options).unwrap_or_default()

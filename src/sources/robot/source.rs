@@ -747,10 +747,7 @@ impl Source for RobotSource {
         "robot"
     }
     fn inputs(&self) -> Vec<String> {
-        self.inputs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect()
+        crate::sources::display_paths(&self.inputs)
     }
     fn options(&self) -> serde_json::Value {
         serde_json::json!({

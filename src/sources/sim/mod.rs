@@ -328,12 +328,7 @@ impl SimSource {
             source: "sim".into(),
             domain: Domain::Sim,
             embodiment: store.embodiment.name.clone(),
-            joint_names: store
-                .preset
-                .actions
-                .iter()
-                .map(|a| a.joint.clone())
-                .collect(),
+            joint_names: store.preset.joint_names(),
             timestamps,
             positions: converted.positions,
             actions: Some(converted.actions),
@@ -427,12 +422,7 @@ impl SimSource {
             source: "sim".into(),
             domain: Domain::Sim,
             embodiment: store.embodiment.name.clone(),
-            joint_names: store
-                .preset
-                .actions
-                .iter()
-                .map(|a| a.joint.clone())
-                .collect(),
+            joint_names: store.preset.joint_names(),
             timestamps: (0..frames).map(|i| i as f64 / layout.rate_hz).collect(),
             positions: converted.positions,
             actions: Some(converted.actions),
@@ -629,11 +619,7 @@ impl Source for SimSource {
         "sim"
     }
     fn inputs(&self) -> Vec<String> {
-        self.options
-            .inputs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect()
+        crate::sources::display_paths(&self.options.inputs)
     }
     fn options(&self) -> serde_json::Value {
         let stores: Vec<serde_json::Value> = self

@@ -127,6 +127,11 @@ impl Preset {
         toml::from_str(text).map_err(|e| SourceError::format(origin, format!("preset: {e}")))
     }
 
+    /// The codebook joints the action columns fill, in column order.
+    pub fn joint_names(&self) -> Vec<String> {
+        self.actions.iter().map(|a| a.joint.clone()).collect()
+    }
+
     /// Reads a preset file.
     pub fn from_file(path: &Path) -> Result<Preset, SourceError> {
         let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
