@@ -1,6 +1,6 @@
-//! Embeds the codebook data files (`codebook/`) and the built-in simulation presets (`presets/sim/`) into the
-//! library, so the binary works from any directory while the data stays in data files; with the `rosbags`
-//! feature, links the embedded Python.
+//! Embeds the codebook data files (`codebook/`), the built-in simulation presets (`presets/sim/`) and the
+//! retargeting configs and robot models (`retarget/`) into the library, so the binary works from any
+//! directory while the data stays in data files; with the `rosbags` feature, links the embedded Python.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -16,32 +16,50 @@ fn main() {
     let out_dir = Path::new(&out_dir);
     println!("cargo:rerun-if-changed=codebook");
     println!("cargo:rerun-if-changed=schemas");
-    embed_toml_dir(
+    embed_dir(
         root,
         "codebook/embodiments",
+        "toml",
         "BUILTIN_EMBODIMENTS",
         "Built-in embodiment files",
         &out_dir.join("builtin_codebook.rs"),
     );
-    embed_toml_dir(
+    embed_dir(
         root,
         "presets/sim",
+        "toml",
         "BUILTIN_SIM_PRESETS",
         "Built-in simulation presets",
         &out_dir.join("builtin_sim_presets.rs"),
     );
+    embed_dir(
+        root,
+        "retarget",
+        "toml",
+        "BUILTIN_RETARGET_CONFIGS",
+        "Built-in retargeting configs",
+        &out_dir.join("builtin_retarget_configs.rs"),
+    );
+    embed_dir(
+        root,
+        "retarget",
+        "urdf",
+        "BUILTIN_ROBOT_MODELS",
+        "Built-in robot models (kinematics-only URDFs)",
+        &out_dir.join("builtin_robot_models.rs"),
+    );
 }
 
-/// Writes `out`: a constant `name` listing every `*.toml` file of `root/dir` (sorted) as (path relative to the
+/// Writes `out`: a constant `name` listing every `*.{ext}` file of `root/dir` (sorted) as (path relative to the
 /// repository, contents), and asks cargo to rerun when any of them changes.
-fn embed_toml_dir(root: &Path, dir: &str, name: &str, doc: &str, out: &Path) {
+fn embed_dir(root: &Path, dir: &str, ext: &str, name: &str, doc: &str, out: &Path) {
     let path = root.join(dir);
     println!("cargo:rerun-if-changed={}", path.display());
     let mut files: Vec<_> = std::fs::read_dir(&path)
         .unwrap_or_else(|e| panic!("{dir}: {e}"))
         .filter_map(|e| e.ok())
         .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .filter(|p| p.extension().is_some_and(|x| x == ext))
         .collect();
     files.sort();
     let mut text = format!(

@@ -18,6 +18,7 @@ pub mod pipeline;
 pub mod pointcloud;
 pub mod resample;
 pub mod retarget;
+pub mod sample_inputs;
 pub mod shard;
 pub mod sources;
 pub mod stats;

@@ -163,7 +163,7 @@ fn validate_reports_one_line_per_problem_and_fails() {
     let dir = tempfile::tempdir().unwrap();
     let ds = dir.path().join("ds");
     make_dataset(&ds);
-    assert!(common::ok(&common::satdata(&["validate", ds.to_str().unwrap()])).contains("valid"));
+    common::assert_valid(&ds);
 
     // A flipped byte in a shard: checksum mismatch (and possibly a decode error), non-zero exit.
     let shard = ds.join("shards/shard-00000.parquet");

@@ -203,8 +203,7 @@ fn ingest_sample(rel: &str, extra: &[&str]) -> (tempfile::TempDir, serde_json::V
     ];
     args.extend_from_slice(extra);
     let s = satdata_json(&args);
-    let v = common::ok(&common::satdata(&["validate", ds.to_str().unwrap()]));
-    assert!(v.contains("valid"), "{v}");
+    common::assert_valid(&ds);
     (out, s)
 }
 

@@ -1,6 +1,6 @@
 //! Retargeting library: kinematics against the reference URDF and by hand, Jacobians and objective
 //! gradients against finite differences, synthetic round trips, joint limits, mimic joints, DexPilot, and
-//! every robot config on the public reference URDFs.
+//! every robot config on its shipped model, and the shipped models against the public reference URDFs.
 
 mod common;
 
@@ -168,9 +168,7 @@ fn left_xhand_is_the_mirror_image_of_the_right() {
 fn models_under_test() -> Vec<(String, Arc<RobotModel>)> {
     let mut out = vec![];
     let mut names = vec!["xhand_right", "xhand_left"];
-    if common::shared("reference URDF robots").is_some() {
-        names.extend(ROBOTS);
-    }
+    names.extend(ROBOTS);
     for n in names {
         let (_, m, _) = setup(n, |_| {});
         out.push((n.to_string(), m));
@@ -387,9 +385,7 @@ fn synthetic_round_trip_recovers_the_joint_angles() {
 fn joint_limits_are_never_violated() {
     let mut rng = SplitMix64(7);
     let mut names = vec!["xhand_right", "xhand_left"];
-    if common::shared("limits on the reference URDF robots").is_some() {
-        names.extend(ROBOTS);
-    }
+    names.extend(ROBOTS);
     let cb = codebook();
     for name in names {
         for method in [Method::Vector, Method::DexPilot] {
@@ -435,9 +431,6 @@ fn joint_limits_are_never_violated() {
 
 #[test]
 fn mimic_joints_follow_their_source_joints() {
-    if common::shared("mimic joints of the reference URDF robots").is_none() {
-        return;
-    }
     let cb = codebook();
     let mut rng = SplitMix64(8);
     // URDF mimic joints (Inspire, SVH, Ability) and codebook couplings (Shadow's J1 follows J2).
@@ -482,9 +475,6 @@ fn mimic_joints_follow_their_source_joints() {
 
 #[test]
 fn every_robot_config_retargets_its_own_fingertips() {
-    if common::shared("robot configs on the reference URDFs").is_none() {
-        return;
-    }
     let cb = codebook();
     let mut rng = SplitMix64(9);
     for name in ROBOTS {
@@ -607,4 +597,125 @@ fn configs_report_bad_settings_with_the_file_named() {
     assert!(e.contains("link `right_hand_nope` is not in"), "{e}");
     let e = RetargetConfig::builtin("nope").unwrap_err().to_string();
     assert!(e.contains("xhand_right"), "{e}");
+}
+
+/// The shipped robot models (`retarget/NAME_SIDE.urdf`) and the public description each was written
+/// from (`../shared/reference/urdf`): (shipped file, reference file).
+const SHIPPED_MODELS: [(&str, &str); 12] = [
+    ("allegro_right.urdf", "allegro_hand_right.urdf"),
+    ("allegro_left.urdf", "allegro_hand_left.urdf"),
+    ("shadow_right.urdf", "shadow_hand_right.urdf"),
+    ("shadow_left.urdf", "shadow_hand_left.urdf"),
+    ("leap_right.urdf", "leap_hand_right.urdf"),
+    ("leap_left.urdf", "leap_hand_left.urdf"),
+    ("inspire_right.urdf", "inspire_hand_right.urdf"),
+    ("inspire_left.urdf", "inspire_hand_left.urdf"),
+    ("ability_right.urdf", "ability_hand_right.urdf"),
+    ("ability_left.urdf", "ability_hand_left.urdf"),
+    ("svh_right.urdf", "schunk_svh_hand_right.urdf"),
+    ("svh_left.urdf", "schunk_svh_hand_left.urdf"),
+];
+
+#[test]
+fn every_built_in_robot_model_is_compiled_in() {
+    let models = satdata::retarget::config::builtin_models();
+    let mut names: Vec<&str> = models.iter().map(|(n, _)| *n).collect();
+    names.sort_unstable();
+    let mut expected: Vec<&str> = SHIPPED_MODELS.iter().map(|(n, _)| *n).collect();
+    expected.extend(["xhand_left.urdf", "xhand_right.urdf"]);
+    expected.sort_unstable();
+    assert_eq!(names, expected);
+    // Every built-in config uses one of them, whatever the working directory holds.
+    for name in satdata::retarget::config::builtin_names() {
+        let cfg = RetargetConfig::builtin(name).unwrap();
+        assert!(cfg.builtin, "{name}");
+        assert_eq!(
+            cfg.urdf_path(),
+            std::path::Path::new("retarget").join(&cfg.urdf),
+            "{name}"
+        );
+        assert!(names.contains(&cfg.urdf.as_str()), "{name}: {}", cfg.urdf);
+    }
+}
+
+/// Each shipped model against the public description it was written from (an independent file): the
+/// same joints with the same types, parents, children, axes, limits and mimic couplings, and the same
+/// forward kinematics of every link (fingertips included) at random configurations.
+#[test]
+fn shipped_robot_models_match_the_reference_urdfs() {
+    let Some(shared) = common::shared("shipped robot models against the reference URDFs") else {
+        return;
+    };
+    let models = satdata::retarget::config::builtin_models();
+    let mut rng = SplitMix64(17);
+    for (ours_name, ref_name) in SHIPPED_MODELS {
+        let ref_path = shared.join("reference/urdf").join(ref_name);
+        let ref_text = std::fs::read_to_string(&ref_path).unwrap();
+        let ours_text = models.iter().find(|(n, _)| *n == ours_name).unwrap().1;
+        let (a, b) = (
+            urdf_rs::read_from_string(ours_text).unwrap(),
+            urdf_rs::read_from_string(&ref_text).unwrap(),
+        );
+        let key = |r: &urdf_rs::Robot| {
+            let mut v: Vec<String> = r.joints.iter().map(|j| j.name.clone()).collect();
+            v.sort();
+            v
+        };
+        assert_eq!(key(&a), key(&b), "{ours_name}: joint names");
+        let mut links_a: Vec<&str> = a.links.iter().map(|l| l.name.as_str()).collect();
+        let mut links_b: Vec<&str> = b.links.iter().map(|l| l.name.as_str()).collect();
+        links_a.sort_unstable();
+        links_b.sort_unstable();
+        assert_eq!(links_a, links_b, "{ours_name}: link names");
+        for ja in &a.joints {
+            let jb = b.joints.iter().find(|j| j.name == ja.name).unwrap();
+            let what = format!("{ours_name}: joint {}", ja.name);
+            assert_eq!(ja.joint_type, jb.joint_type, "{what}");
+            assert_eq!(ja.parent.link, jb.parent.link, "{what}");
+            assert_eq!(ja.child.link, jb.child.link, "{what}");
+            if ja.joint_type != urdf_rs::JointType::Fixed {
+                assert_eq!(*ja.axis.xyz, *jb.axis.xyz, "{what}: axis");
+                assert_eq!(
+                    (ja.limit.lower, ja.limit.upper),
+                    (jb.limit.lower, jb.limit.upper),
+                    "{what}: limits"
+                );
+                assert_eq!(
+                    ja.mimic
+                        .as_ref()
+                        .map(|m| (&m.joint, m.multiplier, m.offset)),
+                    jb.mimic
+                        .as_ref()
+                        .map(|m| (&m.joint, m.multiplier, m.offset)),
+                    "{what}: mimic"
+                );
+            }
+        }
+        // Forward kinematics of every link, by joint name, through the project's model of each file.
+        let ours = RobotModel::from_urdf_str(ours_text, ours_name).unwrap();
+        let reference = RobotModel::from_urdf_str(&ref_text, ref_name).unwrap();
+        assert_eq!(ours.dofs().len(), reference.dofs().len(), "{ours_name}");
+        let (mut wa, mut wb) = (ours.workspace(), reference.workspace());
+        let tips = ours.link_names().filter(|l| l.contains("tip")).count();
+        assert!(tips >= 4, "{ours_name}: {tips} fingertip links");
+        for _ in 0..50 {
+            let q = random_dofs(&ours, &mut rng);
+            let q_ref: Vec<f64> = reference
+                .dofs()
+                .iter()
+                .map(|d| q[ours.dof_index(&d.name).expect("same joints")])
+                .collect();
+            ours.forward(&q, &mut wa);
+            reference.forward(&q_ref, &mut wb);
+            for link in ours.link_names() {
+                let pa = ours.link_pose(ours.link_index(link).unwrap(), &wa);
+                let pb = reference.link_pose(reference.link_index(link).unwrap(), &wb);
+                assert!(
+                    (pa.translation.vector - pb.translation.vector).norm() < 1e-9
+                        && pa.rotation.angle_to(&pb.rotation) < 1e-9,
+                    "{ours_name}: {link} at {q:?}"
+                );
+            }
+        }
+    }
 }

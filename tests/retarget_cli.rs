@@ -125,8 +125,7 @@ fn retarget_writes_trajectories_and_a_valid_bimanual_dataset() {
         serde_json::from_str(&std::fs::read_to_string(ds.join("manifest.json")).unwrap()).unwrap();
     let text = manifest.to_string();
     assert!(text.contains("xhand_bimanual"), "{text}");
-    let v = common::ok(&common::satdata(&["validate", ds.to_str().unwrap()]));
-    assert!(v.contains("valid"), "{v}");
+    common::assert_valid(&ds);
 }
 
 #[test]
@@ -210,9 +209,6 @@ fn bad_inputs_fail_alone_and_methods_and_hands_can_be_chosen() {
 
 #[test]
 fn other_robots_retarget_the_mano_sample() {
-    if common::shared("retargeting to the reference URDF robots").is_none() {
-        return;
-    }
     for robot in ["allegro", "shadow", "leap", "inspire", "ability", "svh"] {
         let s = run_json(&[&quest("xhand_right_keypoints.npy"), "--robot", robot]);
         let t = &s["trajectories"][0];

@@ -33,7 +33,7 @@ fn mapping() -> PathBuf {
 /// True when .bag and .db3 can be read here (the `rosbags` feature and a venv with rosbags).
 fn rosbags_ready(what: &str) -> bool {
     if !cfg!(feature = "rosbags") {
-        println!("SKIPPED {what}: built without the `rosbags` feature");
+        eprintln!("SKIPPED {what}: built without the `rosbags` feature");
         return false;
     }
     common::python_with(&["rosbags"], what).is_some()

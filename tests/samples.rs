@@ -16,11 +16,19 @@ fn committed_samples_are_regenerated_byte_for_byte() {
         .into_iter()
         .filter(|(name, _)| !name.starts_with("sim/"))
         .collect();
-    // The robot logs (samples/robot) are written through rosbags; a build without the `rosbags` feature or
-    // the rosbags venv skips them, and so does this comparison.
+    // The robot logs (samples/robot) are written through rosbags: only a build without the `rosbags`
+    // feature skips them (with exactly this message), and then so does this comparison. With the feature,
+    // a missing rosbags package fails the command above.
     let stderr = String::from_utf8_lossy(&run.stderr);
-    if stderr.contains("skipped the robot samples") {
-        println!("SKIPPED comparing samples/robot: {}", stderr.trim());
+    let skipped = format!(
+        "satdata: skipped the robot samples: {}\n",
+        satdata::sample_inputs::ROBOT_SKIPPED
+    );
+    if cfg!(feature = "rosbags") {
+        assert!(!stderr.contains("skipped the robot samples"), "{stderr}");
+    } else {
+        assert_eq!(stderr, skipped);
+        eprintln!("SKIPPED comparing samples/robot: built without the `rosbags` feature");
         committed.retain(|(name, _)| !name.starts_with("robot/"));
     }
     let names = |t: &[(String, Vec<u8>)]| t.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
@@ -57,6 +65,5 @@ fn main_job_on_the_samples_gives_a_valid_dataset() {
     assert_eq!(s["frames"], 61 + 61 + 31 + 46 + 61);
     // Samples: derived actions -> frames - 1 per segment; allegro has recorded actions -> 61.
     assert_eq!(s["samples"], 60 + 60 + 30 + 45 + 61);
-    let v = common::ok(&common::satdata(&["validate", ds.to_str().unwrap()]));
-    assert!(v.contains("valid"), "{v}");
+    common::assert_valid(&ds);
 }

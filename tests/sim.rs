@@ -149,11 +149,7 @@ fn sample_counts_follow_t_and_stride_and_tags_come_from_the_codebook() {
     }
     // Arm base first (ARTz is joint 2 of the adroit embodiment), then the hand.
     assert_eq!(&index.row(0)[..5], &[2, 3, 4, 5, 6]);
-    let v2 = common::ok(&common::satdata(&[
-        "validate",
-        out.path().to_str().unwrap(),
-    ]));
-    assert!(v2.contains("valid"), "{v2}");
+    common::assert_valid(out.path());
 }
 
 #[test]

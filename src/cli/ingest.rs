@@ -7,12 +7,8 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use satdata::chunk::ChunkOptions;
 use satdata::episode::Domain;
 use satdata::pipeline::{self, IngestOptions, RunSummary};
-use satdata::pointcloud::{CloudOptions, CropBox};
-use satdata::resample::ResampleOptions;
-use satdata::shard::ShardWriterOptions;
 use satdata::sources::Source;
 use satdata::sources::human::depth::{DepthOptions, Intrinsics};
 use satdata::sources::human::hand_model::Side;
@@ -22,6 +18,7 @@ use satdata::sources::robot::RobotSource;
 use satdata::sources::sim::{FilterCounts, SimOptions, SimSource, SuccessRule};
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 
+use super::pipeline_args::PipelineArgs;
 use super::{Cli, Output};
 
 /// Reads a source and writes a dataset: DIR/manifest.json, DIR/shards/shard-NNNNN.parquet, DIR/stats/.
@@ -179,50 +176,8 @@ struct CommonArgs {
     /// Replace an existing dataset in --out.
     #[arg(long)]
     overwrite: bool,
-    /// Dataset frame rate: episodes are resampled to it (Hz).
-    #[arg(long, default_value_t = 30.0)]
-    fps: f64,
-    /// Action horizon T: steps per joint trajectory.
-    #[arg(long, short = 'T', default_value_t = 16)]
-    horizon: usize,
-    /// Observation history T_o: point-cloud frames per sample.
-    #[arg(long, default_value_t = 2)]
-    obs_horizon: usize,
-    /// Frames between sample anchors.
-    #[arg(long, default_value_t = 1)]
-    stride: usize,
-    /// Most padded (masked) steps per sample [default: T-1].
-    #[arg(long)]
-    max_pad: Option<usize>,
-    /// Points per stored cloud N (farthest point sampling, FPS order).
-    #[arg(long, short = 'N', default_value_t = 1024)]
-    points: usize,
-    /// Crop box for clouds: xmin,ymin,zmin,xmax,ymax,zmax (metres).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        num_args = 6,
-        allow_negative_numbers = true
-    )]
-    crop: Option<Vec<f32>>,
-    /// Voxel size for downsampling clouds before FPS (metres).
-    #[arg(long)]
-    voxel: Option<f32>,
-    /// Longest gap between joint samples that is interpolated (s); longer gaps split the episode.
-    #[arg(long, default_value_t = 0.25)]
-    max_gap: f64,
-    /// Oldest a point cloud may be to serve a frame (s).
-    #[arg(long, default_value_t = 0.1)]
-    cloud_staleness: f64,
-    /// Rows per Parquet row group.
-    #[arg(long, default_value_t = 256)]
-    row_group_rows: usize,
-    /// Start a new shard after this many MiB.
-    #[arg(long, default_value_t = 512)]
-    shard_mib: u64,
-    /// zstd compression level.
-    #[arg(long, default_value_t = 3)]
-    zstd_level: i32,
+    #[command(flatten)]
+    pipeline: PipelineArgs,
     /// Exit with an error if any episode is skipped.
     #[arg(long)]
     strict: bool,
@@ -230,38 +185,7 @@ struct CommonArgs {
 
 impl CommonArgs {
     fn options(&self) -> anyhow::Result<IngestOptions> {
-        let crop = match &self.crop {
-            None => None,
-            Some(v) if v.len() == 6 => Some(CropBox {
-                min: [v[0], v[1], v[2]],
-                max: [v[3], v[4], v[5]],
-            }),
-            Some(v) => anyhow::bail!("--crop takes 6 numbers, got {}", v.len()),
-        };
-        Ok(IngestOptions {
-            resample: ResampleOptions {
-                fps: self.fps,
-                max_gap: self.max_gap,
-                cloud_staleness: self.cloud_staleness,
-            },
-            chunk: ChunkOptions {
-                horizon: self.horizon,
-                obs_horizon: self.obs_horizon,
-                stride: self.stride,
-                max_pad: self.max_pad.unwrap_or(self.horizon.saturating_sub(1)),
-            },
-            clouds: CloudOptions {
-                points: self.points,
-                crop,
-                voxel: self.voxel,
-            },
-            writer: ShardWriterOptions {
-                row_group_rows: self.row_group_rows,
-                max_shard_bytes: self.shard_mib.max(1) << 20,
-                zstd_level: self.zstd_level,
-            },
-            overwrite: self.overwrite,
-        })
+        self.pipeline.options(self.overwrite)
     }
 }
 

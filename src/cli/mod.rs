@@ -3,6 +3,7 @@
 mod codebook;
 mod ingest;
 mod inspect;
+mod pipeline_args;
 mod retarget;
 mod samples;
 mod stats;

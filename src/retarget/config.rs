@@ -14,62 +14,18 @@ use super::kinematics::{Coupling, RobotModel};
 use super::{KEYPOINTS, RetargetError};
 use crate::codebook::Embodiment;
 
-/// The built-in configs: (name, file contents).
-const BUILTIN_CONFIGS: &[(&str, &str)] = &[
-    (
-        "xhand_right",
-        include_str!("../../retarget/xhand_right.toml"),
-    ),
-    ("xhand_left", include_str!("../../retarget/xhand_left.toml")),
-    (
-        "allegro_right",
-        include_str!("../../retarget/allegro_right.toml"),
-    ),
-    (
-        "allegro_left",
-        include_str!("../../retarget/allegro_left.toml"),
-    ),
-    (
-        "shadow_right",
-        include_str!("../../retarget/shadow_right.toml"),
-    ),
-    (
-        "shadow_left",
-        include_str!("../../retarget/shadow_left.toml"),
-    ),
-    ("leap_right", include_str!("../../retarget/leap_right.toml")),
-    ("leap_left", include_str!("../../retarget/leap_left.toml")),
-    (
-        "inspire_right",
-        include_str!("../../retarget/inspire_right.toml"),
-    ),
-    (
-        "inspire_left",
-        include_str!("../../retarget/inspire_left.toml"),
-    ),
-    (
-        "ability_right",
-        include_str!("../../retarget/ability_right.toml"),
-    ),
-    (
-        "ability_left",
-        include_str!("../../retarget/ability_left.toml"),
-    ),
-    ("svh_right", include_str!("../../retarget/svh_right.toml")),
-    ("svh_left", include_str!("../../retarget/svh_left.toml")),
-];
+// The built-in configs and robot models of the repository's `retarget/` folder, compiled in by `build.rs`:
+// `BUILTIN_RETARGET_CONFIGS` and `BUILTIN_ROBOT_MODELS`, (repository-relative path, contents).
+include!(concat!(env!("OUT_DIR"), "/builtin_retarget_configs.rs"));
+include!(concat!(env!("OUT_DIR"), "/builtin_robot_models.rs"));
 
-/// Robot models written by the project (compiled in, so the xHand configs work from any directory).
-const BUILTIN_URDFS: &[(&str, &str)] = &[
-    (
-        "xhand_right.urdf",
-        include_str!("../../retarget/xhand_right.urdf"),
-    ),
-    (
-        "xhand_left.urdf",
-        include_str!("../../retarget/xhand_left.urdf"),
-    ),
-];
+/// The compiled-in robot model whose file name is `file` (`xhand_right.urdf`), as (repository path, text).
+fn builtin_model(file: &str) -> Option<(&'static str, &'static str)> {
+    BUILTIN_ROBOT_MODELS
+        .iter()
+        .find(|(path, _)| path.strip_prefix("retarget/") == Some(file))
+        .copied()
+}
 
 /// The retargeting method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -272,8 +228,10 @@ pub struct RetargetConfig {
     pub name: String,
     /// The file it came from (repository-relative for built-in configs).
     pub file: String,
-    /// Directory that relative paths in the config are resolved against.
+    /// Directory that relative paths in the config are resolved against (unused for built-in configs).
     pub base_dir: PathBuf,
+    /// A built-in config: its URDF is one of the compiled-in robot models, never a file on disk.
+    pub builtin: bool,
     /// Codebook embodiment of the result.
     pub embodiment: String,
     /// URDF path as written in the config.
@@ -318,19 +276,27 @@ pub struct RetargetConfig {
 
 /// Names of the built-in configs.
 pub fn builtin_names() -> Vec<&'static str> {
-    BUILTIN_CONFIGS.iter().map(|(n, _)| *n).collect()
+    BUILTIN_RETARGET_CONFIGS
+        .iter()
+        .filter_map(|(path, _)| path.strip_prefix("retarget/")?.strip_suffix(".toml"))
+        .collect()
 }
 
-fn builtin_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("retarget")
+/// The built-in robot models: (file name, URDF text), e.g. (`allegro_right.urdf`, ...).
+pub fn builtin_models() -> Vec<(&'static str, &'static str)> {
+    BUILTIN_ROBOT_MODELS
+        .iter()
+        .filter_map(|(path, text)| Some((path.strip_prefix("retarget/")?, *text)))
+        .collect()
 }
 
 impl RetargetConfig {
     /// A built-in config by name (`xhand_right`, `allegro_left`, ...).
     pub fn builtin(name: &str) -> Result<RetargetConfig, RetargetError> {
-        let (_, text) = BUILTIN_CONFIGS
+        let file = format!("retarget/{name}.toml");
+        let (_, text) = BUILTIN_RETARGET_CONFIGS
             .iter()
-            .find(|(n, _)| *n == name)
+            .find(|(path, _)| *path == file)
             .ok_or_else(|| RetargetError::Config {
                 file: format!("retarget/{name}.toml"),
                 message: format!(
@@ -338,7 +304,15 @@ impl RetargetConfig {
                     builtin_names().join(", ")
                 ),
             })?;
-        Self::parse(text, name, &format!("retarget/{name}.toml"), &builtin_dir())
+        let mut config = Self::parse(text, name, &file, Path::new(""))?;
+        config.builtin = true;
+        if builtin_model(&config.urdf).is_none() {
+            return Err(RetargetError::Config {
+                file,
+                message: format!("URDF `{}` is not a built-in robot model", config.urdf),
+            });
+        }
+        Ok(config)
     }
 
     /// Reads a config file; relative paths in it are resolved against its directory.
@@ -471,6 +445,7 @@ impl RetargetConfig {
             name: name.to_string(),
             file: file.to_string(),
             base_dir: base_dir.to_path_buf(),
+            builtin: false,
             embodiment: raw.embodiment,
             urdf: raw.urdf,
             urdf_override: None,
@@ -513,10 +488,12 @@ impl RetargetConfig {
         }
     }
 
-    /// The URDF file this config uses.
+    /// The URDF file this config uses (for a built-in config without an override: the repository path of
+    /// the compiled-in model, which is never read from disk).
     pub fn urdf_path(&self) -> PathBuf {
         match &self.urdf_override {
             Some(p) => p.clone(),
+            None if self.builtin => PathBuf::from("retarget").join(&self.urdf),
             None => self.base_dir.join(&self.urdf),
         }
     }
@@ -537,15 +514,19 @@ impl RetargetConfig {
             })
             .collect();
         let path = self.urdf_path();
-        let builtin = (self.urdf_override.is_none() && !path.exists())
-            .then(|| BUILTIN_URDFS.iter().find(|(n, _)| *n == self.urdf))
-            .flatten();
+        // A built-in config always uses its compiled-in model; a config file falls back to a compiled-in
+        // model of the same file name when its URDF is not beside it.
+        let builtin = match &self.urdf_override {
+            Some(_) => None,
+            None if self.builtin => builtin_model(&self.urdf),
+            None => (!path.exists())
+                .then(|| builtin_model(&self.urdf))
+                .flatten(),
+        };
         let model = match builtin {
-            Some((name, text)) => RobotModel::from_urdf_str_with_couplings(
-                text,
-                &format!("retarget/{name}"),
-                &couplings,
-            )?,
+            Some((repo_path, text)) => {
+                RobotModel::from_urdf_str_with_couplings(text, repo_path, &couplings)?
+            }
             None => {
                 let text = std::fs::read_to_string(&path).map_err(|source| RetargetError::Model {
                     file: path.display().to_string(),

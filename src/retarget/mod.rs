@@ -24,11 +24,13 @@
 //! `dex_retargeting`'s objective number for number (`lambda` is its `normal_delta`), with one difference:
 //! `dex_retargeting` adds the smoothing term to the gradient only, satdata to both value and gradient.
 
+pub mod batch;
 pub mod config;
 pub mod frames;
 pub mod inputs;
 pub mod kinematics;
 pub mod retargeter;
+pub mod sample_inputs;
 pub mod solver;
 pub mod synthetic;
 pub mod trajectory;
@@ -81,6 +83,49 @@ pub enum RetargetError {
     /// A codebook lookup failed.
     #[error(transparent)]
     Codebook(#[from] crate::codebook::CodebookError),
+    /// An option has a value outside its range.
+    #[error("{option} = {value}: expected {expected}")]
+    InvalidOption {
+        /// The option (library name, e.g. `scaling`).
+        option: &'static str,
+        /// The value given.
+        value: String,
+        /// What it must be.
+        expected: &'static str,
+    },
+    /// No built-in config of this robot.
+    #[error("no built-in robot `{robot}` (built-in configs: {builtin})")]
+    UnknownRobot {
+        /// The robot asked for.
+        robot: String,
+        /// The built-in config names.
+        builtin: String,
+    },
+    /// A URDF override was given for several configs.
+    #[error(
+        "a URDF override needs a single config, got {configs} (name the side, e.g. {robot}_right)"
+    )]
+    UrdfNeedsOneConfig {
+        /// How many configs were chosen.
+        configs: usize,
+        /// The robot chosen.
+        robot: String,
+    },
+    /// Two configs serve the same hand.
+    #[error("two configs for the {hand} hand")]
+    DuplicateHand {
+        /// The hand.
+        hand: Hand,
+    },
+    /// Writing the dataset failed.
+    #[error("write dataset {}", dir.display())]
+    Dataset {
+        /// The dataset directory.
+        dir: PathBuf,
+        /// The cause.
+        #[source]
+        source: Box<crate::pipeline::PipelineError>,
+    },
 }
 
 impl RetargetError {

@@ -14,13 +14,25 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// `../shared` beside the checkout, if present; otherwise prints why the caller skips.
+/// A test cannot run here: when the environment variable `CI` is set this is a failure (CI has everything
+/// the tests need), otherwise the reason is printed where it is seen (stderr) and the caller skips.
+pub fn skip(what: &str, why: &str) {
+    if std::env::var_os("CI").is_some() {
+        panic!("{what}: {why} (CI is set, so this is a failure, not a skip)");
+    }
+    eprintln!("SKIPPED {what}: {why}");
+}
+
+/// `../shared` beside the checkout, if present; otherwise [`skip`]s.
 pub fn shared(what: &str) -> Option<PathBuf> {
     let p = root().join("..").join("shared");
     if p.is_dir() {
         Some(p)
     } else {
-        println!("SKIPPED {what}: ../shared is absent (it holds the public reference data)");
+        skip(
+            what,
+            "../shared is absent (it holds the public reference data)",
+        );
         None
     }
 }
@@ -45,9 +57,12 @@ pub fn python_with(modules: &[&str], what: &str) -> Option<PathBuf> {
             return Some(py);
         }
     }
-    println!(
-        "SKIPPED {what}: no Python with {} (run the README's test command, which creates .venv, or set SATDATA_PYTHON)",
-        modules.join(", ")
+    skip(
+        what,
+        &format!(
+            "no Python with {} (run the README's test command, which creates .venv, or set SATDATA_PYTHON)",
+            modules.join(", ")
+        ),
     );
     None
 }
@@ -110,4 +125,11 @@ pub fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
     }
     out.sort();
     out
+}
+
+/// Runs `satdata validate DATASET` and checks that it prints exactly `DATASET: valid` and succeeds.
+pub fn assert_valid(dataset: &Path) {
+    let out = satdata(&["validate", dataset.to_str().expect("utf-8 path")]);
+    let text = ok(&out);
+    assert_eq!(text, format!("{}: valid\n", dataset.display()));
 }

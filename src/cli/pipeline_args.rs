@@ -1,0 +1,100 @@
+//! The dataset-shaping flags every command that writes a dataset shares (`ingest SOURCE`, `retarget
+//! --dataset`), with their defaults taken from the library's [`IngestOptions::default`].
+
+use clap::Args;
+use satdata::chunk::ChunkOptions;
+use satdata::pipeline::IngestOptions;
+use satdata::pointcloud::{CloudOptions, CropBox};
+use satdata::resample::ResampleOptions;
+use satdata::shard::ShardWriterOptions;
+
+fn defaults() -> IngestOptions {
+    IngestOptions::default()
+}
+
+/// Resampling, chunking, point-cloud and shard flags.
+#[derive(Debug, Args)]
+pub struct PipelineArgs {
+    /// Dataset frame rate: episodes are resampled to it (Hz).
+    #[arg(long, default_value_t = defaults().resample.fps)]
+    pub fps: f64,
+    /// Action horizon T: steps per joint trajectory.
+    #[arg(long, short = 'T', default_value_t = defaults().chunk.horizon)]
+    pub horizon: usize,
+    /// Observation history T_o: point-cloud frames per sample.
+    #[arg(long, default_value_t = defaults().chunk.obs_horizon)]
+    pub obs_horizon: usize,
+    /// Frames between sample anchors.
+    #[arg(long, default_value_t = defaults().chunk.stride)]
+    pub stride: usize,
+    /// Most padded (masked) steps per sample [default: T-1].
+    #[arg(long)]
+    pub max_pad: Option<usize>,
+    /// Points per stored cloud N (farthest point sampling, FPS order).
+    #[arg(long, short = 'N', default_value_t = defaults().clouds.points)]
+    pub points: usize,
+    /// Crop box for clouds: xmin,ymin,zmin,xmax,ymax,zmax (metres).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        num_args = 6,
+        allow_negative_numbers = true
+    )]
+    pub crop: Option<Vec<f32>>,
+    /// Voxel size for downsampling clouds before FPS (metres).
+    #[arg(long)]
+    pub voxel: Option<f32>,
+    /// Longest gap between joint samples that is interpolated (s); longer gaps split the episode.
+    #[arg(long, default_value_t = defaults().resample.max_gap)]
+    pub max_gap: f64,
+    /// Oldest a point cloud may be to serve a frame (s).
+    #[arg(long, default_value_t = defaults().resample.cloud_staleness)]
+    pub cloud_staleness: f64,
+    /// Rows per Parquet row group.
+    #[arg(long, default_value_t = defaults().writer.row_group_rows)]
+    pub row_group_rows: usize,
+    /// Start a new shard after this many MiB.
+    #[arg(long, default_value_t = defaults().writer.max_shard_bytes >> 20)]
+    pub shard_mib: u64,
+    /// zstd compression level.
+    #[arg(long, default_value_t = defaults().writer.zstd_level)]
+    pub zstd_level: i32,
+}
+
+impl PipelineArgs {
+    /// The library options these flags give (`overwrite`: replace an existing dataset).
+    pub fn options(&self, overwrite: bool) -> anyhow::Result<IngestOptions> {
+        let crop = match &self.crop {
+            None => None,
+            Some(v) if v.len() == 6 => Some(CropBox {
+                min: [v[0], v[1], v[2]],
+                max: [v[3], v[4], v[5]],
+            }),
+            Some(v) => anyhow::bail!("--crop takes 6 numbers, got {}", v.len()),
+        };
+        Ok(IngestOptions {
+            resample: ResampleOptions {
+                fps: self.fps,
+                max_gap: self.max_gap,
+                cloud_staleness: self.cloud_staleness,
+            },
+            chunk: ChunkOptions {
+                horizon: self.horizon,
+                obs_horizon: self.obs_horizon,
+                stride: self.stride,
+                max_pad: self.max_pad.unwrap_or(self.horizon.saturating_sub(1)),
+            },
+            clouds: CloudOptions {
+                points: self.points,
+                crop,
+                voxel: self.voxel,
+            },
+            writer: ShardWriterOptions {
+                row_group_rows: self.row_group_rows,
+                max_shard_bytes: self.shard_mib.max(1) << 20,
+                zstd_level: self.zstd_level,
+            },
+            overwrite,
+        })
+    }
+}
