@@ -34,12 +34,9 @@ pub struct PipelineArgs {
     #[arg(long, short = 'N', default_value_t = defaults().clouds.points)]
     pub points: usize,
     /// Crop box for clouds: xmin,ymin,zmin,xmax,ymax,zmax (metres).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        num_args = 6,
-        allow_negative_numbers = true
-    )]
+    // (No `num_args = 6`: with it clap wanted six separate arguments and refused `x0,y0,z0,x1,y1,z1`;
+    // `options` checks the count.)
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub crop: Option<Vec<f32>>,
     /// Voxel size for downsampling clouds before FPS (metres).
     #[arg(long)]
@@ -96,5 +93,35 @@ impl PipelineArgs {
             },
             overwrite,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Debug, Parser)]
+    struct Flags {
+        #[command(flatten)]
+        pipeline: PipelineArgs,
+    }
+
+    #[test]
+    fn defaults_are_the_library_defaults() {
+        let f = Flags::try_parse_from(["satdata"]).unwrap();
+        assert_eq!(f.pipeline.options(false).unwrap(), IngestOptions::default());
+        let f = Flags::try_parse_from(["satdata", "--crop", "0,0,-1,1,1,1", "--max-gap", "0.5"])
+            .unwrap();
+        let o = f.pipeline.options(true).unwrap();
+        assert_eq!(
+            o.clouds.crop.map(|c| (c.min, c.max)),
+            Some(([0.0, 0.0, -1.0], [1.0; 3]))
+        );
+        assert_eq!((o.resample.max_gap, o.overwrite), (0.5, true));
+        let f = Flags::try_parse_from(["satdata", "--crop", "0,0,0"]).unwrap();
+        let e = f.pipeline.options(false).unwrap_err().to_string();
+        assert_eq!(e, "--crop takes 6 numbers, got 3");
     }
 }

@@ -253,3 +253,74 @@ fn progress_bar(out: &Output) -> ProgressBar {
     );
     bar
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+    use satdata::pipeline::IngestOptions;
+
+    use super::super::{Cli, Command};
+
+    fn parse(args: &[&str]) -> super::RetargetCommand {
+        let cli = Cli::try_parse_from(args).expect("parses");
+        match cli.command {
+            Command::Retarget(c) => *c,
+            other => panic!("not retarget: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn dataset_flags_are_the_ingest_pipeline_flags_with_library_defaults() {
+        let cmd = parse(&["satdata", "retarget", "a.npy", "--dataset", "ds"]);
+        let d = cmd.options().unwrap().dataset.unwrap();
+        assert_eq!(d.ingest, IngestOptions::default());
+        let cmd = parse(&[
+            "satdata",
+            "retarget",
+            "a.npy",
+            "--dataset",
+            "ds",
+            "--overwrite",
+            "-N",
+            "256",
+            "-T",
+            "8",
+            "--max-pad",
+            "3",
+            "--row-group-rows",
+            "32",
+            "--shard-mib",
+            "8",
+            "--zstd-level",
+            "5",
+            "--cloud-staleness",
+            "0.2",
+            "--fps",
+            "50",
+            "--voxel",
+            "0.01",
+        ]);
+        let d = cmd.options().unwrap().dataset.unwrap().ingest;
+        let mut want = IngestOptions::default();
+        want.clouds.points = 256;
+        want.clouds.voxel = Some(0.01);
+        want.chunk.horizon = 8;
+        want.chunk.max_pad = 3;
+        want.writer.row_group_rows = 32;
+        want.writer.max_shard_bytes = 8 << 20;
+        want.writer.zstd_level = 5;
+        want.resample.cloud_staleness = 0.2;
+        want.resample.fps = 50.0;
+        want.overwrite = true;
+        assert_eq!(d, want);
+        // Without --dataset there is no dataset; an unknown flag is an error.
+        assert!(
+            parse(&["satdata", "retarget", "a.npy"])
+                .options()
+                .unwrap()
+                .dataset
+                .is_none()
+        );
+        assert!(Cli::try_parse_from(["satdata", "retarget", "a.npy", "--nope"]).is_err());
+    }
+}
