@@ -37,6 +37,42 @@ fn make_sized(dir: &Path, embodiments: &[&str], episodes: usize, clouds: bool, s
     common::build(&[&src], dir, &o);
 }
 
+/// The contents of every `<text>` element of an SVG document (XML entities decoded).
+fn svg_texts(svg: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut rest = svg;
+    while let Some(start) = rest.find("<text") {
+        let after = &rest[start..];
+        let Some(open_end) = after.find('>') else {
+            break;
+        };
+        let Some(close) = after.find("</text>") else {
+            break;
+        };
+        out.push(
+            after[open_end + 1..close]
+                .replace("&lt;", "<")
+                .replace("&gt;", ">")
+                .replace("&quot;", "\"")
+                .replace("&apos;", "'")
+                .replace("&amp;", "&"),
+        );
+        rest = &after[close + 7..];
+    }
+    out
+}
+
+/// `width` and `height` of the root `<svg>` element.
+fn svg_size(svg: &str) -> (u32, u32) {
+    let root = &svg[svg.find("<svg").unwrap()..];
+    let root = &root[..root.find('>').unwrap()];
+    let attr = |name: &str| -> u32 {
+        let k = root.find(&format!(" {name}=\"")).unwrap() + name.len() + 3;
+        root[k..k + root[k..].find('"').unwrap()].parse().unwrap()
+    };
+    (attr("width"), attr("height"))
+}
+
 /// numpy-style linear-interpolation quantile of sorted values.
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;
@@ -232,11 +268,74 @@ fn cli_writes_normalization_tables_and_charts() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 10, "{files:?}");
-    for f in &files {
-        let len = std::fs::metadata(plots.join(f)).unwrap().len();
-        assert!(len > 2000, "{f}: {len} bytes");
+    let stems = [
+        "composition_by_domain",
+        "joint_types_codebook",
+        "joint_types_data",
+        "ranges_allegro_right",
+        "ranges_xhand_right",
+    ];
+    let mut expected: Vec<String> = stems
+        .iter()
+        .flat_map(|s| [format!("{s}.png"), format!("{s}.svg")])
+        .collect();
+    expected.sort();
+    assert_eq!(files, expected);
+    // Each chart shows what it is about: its title and its series' labels as SVG text, and a PNG of the
+    // same size.
+    let xhand = Codebook::builtin().unwrap();
+    let xhand_joints: Vec<String> = xhand
+        .embodiment("xhand_right")
+        .unwrap()
+        .joints
+        .iter()
+        .map(|j| j.name.clone())
+        .collect();
+    let checks: [(&str, Vec<String>); 5] = [
+        (
+            "composition_by_domain",
+            vec![
+                "Samples by domain (90 samples".into(),
+                "sim (100.0%)".into(),
+            ],
+        ),
+        (
+            "joint_types_data",
+            vec![
+                "Joint tokens in the data by type".into(),
+                "MCP flexion_extension".into(),
+                "PIP flexion_extension".into(),
+            ],
+        ),
+        (
+            "joint_types_codebook",
+            vec!["MCP flexion_extension".into(), "independent joints".into()],
+        ),
+        ("ranges_xhand_right", {
+            let mut v = vec!["xhand_right: joint positions".to_string()];
+            v.extend(xhand_joints.iter().cloned());
+            v
+        }),
+        (
+            "ranges_allegro_right",
+            vec!["allegro_right: joint positions".into(), "joint_0.0".into()],
+        ),
+    ];
+    for (stem, labels) in checks {
+        let svg = std::fs::read_to_string(plots.join(format!("{stem}.svg"))).unwrap();
+        let texts = svg_texts(&svg);
+        for label in &labels {
+            assert!(
+                texts.iter().any(|t| t.contains(label.as_str())),
+                "{stem}.svg has no text `{label}`: {texts:?}"
+            );
+        }
+        let (w, h) = svg_size(&svg);
+        let png = std::fs::read(plots.join(format!("{stem}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");
+        let dim = |k: usize| u32::from_be_bytes(png[k..k + 4].try_into().unwrap());
+        assert_eq!((dim(16), dim(20)), (w, h), "{stem}.png size");
     }
-    assert!(files.contains(&"ranges_allegro_right.png".to_string()));
     let csv = common::ok(&common::satdata(&[
         "stats",
         ds.to_str().unwrap(),
@@ -271,11 +370,22 @@ fn bad_input_names_the_file() {
     let err = compute(std::slice::from_ref(&ds), &opts)
         .unwrap_err()
         .to_string();
-    assert!(
-        err.contains("shard-00001.parquet")
-            && err.contains("missing")
-            && err.contains("--allow-missing"),
-        "{err}"
+    assert_eq!(
+        err,
+        format!(
+            "{}: shard listed in the manifest is missing",
+            gone.display()
+        )
+    );
+    // The command names the flag that goes on without it.
+    let out = common::satdata(&["stats", ds.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr),
+        format!(
+            "satdata: error: {}: shard listed in the manifest is missing (pass --allow-missing to go on without it)\n",
+            gone.display()
+        )
     );
     let s = compute(
         std::slice::from_ref(&ds),
@@ -345,4 +455,49 @@ fn bad_input_names_the_file() {
     let out = common::satdata(&["stats", ds.to_str().unwrap()]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("manifest.json: format version 7"));
+}
+
+/// A dataset of a custom embodiment (from `--embodiment-dir` at ingest time) keeps its joints in the
+/// statistics without the flag: `satdata stats` reads the dataset's own codebook snapshot.
+#[test]
+fn custom_embodiments_count_from_the_dataset_snapshot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("emb");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("my_gripper.toml"),
+        "id = 1001\nname = \"my_gripper\"\nkind = \"gripper\"\njoints = [\n  { name = \"finger_joint\", function = \"fingerA_MCP\", rotation = \"flexion_extension\", lower = 0.0, upper = 0.8 },\n  { name = \"other_finger\", function = \"fingerB_MCP\", rotation = \"flexion_extension\", lower = 0.0, upper = 0.8 },\n]\n",
+    )
+    .unwrap();
+    let ds = tmp.path().join("ds");
+    common::ok(&common::satdata(&[
+        "--embodiment-dir",
+        dir.to_str().unwrap(),
+        "ingest",
+        "synthetic",
+        "-e",
+        "my_gripper,xhand_right",
+        "--episodes",
+        "1",
+        "--out",
+        ds.to_str().unwrap(),
+        "-N",
+        "64",
+        "-T",
+        "8",
+    ]));
+    let json = common::ok(&common::satdata(&["--json", "stats", ds.to_str().unwrap()]));
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let names = &v["codebook_frequency"]["embodiment_names"];
+    assert_eq!(
+        names,
+        &serde_json::json!(["xhand_right", "my_gripper"]),
+        "{v}"
+    );
+    // 12 xHand joints + the gripper's 2.
+    assert_eq!(v["codebook_frequency"]["total_joints"], 14, "{v}");
+    let norm = v["stats"]["normalization"]["embodiments"]
+        .as_array()
+        .unwrap();
+    assert!(norm.iter().any(|e| e["name"] == "my_gripper"), "{v}");
 }

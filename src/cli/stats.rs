@@ -139,7 +139,13 @@ fn dataset_stats(cmd: &StatsCommand, format: Format, out: &Output) -> anyhow::Re
             by,
             allow_missing: cmd.allow_missing,
         },
-    )?;
+    )
+    .map_err(|e| match e {
+        satdata::stats::StatsError::Missing { .. } => {
+            anyhow::anyhow!("{e} (pass --allow-missing to go on without it)")
+        }
+        e => e.into(),
+    })?;
     let seconds = started.elapsed().as_secs_f64();
     for m in &stats.missing_shards {
         eprintln!("satdata: missing shard skipped: {m}");
@@ -157,15 +163,10 @@ fn dataset_stats(cmd: &StatsCommand, format: Format, out: &Output) -> anyhow::Re
         (None, _) => None,
     };
 
-    // The codebook-level frequency over the embodiments present in the data, beside the data-weighted one.
-    let cb = satdata::codebook::Codebook::builtin()?;
-    let present: Vec<&satdata::codebook::Embodiment> = stats
-        .normalization
-        .embodiments
-        .iter()
-        .filter_map(|e| cb.embodiment_by_id(e.id))
-        .collect();
-    let codebook_table = codebook_frequency(cb.vocabulary(), &present, Grouping::JointType);
+    // The codebook-level frequency over the embodiments present in the data, beside the data-weighted one:
+    // their definitions come from the datasets' own codebook snapshots.
+    let present: Vec<&satdata::codebook::Embodiment> = stats.embodiments.iter().collect();
+    let codebook_table = codebook_frequency(&stats.vocabulary, &present, Grouping::JointType);
 
     if format == Format::Json {
         out.json(&serde_json::json!({

@@ -14,9 +14,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::values::{JointValues, ShardFile, summarize, tally};
+pub use super::{Health, StatsError, Summary};
 
-use crate::codebook::{CodebookSnapshot, Vocabulary};
-use crate::shard::{Dataset, ShardError, ShardReader};
+use crate::codebook::{CodebookSnapshot, Embodiment, Vocabulary};
+use crate::shard::{Dataset, ShardReader};
 
 /// What composition rows group by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -54,51 +55,6 @@ impl std::str::FromStr for GroupBy {
     }
 }
 
-/// Errors of computing dataset statistics; each names the dataset or shard file at fault.
-#[derive(Debug, thiserror::Error)]
-pub enum StatsError {
-    /// The dataset or a shard could not be opened.
-    #[error(transparent)]
-    Shard(#[from] ShardError),
-    /// A shard is listed in the manifest but absent.
-    #[error(
-        "{path}: shard listed in the manifest is missing (pass --allow-missing to go on without it)"
-    )]
-    Missing {
-        /// The shard file.
-        path: PathBuf,
-    },
-    /// A shard was written by another format version.
-    #[error("{path}: shard format version {found}, this satdata reads version {expected}")]
-    Version {
-        /// The shard file.
-        path: PathBuf,
-        /// Version found in the shard's metadata.
-        found: String,
-        /// Version this build reads.
-        expected: u32,
-    },
-    /// The polars query failed on a file.
-    #[error("{path}: {message}")]
-    Query {
-        /// The shard file (or dataset directory when no single file is at fault).
-        path: PathBuf,
-        /// What polars reported.
-        message: String,
-    },
-    /// Writing a statistics file failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// Nothing to compute on.
-    #[error("no shards to read")]
-    Empty,
-}
-
 /// One composition row.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CompositionRow {
@@ -131,27 +87,6 @@ pub struct DataFrequencyRow {
     pub share: f64,
     /// Embodiments contributing, by name.
     pub embodiments: Vec<String>,
-}
-
-/// Summary statistics of one value stream.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// Finite values counted.
-    pub count: u64,
-    /// Minimum.
-    pub min: f64,
-    /// Maximum.
-    pub max: f64,
-    /// Mean.
-    pub mean: f64,
-    /// Sample standard deviation (ddof = 1; 0 for a single value).
-    pub std: f64,
-    /// 1% quantile (exact, linear interpolation).
-    pub q01: f64,
-    /// Median.
-    pub q50: f64,
-    /// 99% quantile.
-    pub q99: f64,
 }
 
 /// Normalization statistics of one joint.
@@ -199,29 +134,6 @@ pub struct Normalization {
     pub embodiments: Vec<EmbodimentNormalization>,
 }
 
-/// Chunk-level health of the data.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Health {
-    /// Samples.
-    pub samples: u64,
-    /// Share of action steps that are padding.
-    pub padded_step_share: f64,
-    /// Samples per D_a.
-    pub joint_count_histogram: BTreeMap<u16, u64>,
-    /// Share of samples with point clouds.
-    pub point_cloud_coverage: f64,
-    /// Share of observation frames without a fresh cloud (among samples with clouds).
-    pub empty_frame_share: f64,
-    /// Mean real points per non-empty frame divided by N.
-    pub point_fill: f64,
-    /// Share of samples with an instruction.
-    pub instruction_coverage: f64,
-    /// Distinct instructions.
-    pub instructions: u64,
-    /// Non-finite values in actions and state.
-    pub non_finite: u64,
-}
-
 /// Everything `satdata stats DATASET...` reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DatasetStats {
@@ -243,6 +155,13 @@ pub struct DatasetStats {
     pub normalization: Normalization,
     /// Health.
     pub health: Health,
+    /// The definitions of the embodiments in the data, from the datasets' own codebook snapshots (so
+    /// custom embodiments count like built-in ones), in id order.
+    #[serde(skip)]
+    pub embodiments: Vec<Embodiment>,
+    /// The vocabulary of the first dataset's snapshot.
+    #[serde(skip)]
+    pub vocabulary: Vocabulary,
 }
 
 /// Options of a statistics run.
@@ -396,9 +315,21 @@ pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetSt
         by: options.by,
         composition,
         frequency,
+        embodiments: present_embodiments(&opened, &normalization),
+        vocabulary: vocabulary(&opened).clone(),
         normalization,
         health,
     })
+}
+
+/// The snapshot definitions of the embodiments that have data (first dataset that has each id wins).
+fn present_embodiments(opened: &[Opened], normalization: &Normalization) -> Vec<Embodiment> {
+    normalization
+        .embodiments
+        .iter()
+        .filter_map(|e| opened.iter().find_map(|o| o.codebook.embodiment(e.id)))
+        .cloned()
+        .collect()
 }
 
 fn strings(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<String>, StatsError> {

@@ -8,6 +8,100 @@ pub mod plot;
 #[cfg(feature = "stats")]
 mod values;
 
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::shard::ShardError;
+
+/// Errors of computing dataset statistics; each names the dataset or shard file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum StatsError {
+    /// The dataset or a shard could not be opened.
+    #[error(transparent)]
+    Shard(#[from] ShardError),
+    /// A shard is listed in the manifest but absent.
+    #[error("{path}: shard listed in the manifest is missing")]
+    Missing {
+        /// The shard file.
+        path: PathBuf,
+    },
+    /// A shard was written by another format version.
+    #[error("{path}: shard format version {found}, this satdata reads version {expected}")]
+    Version {
+        /// The shard file.
+        path: PathBuf,
+        /// Version found in the shard's metadata.
+        found: String,
+        /// Version this build reads.
+        expected: u32,
+    },
+    /// The polars query failed on a file.
+    #[error("{path}: {message}")]
+    Query {
+        /// The shard file (or dataset directory when no single file is at fault).
+        path: PathBuf,
+        /// What polars reported.
+        message: String,
+    },
+    /// Writing a statistics file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Nothing to compute on.
+    #[error("no shards to read")]
+    Empty,
+}
+
+/// Summary statistics of one value stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Finite values counted.
+    pub count: u64,
+    /// Minimum.
+    pub min: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (ddof = 1; 0 for a single value).
+    pub std: f64,
+    /// 1% quantile (exact, linear interpolation).
+    pub q01: f64,
+    /// Median.
+    pub q50: f64,
+    /// 99% quantile.
+    pub q99: f64,
+}
+
+/// Chunk-level health of the data.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Health {
+    /// Samples.
+    pub samples: u64,
+    /// Share of action steps that are padding.
+    pub padded_step_share: f64,
+    /// Samples per D_a.
+    pub joint_count_histogram: BTreeMap<u16, u64>,
+    /// Share of samples with point clouds.
+    pub point_cloud_coverage: f64,
+    /// Share of observation frames without a fresh cloud (among samples with clouds).
+    pub empty_frame_share: f64,
+    /// Mean real points per non-empty frame divided by N.
+    pub point_fill: f64,
+    /// Share of samples with an instruction.
+    pub instruction_coverage: f64,
+    /// Distinct instructions.
+    pub instructions: u64,
+    /// Non-finite values in actions and state.
+    pub non_finite: u64,
+}
+
 /// How a table is printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {

@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use arrow_array::types::UInt16Type;
 use rayon::prelude::*;
 
-use super::dataset::{Health, StatsError, Summary};
+use super::{Health, StatsError, Summary};
 use crate::shard::{SampleView, ShardReader};
 
 /// Columns the pass reads.

@@ -12,8 +12,8 @@ use std::sync::Arc;
 
 use mcap::records::Record;
 
+use super::container::{FileInfo, RawMessage, ReadRequest, ReadResult, TopicTypes};
 use super::decode::Encoding;
-use super::recording::{FileInfo, RawMessage, ReadRequest, ReadResult, TopicTypes};
 use crate::sources::SourceError;
 
 /// A read-only memory map of `path`.

@@ -11,6 +11,7 @@
 //!   frames, instruction, episode splitting); [`tf`] resolves cloud frames.
 //! - [`RobotSource`]: recordings + mapping -> episodes; [`samples`] writes the sample recordings.
 
+mod container;
 pub mod decode;
 pub mod mapping;
 pub mod mcap;

@@ -3,43 +3,19 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use serde::Serialize;
 
-use super::decode::Encoding;
+use super::container::FileInfo;
+pub use super::container::{
+    Container, ROSBAG2_METADATA, RawMessage, ReadRequest, ReadResult, TopicTypes,
+};
 use super::{mcap, rosbags};
 use crate::sources::SourceError;
-
-/// The container of a recording.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Container {
-    /// MCAP, read natively.
-    Mcap,
-    /// ROS1 bag v2.0, read through rosbags.
-    Ros1Bag,
-    /// ROS2 sqlite3 storage (`.db3`), read through rosbags.
-    Ros2Sqlite,
-}
-
-impl Container {
-    /// Short name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Container::Mcap => "mcap",
-            Container::Ros1Bag => "ros1_bag",
-            Container::Ros2Sqlite => "ros2_sqlite",
-        }
-    }
-}
 
 const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 const ROS1_MAGIC: &[u8] = b"#ROSBAG V2.0\n";
 const SQLITE_MAGIC: &[u8] = b"SQLite format 3\0";
-/// Name of the metadata file of a rosbag2 directory.
-pub const ROSBAG2_METADATA: &str = "metadata.yaml";
-
 /// A recording: one file, or the storage files of a rosbag2 directory (read as one recording).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Recording {
@@ -93,60 +69,6 @@ pub struct RecordingInfo {
     pub topics: Vec<TopicInfo>,
     /// Facts worth knowing (how a file that other tools misread was read).
     pub notes: Vec<String>,
-}
-
-/// One raw message.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RawMessage {
-    /// Its topic.
-    pub topic: Arc<str>,
-    /// Log (receive) time, ns since the epoch.
-    pub log_time: u64,
-    /// Serialization of `data`.
-    pub encoding: Encoding,
-    /// The serialized message.
-    pub data: Vec<u8>,
-}
-
-/// Which messages to read: topics limited to a log-time window, and topics read whole (static transforms,
-/// instructions).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ReadRequest {
-    /// Topics whose messages are read only inside `window`.
-    pub windowed: BTreeSet<String>,
-    /// Topics read over the whole recording.
-    pub whole: BTreeSet<String>,
-    /// Log-time window `[start, end)` in ns; `None` reads everything.
-    pub window: Option<(u64, u64)>,
-}
-
-impl ReadRequest {
-    /// True if a message of `topic` at `log_time` is wanted.
-    pub fn wants(&self, topic: &str, log_time: u64) -> bool {
-        if self.whole.contains(topic) {
-            return true;
-        }
-        self.windowed.contains(topic)
-            && self
-                .window
-                .is_none_or(|(a, b)| log_time >= a && log_time < b)
-    }
-    /// Every topic asked for.
-    pub fn topics(&self) -> BTreeSet<String> {
-        self.windowed.union(&self.whole).cloned().collect()
-    }
-}
-
-/// Topic -> (message type, encoding), for the topics a file declares.
-pub type TopicTypes = BTreeMap<String, (String, String)>;
-
-/// What a read returns: the declared topics and the wanted messages in log-time order.
-#[derive(Debug, Clone, Default)]
-pub struct ReadResult {
-    /// Every topic of the recording with its type and encoding.
-    pub topics: TopicTypes,
-    /// Wanted messages, ordered by log time (stable).
-    pub messages: Vec<RawMessage>,
 }
 
 impl Recording {
@@ -307,20 +229,6 @@ fn natural_key(p: &Path) -> (String, u64) {
         .collect();
     let prefix = stem[..stem.len() - digits.len()].to_string();
     (prefix, digits.parse().unwrap_or(0))
-}
-
-/// What one file of a recording holds.
-#[derive(Debug, Clone, Default)]
-pub(crate) struct FileInfo {
-    pub profile: Option<String>,
-    pub compression: BTreeSet<String>,
-    pub indexed: bool,
-    /// (topic, type, encoding) -> (messages, connections).
-    pub topics: BTreeMap<(String, String, String), (u64, usize)>,
-    pub messages: u64,
-    pub start_ns: Option<u64>,
-    pub end_ns: Option<u64>,
-    pub notes: Vec<String>,
 }
 
 fn merge_info(rec: &Recording, parts: Vec<FileInfo>) -> RecordingInfo {

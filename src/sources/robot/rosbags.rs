@@ -16,7 +16,7 @@
 
 use std::path::Path;
 
-use super::recording::{Container, FileInfo, ReadRequest, ReadResult};
+use super::container::{Container, FileInfo, ReadRequest, ReadResult};
 use crate::sources::SourceError;
 
 /// The one-line instruction printed when rosbags cannot be used.
@@ -68,8 +68,8 @@ mod imp {
     use pyo3::prelude::*;
     use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 
+    use super::super::container::RawMessage;
     use super::super::decode::Encoding;
-    use super::super::recording::RawMessage;
     use super::*;
 
     static BRIDGE: OnceLock<Result<Py<PyModule>, String>> = OnceLock::new();
@@ -192,7 +192,7 @@ mod imp {
         if container == Container::Ros2Sqlite
             && path
                 .parent()
-                .is_some_and(|d| d.join(super::super::recording::ROSBAG2_METADATA).is_file())
+                .is_some_and(|d| d.join(super::super::container::ROSBAG2_METADATA).is_file())
         {
             out.notes.push(format!(
                 "{}: read through rosbags' sqlite3 storage reader; its topics table is the authority, \
