@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs every check of the project: formatting, clippy, and all tests of the workspace.
+# Runs every check of the project: formatting, a default-features build and clippy, clippy with all
+# features, and all tests of the workspace.
 # It first installs what the tests need, when missing:
 #   - fontconfig and a TrueType font (Debian packages fontconfig, fonts-dejavu-core) for chart tests;
 #   - the HDF5 C library (Debian package libhdf5-dev) for the `hdf5` feature (`ingest sim` on Minari / D4RL);
@@ -32,6 +33,10 @@ export SATDATA_PYTHON="$PWD/.venv/bin/python"
 
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
+echo "== cargo build --workspace (default features: the README's main job)"
+cargo build --workspace --quiet
+echo "== cargo clippy --workspace --all-targets -- -D warnings (default features)"
+cargo clippy --workspace --all-targets --quiet -- -D warnings
 echo "== cargo clippy --workspace --all-targets --all-features -- -D warnings"
 cargo clippy --workspace --all-targets --all-features --quiet -- -D warnings
 echo "== cargo test --workspace --all-features"

@@ -274,12 +274,6 @@ impl Embodiment {
             vocabulary,
         )
     }
-    /// Indices of the independent joints, in order.
-    pub fn independent_joints(&self) -> Vec<usize> {
-        (0..self.joints.len())
-            .filter(|&i| self.joints[i].is_independent())
-            .collect()
-    }
 }
 
 /// Where an embodiment was defined (for error messages and `codebook show`).

@@ -79,7 +79,6 @@ struct LinkFrame {
 #[derive(Debug, Clone)]
 pub struct RobotModel {
     name: String,
-    root: String,
     joints: Vec<MovingJoint>,
     dofs: Vec<Dof>,
     links: Vec<LinkFrame>,
@@ -310,7 +309,6 @@ impl RobotModel {
             .collect();
         Ok(RobotModel {
             name: robot.name,
-            root,
             joints,
             dofs,
             links,
@@ -322,11 +320,6 @@ impl RobotModel {
     /// The robot name in the URDF.
     pub fn name(&self) -> &str {
         &self.name
-    }
-
-    /// The root link (the frame everything is expressed in).
-    pub fn root_link(&self) -> &str {
-        &self.root
     }
 
     /// The degrees of freedom (independent joints).

@@ -139,11 +139,6 @@ impl ShardWriter {
         &self.schema
     }
 
-    /// Number of samples accepted so far.
-    pub fn samples_written(&self) -> u64 {
-        self.next_sample_id + self.pending.len() as u64
-    }
-
     /// Queues one sample; encodes and writes row groups when enough are queued for every thread.
     pub fn write(&mut self, sample: Sample) -> Result<(), ShardError> {
         check_sample(&sample, &self.params)?;

@@ -91,13 +91,6 @@ impl HumanFormat {
             HumanFormat::Dexcap => "dexcap",
         }
     }
-    /// True for formats that carry MANO rotations (and so twist).
-    pub fn is_mano(self) -> bool {
-        matches!(
-            self,
-            HumanFormat::Hoi4d | HumanFormat::Arctic | HumanFormat::ManoNpz | HumanFormat::Dexycb
-        )
-    }
 }
 
 impl std::str::FromStr for HumanFormat {

@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use mcap::records::Record;
 
-use super::container::{FileInfo, RawMessage, ReadRequest, ReadResult, TopicTypes};
+use super::container::{FileInfo, RawMessage, ReadRequest, ReadResult};
 use super::decode::Encoding;
 use crate::sources::SourceError;
 
@@ -284,9 +284,4 @@ pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sou
         })
         .collect();
     Ok(result)
-}
-
-/// Topic -> type for every channel of an MCAP file (used to tell a missing topic from an empty one).
-pub fn topic_types(path: &Path) -> Result<TopicTypes, SourceError> {
-    Ok(read(path, &ReadRequest::default())?.topics)
 }

@@ -390,14 +390,6 @@ impl ZarrArray {
         }
     }
 
-    /// Number of chunks along the first axis.
-    pub fn row_chunks(&self) -> usize {
-        self.meta
-            .shape
-            .first()
-            .map_or(1, |&n| n.div_ceil(self.meta.chunks[0]))
-    }
-
     /// Reads the whole array, C order.
     pub fn read_all<T: Element>(&self) -> Result<Vec<T>, ZarrError> {
         let rows = self.meta.shape.first().copied().unwrap_or(1);
