@@ -12,7 +12,6 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rayon::prelude::*;
 use satdata::codebook::Codebook;
 use satdata::retarget::config::RetargetConfig;
-use satdata::retarget::inputs::mano::read_f64_npy;
 use satdata::retarget::kinematics::RobotModel;
 use satdata::retarget::retargeter::Retargeter;
 use satdata::retarget::trajectory::Stats;
@@ -28,7 +27,8 @@ struct Setup {
 
 fn setup() -> Setup {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/quest");
-    let (shape, values) = read_f64_npy(&root.join("xhand_right_keypoints.npy")).expect("keypoints");
+    let satdata::npy::NpyArray { shape, values } =
+        satdata::npy::read(&root.join("xhand_right_keypoints.npy")).expect("keypoints");
     assert_eq!(&shape[1..], &[KEYPOINTS, 3]);
     let frames = values
         .chunks_exact(3 * KEYPOINTS)
@@ -40,7 +40,9 @@ fn setup() -> Setup {
             k
         })
         .collect();
-    let (_, truth) = read_f64_npy(&root.join("xhand_right_keypoints_q.npy")).expect("truth");
+    let truth = satdata::npy::read(&root.join("xhand_right_keypoints_q.npy"))
+        .expect("truth")
+        .values;
     let cb = Codebook::builtin().expect("codebook");
     let mut config = RetargetConfig::builtin("xhand_right").expect("config");
     config.low_pass_alpha = 1.0;

@@ -9,11 +9,53 @@
 //! shards with [`shard::ShardWriter`]. [`shard::ShardReader`] reads them back; [`stats`] summarises the
 //! codebook and datasets. [`retarget`] turns human hand tracking into robot joint trajectories (which a
 //! source then yields as episodes).
+//!
+//! # Example
+//!
+//! Two synthetic episodes of an xHand through the pipeline into a dataset, read back:
+//!
+//! ```
+//! use satdata::codebook::Codebook;
+//! use satdata::shard::Dataset;
+//! use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
+//! use satdata::{IngestOptions, Source, ingest};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let codebook = Codebook::builtin()?;
+//! let source = SyntheticSource::new(
+//!     SyntheticOptions {
+//!         embodiments: vec!["xhand_right".into()],
+//!         episodes: 2,
+//!         ..SyntheticOptions::default()
+//!     },
+//!     &codebook,
+//! )?;
+//! let mut options = IngestOptions::default();
+//! options.clouds.points = 64;
+//! let dir = std::env::temp_dir().join(format!("satdata-doc-{}", std::process::id()));
+//! options.overwrite = true;
+//! let summary = ingest(
+//!     &[&source as &dyn Source],
+//!     &codebook,
+//!     &dir,
+//!     &options,
+//!     &indicatif::ProgressBar::hidden(),
+//! )?;
+//! assert_eq!(summary.episodes, 2);
+//! let dataset = Dataset::open(&dir)?;
+//! assert_eq!(dataset.manifest.totals.samples, summary.samples);
+//! # std::fs::remove_dir_all(&dir)?;
+//! # Ok(())
+//! # }
+//! ```
+
+#![warn(missing_docs)]
 
 pub mod chunk;
 pub mod codebook;
 pub mod episode;
 pub mod npy;
+mod parse_error;
 pub mod pipeline;
 pub mod pointcloud;
 pub mod resample;
@@ -22,3 +64,8 @@ pub mod sample_inputs;
 pub mod shard;
 pub mod sources;
 pub mod stats;
+
+pub use parse_error::UnknownValue;
+pub use pipeline::{IngestOptions, RunSummary, ingest};
+pub use shard::{Dataset, ShardWriter};
+pub use sources::Source;

@@ -230,7 +230,10 @@ fn streamer_logs_without_times_need_a_rate_and_bad_lines_are_named() {
         .to_recording(Path::new("plain.log"), None)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("plain.log") && e.contains("--rate"), "{e}");
+    assert_eq!(
+        e,
+        "plain.log: the log has no timestamps (labels without `| t = ...`): its sample rate must be given"
+    );
     let rec = log
         .to_recording(Path::new("plain.log"), Some(50.0))
         .unwrap();
@@ -272,7 +275,7 @@ fn mano_arrays_are_read_with_gaps_and_checked() {
     assert_eq!(rec.hands.len(), 1);
     assert_eq!(rec.hands[0].timestamps.len(), 240);
     assert_eq!(rec.hands[0].valid(), 240);
-    let (shape, values) = mano::read_f64_npy(&path).unwrap();
+    let satdata::npy::NpyArray { shape, values } = satdata::npy::read(&path).unwrap();
     assert_eq!(shape, vec![240, 21, 3]);
     let k = rec.hands[0].keypoints[7].unwrap();
     assert_eq!(k[4][2], values[(7 * 21 + 4) * 3 + 2]);
@@ -287,7 +290,13 @@ fn mano_arrays_are_read_with_gaps_and_checked() {
     assert!(rec.hands[0].keypoints[1].is_none() && rec.hands[0].keypoints[2].is_some());
     assert_eq!(rec.hands[0].timestamps, vec![0.0, 0.1, 0.2]);
     let e = mano::read(&p, Hand::Left, None).unwrap_err().to_string();
-    assert!(e.contains("--rate"), "{e}");
+    assert_eq!(
+        e,
+        format!(
+            "{}: a MANO-21 array has no timestamps: its sample rate must be given",
+            p.display()
+        )
+    );
     satdata::sources::npy::write_npy(&p, &[3, 20, 3], &v[..180]).unwrap();
     let e = mano::read(&p, Hand::Left, Some(10.0))
         .unwrap_err()

@@ -169,7 +169,12 @@ fn print_report(r: &BatchReport, out: &Output) -> anyhow::Result<()> {
         return out.json(r);
     }
     for f in &r.failed {
-        eprintln!("satdata: skipped {}: {}", f.input, f.error);
+        let hint = if f.needs_rate {
+            " (pass --rate HZ)"
+        } else {
+            ""
+        };
+        eprintln!("satdata: skipped {}: {}{hint}", f.input, f.error);
     }
     for t in &r.trajectories {
         out.say(format!(

@@ -144,6 +144,9 @@ pub struct FailedInput {
     pub input: String,
     /// Why.
     pub error: String,
+    /// It failed for want of a sample rate (the caller may say how to give one).
+    #[serde(skip)]
+    pub needs_rate: bool,
 }
 
 /// What a batch did.
@@ -358,6 +361,7 @@ pub fn run(
             Err(e) => failed.push(FailedInput {
                 input: inputs[f].display().to_string(),
                 error: e.to_string(),
+                needs_rate: matches!(e, RetargetError::NoRate { .. }),
             }),
             Ok(rec) => {
                 let mut any = false;
@@ -387,6 +391,7 @@ pub fn run(
                                 .collect::<Vec<_>>()
                                 .join(", ")
                         ),
+                        needs_rate: false,
                     });
                 }
             }
@@ -430,6 +435,7 @@ pub fn run(
             Err(e) => failed.push(FailedInput {
                 input: inputs[f].display().to_string(),
                 error: e.to_string(),
+                needs_rate: false,
             }),
         }
     }

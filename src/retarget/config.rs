@@ -40,14 +40,16 @@ pub enum Method {
 }
 
 impl std::str::FromStr for Method {
-    type Err = String;
+    type Err = crate::UnknownValue;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "vector" => Ok(Method::Vector),
             "dexpilot" => Ok(Method::DexPilot),
             "position" => Ok(Method::Position),
-            other => Err(format!(
-                "unknown method `{other}`: expected vector, dexpilot or position"
+            other => Err(crate::UnknownValue::new(
+                "method",
+                other,
+                "vector, dexpilot or position",
             )),
         }
     }
@@ -300,7 +302,7 @@ impl RetargetConfig {
             .ok_or_else(|| RetargetError::Config {
                 file: format!("retarget/{name}.toml"),
                 message: format!(
-                    "no built-in retargeting config `{name}` (built-in: {}); pass a config file with --config",
+                    "no built-in retargeting config `{name}` (built-in: {})",
                     builtin_names().join(", ")
                 ),
             })?;
@@ -528,13 +530,11 @@ impl RetargetConfig {
                 RobotModel::from_urdf_str_with_couplings(text, repo_path, &couplings)?
             }
             None => {
-                let text = std::fs::read_to_string(&path).map_err(|source| RetargetError::Model {
-                    file: path.display().to_string(),
-                    message: format!(
-                        "cannot read the URDF of config {} ({source}); pass another with --urdf",
-                        self.file
-                    ),
-                })?;
+                let text =
+                    std::fs::read_to_string(&path).map_err(|source| RetargetError::Model {
+                        file: path.display().to_string(),
+                        message: format!("cannot read the URDF of config {} ({source})", self.file),
+                    })?;
                 RobotModel::from_urdf_str_with_couplings(
                     &text,
                     &path.display().to_string(),

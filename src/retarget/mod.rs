@@ -83,6 +83,14 @@ pub enum RetargetError {
     /// A codebook lookup failed.
     #[error(transparent)]
     Codebook(#[from] crate::codebook::CodebookError),
+    /// An input without timestamps was read without a sample rate.
+    #[error("{}: {what}: its sample rate must be given", path.display())]
+    NoRate {
+        /// The input file.
+        path: PathBuf,
+        /// What the input lacks.
+        what: &'static str,
+    },
     /// An option has a value outside its range.
     #[error("{option} = {value}: expected {expected}")]
     InvalidOption {
@@ -183,12 +191,12 @@ impl std::fmt::Display for Hand {
 }
 
 impl std::str::FromStr for Hand {
-    type Err = String;
+    type Err = crate::UnknownValue;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "left" => Ok(Hand::Left),
             "right" => Ok(Hand::Right),
-            other => Err(format!("unknown hand `{other}`: expected left or right")),
+            other => Err(crate::UnknownValue::new("hand", other, "left or right")),
         }
     }
 }

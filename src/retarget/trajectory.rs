@@ -173,13 +173,15 @@ pub enum JointOrder {
 }
 
 impl std::str::FromStr for JointOrder {
-    type Err = String;
+    type Err = crate::UnknownValue;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "codebook" => Ok(JointOrder::Codebook),
             "sdk" => Ok(JointOrder::Sdk),
-            other => Err(format!(
-                "unknown joint order `{other}`: expected codebook or sdk"
+            other => Err(crate::UnknownValue::new(
+                "joint order",
+                other,
+                "codebook or sdk",
             )),
         }
     }

@@ -42,14 +42,16 @@ impl GroupBy {
 }
 
 impl std::str::FromStr for GroupBy {
-    type Err = String;
+    type Err = crate::UnknownValue;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "source" => Ok(GroupBy::Source),
             "domain" => Ok(GroupBy::Domain),
             "embodiment" => Ok(GroupBy::Embodiment),
-            o => Err(format!(
-                "unknown grouping `{o}`: expected source, domain or embodiment"
+            o => Err(crate::UnknownValue::new(
+                "grouping",
+                o,
+                "source, domain or embodiment",
             )),
         }
     }
@@ -139,7 +141,7 @@ pub struct Normalization {
 pub struct DatasetStats {
     /// Datasets read.
     pub datasets: Vec<String>,
-    /// Shards skipped with --allow-missing.
+    /// Shards skipped because `allow_missing` was set.
     pub missing_shards: Vec<String>,
     /// Rows read.
     pub rows: u64,

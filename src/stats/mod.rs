@@ -116,15 +116,17 @@ pub enum Format {
 }
 
 impl std::str::FromStr for Format {
-    type Err = String;
+    type Err = crate::UnknownValue;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "table" => Ok(Format::Table),
             "md" | "markdown" => Ok(Format::Markdown),
             "csv" => Ok(Format::Csv),
             "json" => Ok(Format::Json),
-            other => Err(format!(
-                "unknown format `{other}`: expected table, md, csv or json"
+            other => Err(crate::UnknownValue::new(
+                "format",
+                other,
+                "table, md, csv or json",
             )),
         }
     }

@@ -11,10 +11,10 @@ use crate::retarget::{Hand, KEYPOINTS, RetargetError};
 /// Reads a MANO-21 array as one hand's track.
 pub fn read(path: &Path, hand: Hand, rate: Option<f64>) -> Result<Recording, RetargetError> {
     let Some(rate) = rate else {
-        return Err(RetargetError::input(
-            path,
-            "a MANO-21 array has no timestamps: give its frame rate (--rate HZ)",
-        ));
+        return Err(RetargetError::NoRate {
+            path: path.to_path_buf(),
+            what: "a MANO-21 array has no timestamps",
+        });
     };
     if !(rate > 0.0 && rate.is_finite()) {
         return Err(RetargetError::input(
@@ -22,7 +22,7 @@ pub fn read(path: &Path, hand: Hand, rate: Option<f64>) -> Result<Recording, Ret
             format!("rate {rate} Hz must be positive"),
         ));
     }
-    let (shape, values) = read_f64_npy(path)?;
+    let crate::npy::NpyArray { shape, values } = crate::npy::read(path)?;
     if shape.len() != 3 || shape[1] != KEYPOINTS || shape[2] != 3 {
         return Err(RetargetError::input(
             path,
@@ -51,10 +51,4 @@ pub fn read(path: &Path, hand: Hand, rate: Option<f64>) -> Result<Recording, Ret
             keypoints,
         }],
     })
-}
-
-/// Reads a float32 or float64 C-order `.npy` file: (shape, values).
-pub fn read_f64_npy(path: &Path) -> Result<(Vec<usize>, Vec<f64>), RetargetError> {
-    let a = crate::npy::read(path)?;
-    Ok((a.shape, a.values))
 }

@@ -41,14 +41,16 @@ impl InputFormat {
 }
 
 impl std::str::FromStr for InputFormat {
-    type Err = String;
+    type Err = crate::UnknownValue;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "openxr" => Ok(InputFormat::OpenXr),
             "streamer" => Ok(InputFormat::Streamer),
             "mano" => Ok(InputFormat::Mano),
-            other => Err(format!(
-                "unknown input format `{other}`: expected openxr, streamer or mano"
+            other => Err(crate::UnknownValue::new(
+                "input format",
+                other,
+                "openxr, streamer or mano",
             )),
         }
     }

@@ -236,10 +236,10 @@ impl StreamerLog {
         }
         let t0 = self.samples.iter().filter_map(|s| s.time_ns).min();
         if t0.is_none() && rate.is_none() && !self.samples.is_empty() {
-            return Err(RetargetError::input(
-                path,
-                "the log has no timestamps (labels without `| t = ...`): pass the sample rate with --rate HZ",
-            ));
+            return Err(RetargetError::NoRate {
+                path: path.to_path_buf(),
+                what: "the log has no timestamps (labels without `| t = ...`)",
+            });
         }
         if let Some(r) = rate
             && !(r > 0.0 && r.is_finite())
