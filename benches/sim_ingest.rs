@@ -2,7 +2,7 @@
 //!
 //! The store is `target/bench-data/sim_bench.zarr`, written by `bench/sim_compare.py make` (20 episodes x
 //! 200 frames, 512-point clouds); `bench/run.sh sim` writes it, runs this benchmark and then the Python
-//! conversion (zarr + pyarrow) on the same store.
+//! conversion (zarr + pyarrow) on the same store. `zarr_read_all_arrays` times the zarr reading alone.
 
 use std::path::Path;
 
@@ -56,6 +56,27 @@ fn bench(c: &mut Criterion) {
                 &ProgressBar::hidden(),
             )
             .expect("ingest")
+        })
+    });
+    // The reading part alone: every array of the store decoded whole with satdata's zarr v2 reader (the
+    // figure that `zarrs` is compared with; see the README's "Hand-written parts" section).
+    let zarr = satdata::sources::sim::zarr::ZarrStore::open(&store).expect("open the store");
+    group.bench_function("zarr_read_all_arrays", |b| {
+        b.iter(|| {
+            let mut n = 0;
+            for key in ["data/action", "data/state", "data/point_cloud"] {
+                n += zarr
+                    .array(key)
+                    .and_then(|a| a.read_all::<f32>())
+                    .expect("read")
+                    .len();
+            }
+            n += zarr
+                .array("meta/episode_ends")
+                .and_then(|a| a.read_all::<i64>())
+                .expect("read")
+                .len();
+            n
         })
     });
     group.finish();

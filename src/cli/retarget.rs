@@ -30,7 +30,7 @@ pub struct RetargetCommand {
     inputs: Vec<PathBuf>,
     /// Robot: a built-in config with or without its side (xhand, xhand_right, allegro, shadow, leap,
     /// inspire, ability, svh); without a side each tracked hand goes to its own side's config.
-    #[arg(long, default_value = "xhand")]
+    #[arg(long, default_value_t = RobotChoice::default().robot)]
     robot: String,
     /// Retargeting config files instead of the built-in ones (repeatable; each config's embodiment
     /// decides the hand it serves).
@@ -50,7 +50,7 @@ pub struct RetargetCommand {
     #[arg(long)]
     rate: Option<f64>,
     /// The hand of MANO arrays.
-    #[arg(long, default_value = "right")]
+    #[arg(long, default_value_t = BatchOptions::default().mano_hand)]
     mano_hand: Hand,
     /// Retarget only this hand (left or right).
     #[arg(long)]
