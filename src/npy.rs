@@ -43,10 +43,11 @@ pub fn read(path: &Path) -> Result<NpyArray, NpyError> {
         path: path.to_path_buf(),
         message,
     };
-    let bytes = std::fs::read(path).map_err(|source| NpyError::Io {
+    let bytes = crate::limits::read_file(path).map_err(|source| NpyError::Io {
         path: path.to_path_buf(),
         source,
     })?;
+    check_header(path, &bytes).map_err(format)?;
     let npy =
         npyz::NpyFile::new(&bytes[..]).map_err(|e| format(format!("not a .npy file: {e}")))?;
     if npy.order() != npyz::Order::C {
@@ -69,6 +70,84 @@ pub fn read(path: &Path) -> Result<NpyArray, NpyError> {
     }
     .map_err(|e| format(format!("truncated data: {e}")))?;
     Ok(NpyArray { shape, values })
+}
+
+/// Checks the shape a `.npy` header claims against the bytes that follow it (checked arithmetic), before
+/// any parser sizes a buffer from it.
+pub fn check_header(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let (header, data_len) = split_header(bytes)?;
+    let item = header_value(header, "descr")
+        .and_then(|d| {
+            let d = d.trim_matches(|c| c == '\'' || c == '"');
+            d.trim_start_matches(['<', '>', '|', '=']).get(1..)?.parse::<usize>().ok()
+        })
+        .ok_or("the header has no simple `descr` (expected e.g. '<f8')")?;
+    let shape = header_value(header, "shape").ok_or("the header has no `shape`")?;
+    let dims = shape
+        .trim_matches(|c| c == '(' || c == ')')
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| {
+            d.trim_end_matches('L')
+                .parse::<usize>()
+                .map_err(|_| format!("shape entry {d:?} is not a size"))
+        })
+        .collect::<Result<Vec<usize>, String>>()?;
+    let need = crate::limits::checked_bytes(path, "shape", &dims, item).map_err(|e| e.message)?;
+    if need > data_len as u64 {
+        return Err(format!(
+            "shape {dims:?} of {item}-byte items needs {need} bytes, the file holds {data_len} after its header (truncated or corrupt)"
+        ));
+    }
+    crate::limits::check_budget(path, "shape", need.saturating_mul(8 / item.clamp(1, 8) as u64))
+        .map_err(|e| e.message)?;
+    Ok(())
+}
+
+/// The header text and the number of bytes after it.
+fn split_header(bytes: &[u8]) -> Result<(&str, usize), String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not a .npy file: no \\x93NUMPY magic".into());
+    }
+    let (len, start): (usize, usize) = match bytes[6] {
+        1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        v => return Err(format!("not a .npy file: format version {v}")),
+    };
+    let end = start
+        .checked_add(len)
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(|| format!("the header claims {len} bytes, the file is {} bytes", bytes.len()))?;
+    let header = std::str::from_utf8(&bytes[start..end])
+        .map_err(|_| "the header is not text".to_string())?;
+    Ok((header, bytes.len() - end))
+}
+
+/// The text of `'key': VALUE` in a header dict (VALUE up to the next `,` outside parentheses, or `}`).
+fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
+    let at = header
+        .find(&format!("'{key}'"))
+        .or_else(|| header.find(&format!("\"{key}\"")))?;
+    let rest = header[at + key.len() + 2..].trim_start().strip_prefix(':')?.trim_start();
+    let mut depth = 0i32;
+    for (i, c) in rest.char_indices() {
+        match c {
+            '(' | '[' => depth += 1,
+            ')' | ']' => {
+                depth -= 1;
+                if depth == 0 {
+                    return Some(&rest[..=i]);
+                }
+            }
+            ',' | '}' if depth == 0 => return Some(rest[..i].trim()),
+            _ => {}
+        }
+    }
+    None
 }
 
 /// Writes a little-endian `.npy` file of the given shape (C order).

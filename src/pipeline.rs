@@ -5,6 +5,7 @@
 //! and reported; the manifest is written last.
 
 use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::mpsc::sync_channel;
@@ -19,7 +20,8 @@ use crate::codebook::Codebook;
 use crate::episode::{Episode, JointMatrix};
 use crate::pointcloud::{self, CloudOptions, PreparedCloud};
 use crate::resample::{self, Interp, ResampleOptions};
-use crate::shard::manifest::{self, DatasetParams, Manifest, SkippedEpisode, SourceEntry, Totals};
+use crate::shard::build::{BuildDir, ItemRecord, Outcome};
+use crate::shard::manifest::{DatasetParams, Manifest, SkippedEpisode, SourceEntry, Totals};
 use crate::shard::{JointTokens, Sample, ShapeParams, ShardError, ShardWriter, ShardWriterOptions};
 use crate::sources::{EpisodeKey, Source, SourceError};
 
@@ -34,8 +36,10 @@ pub struct IngestOptions {
     pub clouds: CloudOptions,
     /// Shard sizes and compression.
     pub writer: ShardWriterOptions,
-    /// Replace an existing dataset.
+    /// Replace an existing dataset (built beside it, swapped in on success).
     pub overwrite: bool,
+    /// Go on from an interrupted build of the same inputs and options.
+    pub resume: bool,
 }
 
 impl Default for IngestOptions {
@@ -59,6 +63,7 @@ impl Default for IngestOptions {
             },
             writer: ShardWriterOptions::default(),
             overwrite: false,
+            resume: false,
         }
     }
 }
@@ -118,6 +123,11 @@ struct PreparedEpisode {
 type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
 
 /// Builds a dataset in `out` from `sources`.
+///
+/// The dataset is built beside `out` and swapped in only when complete ([`crate::shard::build`]), under a
+/// lock on `out`; with `options.resume` an interrupted build of the same inputs and options goes on from
+/// its completed shards, and gives the same bytes as an uninterrupted one. A panic while loading or
+/// preparing one episode fails that episode alone.
 pub fn ingest(
     sources: &[&dyn Source],
     codebook: &Codebook,
@@ -131,7 +141,9 @@ pub fn ingest(
     for (s, source) in sources.iter().enumerate() {
         items.extend(source.list()?.into_iter().map(|k| (s, k)));
     }
-    manifest::prepare_dataset_dir(out, options.overwrite)?;
+    let run = run_description(sources, options, items.len());
+    let (mut build, resume) = BuildDir::begin(out, options.overwrite, options.resume, &run)?;
+    let resume = resume.unwrap_or_default();
     progress.set_length(items.len() as u64);
 
     let params = ShapeParams {
@@ -139,58 +151,92 @@ pub fn ingest(
         obs_horizon: options.chunk.obs_horizon,
         points: options.clouds.points,
     };
-    let mut writer = ShardWriter::create(out, params, options.writer)?;
+    let writer = ShardWriter::resume(
+        build.dir(),
+        params,
+        options.writer,
+        resume.shards.clone(),
+        resume.samples,
+    )?;
     let window = (rayon::current_num_threads() * 4).max(4);
-    let (tx, rx) = sync_channel::<Vec<(usize, Prepared)>>(1);
+    let (tx, rx) = sync_channel::<Vec<(usize, (usize, Prepared))>>(1);
 
-    struct Collected {
-        totals: Totals,
-        skipped: Vec<SkippedEpisode>,
-        per_source: Vec<(usize, usize)>,
-        embodiments: BTreeSet<u16>,
-        shards: Vec<crate::shard::ShardEntry>,
+    let names: Vec<String> = sources.iter().map(|s| s.name().to_string()).collect();
+    let mut c = Collected {
+        totals: Totals::default(),
+        skipped: Vec::new(),
+        per_source: vec![(0, 0); names.len()],
+        embodiments: BTreeSet::new(),
+        shards: Vec::new(),
+        seen: HashSet::new(),
+    };
+    // Inputs whose samples are all in the completed shards: counted from the journal, not loaded again.
+    for record in &resume.items {
+        for outcome in &record.outcomes {
+            c.apply(record.source, outcome.clone());
+        }
     }
+    let first = resume.items.len();
+    // Samples of the first input to load that are already in the completed shards.
+    let replayed: u64 = resume
+        .items
+        .iter()
+        .flat_map(|r| &r.outcomes)
+        .map(|o| match o {
+            Outcome::Written { samples, .. } => *samples,
+            Outcome::Skipped(_) => 0,
+        })
+        .sum();
+    let mut already_written = resume.samples - replayed;
+    progress.inc(first as u64);
 
+    let build_ref = &mut build;
     let collected: Result<Collected, ShardError> = std::thread::scope(|scope| {
-        let names: Vec<String> = sources.iter().map(|s| s.name().to_string()).collect();
         let handle = scope.spawn(move || -> Result<Collected, ShardError> {
-            let mut c = Collected {
-                totals: Totals::default(),
-                skipped: Vec::new(),
-                per_source: vec![(0, 0); names.len()],
-                embodiments: BTreeSet::new(),
-                shards: Vec::new(),
-            };
-            let mut seen: HashSet<(usize, String)> = HashSet::new();
+            let mut writer = writer;
+            let mut recorded = writer.finished().len();
             for batch in rx {
-                for (s, results) in batch {
+                for (item, (s, results)) in batch {
+                    let mut outcomes = Vec::new();
+                    let mut to_write = Vec::new();
                     for r in results {
-                        match r {
-                            Ok(ep) if !seen.insert((s, ep.id.clone())) => {
-                                c.per_source[s].1 += 1;
-                                c.skipped.push(SkippedEpisode {
+                        let outcome = match r {
+                            Ok(ep) if c.seen.contains(&(s, ep.id.clone())) => {
+                                Outcome::Skipped(SkippedEpisode {
                                     source: names[s].clone(),
                                     episode: ep.id,
                                     reason: "duplicate episode id: an earlier episode of this source has it".into(),
-                                });
+                                })
                             }
                             Ok(ep) => {
-                                c.per_source[s].0 += 1;
-                                c.totals.episodes += 1;
-                                c.totals.segments += ep.segments;
-                                c.totals.frames += ep.frames;
-                                c.totals.gaps += ep.gaps;
-                                c.totals.frames_without_cloud += ep.frames_without_cloud;
-                                c.totals.samples += ep.samples.len() as u64;
-                                c.embodiments.insert(ep.embodiment_id);
-                                for sample in ep.samples {
-                                    writer.write(sample)?;
-                                }
+                                let o = Outcome::Written {
+                                    id: ep.id.clone(),
+                                    embodiment_id: ep.embodiment_id,
+                                    samples: ep.samples.len() as u64,
+                                    segments: ep.segments,
+                                    frames: ep.frames,
+                                    gaps: ep.gaps,
+                                    frames_without_cloud: ep.frames_without_cloud,
+                                };
+                                to_write.extend(ep.samples);
+                                o
                             }
-                            Err(skip) => {
-                                c.per_source[s].1 += 1;
-                                c.skipped.push(skip);
-                            }
+                            Err(skip) => Outcome::Skipped(skip),
+                        };
+                        c.apply(s, outcome.clone());
+                        outcomes.push(outcome);
+                    }
+                    build_ref.record_item(&ItemRecord {
+                        item,
+                        source: s,
+                        outcomes,
+                    })?;
+                    let skip = std::mem::take(&mut already_written) as usize;
+                    for sample in to_write.into_iter().skip(skip) {
+                        writer.write(sample)?;
+                        if writer.finished().len() > recorded {
+                            build_ref.record_shards(&writer.finished()[recorded..])?;
+                            recorded = writer.finished().len();
                         }
                     }
                     progress.inc(1);
@@ -200,10 +246,15 @@ pub fn ingest(
             c.shards = writer.finish()?;
             Ok(c)
         });
-        for chunk in items.chunks(window) {
-            let prepared: Vec<(usize, Prepared)> = chunk
+        let todo = &items[first..];
+        for (k, chunk) in todo.chunks(window).enumerate() {
+            let prepared: Vec<(usize, (usize, Prepared))> = chunk
                 .par_iter()
-                .map(|(s, key)| (*s, load_and_prepare(sources[*s], key, codebook, options)))
+                .enumerate()
+                .map(|(j, (s, key))| {
+                    let item = first + k * window + j;
+                    (item, (*s, load_and_prepare(sources[*s], key, codebook, options)))
+                })
                 .collect();
             if tx.send(prepared).is_err() {
                 break; // the writer failed; its error is returned below
@@ -245,7 +296,8 @@ pub fn ingest(
     manifest.totals = c.totals.clone();
     manifest.shards = c.shards.clone();
     manifest.skipped = c.skipped.clone();
-    manifest.write(out)?;
+    manifest.write(build.dir())?;
+    build.commit()?;
 
     Ok(RunSummary {
         dataset: out.to_path_buf(),
@@ -260,6 +312,70 @@ pub fn ingest(
         seconds: started.elapsed().as_secs_f64(),
         sources: manifest.sources,
     })
+}
+
+/// What the collector has counted so far.
+struct Collected {
+    totals: Totals,
+    skipped: Vec<SkippedEpisode>,
+    per_source: Vec<(usize, usize)>,
+    embodiments: BTreeSet<u16>,
+    shards: Vec<crate::shard::ShardEntry>,
+    seen: HashSet<(usize, String)>,
+}
+
+impl Collected {
+    /// Counts one episode's outcome (live or replayed from the journal).
+    fn apply(&mut self, s: usize, outcome: Outcome) {
+        match outcome {
+            Outcome::Written {
+                id,
+                embodiment_id,
+                samples,
+                segments,
+                frames,
+                gaps,
+                frames_without_cloud,
+            } => {
+                self.seen.insert((s, id));
+                self.per_source[s].0 += 1;
+                self.totals.episodes += 1;
+                self.totals.segments += segments;
+                self.totals.frames += frames;
+                self.totals.gaps += gaps;
+                self.totals.frames_without_cloud += frames_without_cloud;
+                self.totals.samples += samples;
+                self.embodiments.insert(embodiment_id);
+            }
+            Outcome::Skipped(skip) => {
+                self.per_source[s].1 += 1;
+                self.skipped.push(skip);
+            }
+        }
+    }
+}
+
+/// What must match for a build to be resumed: the satdata version, the options that shape the data, the
+/// sources and their inputs.
+fn run_description(sources: &[&dyn Source], options: &IngestOptions, items: usize) -> String {
+    let shaping = IngestOptions {
+        overwrite: false,
+        resume: false,
+        ..options.clone()
+    };
+    let mut text = format!(
+        "satdata {}\n{shaping:?}\ninputs to load: {items}\n",
+        env!("CARGO_PKG_VERSION")
+    );
+    for s in sources {
+        text.push_str(&format!(
+            "source {} {:?} {}\n",
+            s.name(),
+            s.inputs(),
+            s.options()
+        ));
+    }
+    text
 }
 
 fn check_options(o: &IngestOptions) -> Result<(), PipelineError> {
@@ -291,15 +407,44 @@ fn load_and_prepare(
         episode: episode.to_string(),
         reason,
     };
-    match source.load(key) {
-        Err(e) => vec![Err(skip(&key.id, e.to_string()))],
-        Ok(episodes) => episodes
+    let file = key
+        .path
+        .as_ref()
+        .map(|p| format!(" ({})", p.display()))
+        .unwrap_or_default();
+    match catch_unwind(AssertUnwindSafe(|| source.load(key))) {
+        Err(panic) => vec![Err(skip(
+            &key.id,
+            format!("the source panicked reading it{file}: {}", panic_message(&panic)),
+        ))],
+        Ok(Err(e)) => vec![Err(skip(&key.id, e.to_string()))],
+        Ok(Ok(episodes)) => episodes
             .into_iter()
             .map(|ep| {
                 let id = ep.id.clone();
-                prepare_episode(ep, codebook, options).map_err(|reason| skip(&id, reason))
+                match catch_unwind(AssertUnwindSafe(|| prepare_episode(ep, codebook, options))) {
+                    Ok(r) => r.map_err(|reason| skip(&id, reason)),
+                    Err(panic) => Err(skip(
+                        &id,
+                        format!(
+                            "the conversion panicked on it{file}: {}",
+                            panic_message(&panic)
+                        ),
+                    )),
+                }
             })
             .collect(),
+    }
+}
+
+/// The text of a panic's payload.
+fn panic_message(payload: &Box<dyn std::any::Any + Send>) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(no message)".to_string()
     }
 }
 

@@ -226,6 +226,14 @@ struct CommonArgs {
     /// Exit with an error if any episode is skipped.
     #[arg(long)]
     strict: bool,
+    /// Go on from an interrupted ingest into --out (same inputs and options): completed shards are kept,
+    /// and the result is byte-identical to an uninterrupted run.
+    #[arg(long)]
+    resume: bool,
+    /// Largest allocation (MiB) that a size read from an input file may cause; a file claiming more is
+    /// refused with an error naming the file and field.
+    #[arg(long, default_value_t = satdata::limits::DEFAULT_MEMORY_BUDGET >> 20)]
+    memory_budget: u64,
 }
 
 impl CommonArgs {
@@ -261,11 +269,25 @@ impl CommonArgs {
                 zstd_level: self.zstd_level,
             },
             overwrite: self.overwrite,
+            resume: self.resume,
         })
     }
 }
 
+impl SourceCommand {
+    fn common(&self) -> &CommonArgs {
+        match self {
+            SourceCommand::Synthetic { common, .. }
+            | SourceCommand::Npy { common, .. }
+            | SourceCommand::Sim { common, .. }
+            | SourceCommand::Human { common, .. }
+            | SourceCommand::Robot { common, .. } => common,
+        }
+    }
+}
+
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
+    satdata::limits::set_memory_budget(cmd.source.common().memory_budget.saturating_mul(1 << 20));
     let codebook = cli.codebook()?;
     let mut robot: Option<Arc<RobotSource>> = None;
     let mut filter: Option<FilterCounts> = None;

@@ -1,6 +1,5 @@
 //! The dataset manifest (`manifest.json`), written last: a dataset without one is incomplete.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -28,6 +27,25 @@ pub struct ShardEntry {
     pub bytes: u64,
     /// SHA-256 of the file (hex).
     pub sha256: String,
+}
+
+impl ShardEntry {
+    /// The shard's path inside `dataset_dir`: `file` must be a relative path of plain names (no `..`, no
+    /// root, no drive), so a manifest can never point outside its dataset.
+    pub fn path_in(&self, dataset_dir: &Path) -> Result<PathBuf, String> {
+        let rel = Path::new(&self.file);
+        let plain = !self.file.is_empty()
+            && rel
+                .components()
+                .all(|c| matches!(c, std::path::Component::Normal(_)));
+        if !plain {
+            return Err(format!(
+                "shard path `{}` is not a relative path inside the dataset (no `..`, no absolute paths)",
+                self.file
+            ));
+        }
+        Ok(dataset_dir.join(rel))
+    }
 }
 
 /// Parameters the dataset was built with.
@@ -176,25 +194,31 @@ impl Manifest {
                 ),
             });
         }
-        serde_json::from_value(value).map_err(|e| ShardError::Manifest {
-            path,
-            message: e.to_string(),
-        })
+        let manifest: Manifest =
+            serde_json::from_value(value).map_err(|e| ShardError::Manifest {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+        for shard in &manifest.shards {
+            shard
+                .path_in(dataset_dir)
+                .map_err(|message| ShardError::Manifest {
+                    path: path.clone(),
+                    message,
+                })?;
+        }
+        Ok(manifest)
     }
 
-    /// Writes `dataset_dir/manifest.json` atomically (temporary file, sync, rename).
+    /// Writes `dataset_dir/manifest.json` atomically ([`crate::fsio::write_atomic`]).
     pub fn write(&self, dataset_dir: &Path) -> Result<PathBuf, ShardError> {
         let path = dataset_dir.join(MANIFEST_FILE);
-        let tmp = dataset_dir.join(format!(".{MANIFEST_FILE}.tmp"));
         let mut text = serde_json::to_string_pretty(self).map_err(|e| ShardError::Manifest {
             path: path.clone(),
             message: e.to_string(),
         })?;
         text.push('\n');
-        let mut f = std::fs::File::create(&tmp).map_err(ShardError::io(&tmp))?;
-        f.write_all(text.as_bytes()).map_err(ShardError::io(&tmp))?;
-        f.sync_all().map_err(ShardError::io(&tmp))?;
-        std::fs::rename(&tmp, &path).map_err(ShardError::io(&path))?;
+        crate::fsio::write_atomic(&path, text.as_bytes()).map_err(ShardError::io(&path))?;
         Ok(path)
     }
 }

@@ -3,10 +3,12 @@
 //! - [`schema`]: the column definitions (from `schemas/shard-v1.json`);
 //! - [`writer`]: [`ShardWriter`], rolling zstd Parquet shards written under temporary names;
 //! - [`manifest`]: the dataset manifest, written last;
+//! - [`build`]: the lock, the staging directory swapped in on success, the resume journal;
 //! - [`reader`]: [`ShardReader`] (projection, row groups) and [`Dataset`];
 //! - [`view`]: typed access to the columns of a record batch;
 //! - [`validate`]: the checks of `satdata validate`.
 
+pub mod build;
 pub mod manifest;
 pub mod reader;
 pub mod schema;
@@ -132,6 +134,18 @@ pub enum ShardError {
         path: PathBuf,
         /// What is wrong.
         message: String,
+    },
+    /// Another process is building the same output directory.
+    #[error(
+        "{path}: another satdata process (pid {pid}) is writing this dataset; wait for it, or remove {lock} if that process is not satdata"
+    )]
+    Locked {
+        /// The output directory.
+        path: PathBuf,
+        /// The lock file.
+        lock: PathBuf,
+        /// The process holding it.
+        pid: u32,
     },
     /// A sample does not fit the dataset's shape parameters.
     #[error("episode {episode}: {message}")]

@@ -260,7 +260,7 @@ fn strip_path(e: &ShardError, path: &Path) -> String {
     s.strip_prefix(&prefix).map(str::to_string).unwrap_or(s)
 }
 
-fn file_digest(path: &Path) -> std::io::Result<(u64, String)> {
+pub(crate) fn file_digest(path: &Path) -> std::io::Result<(u64, String)> {
     let mut f = std::fs::File::open(path)?;
     let mut hasher = Sha256::new();
     let mut buf = vec![0u8; 1 << 20];

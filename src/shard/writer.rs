@@ -1,16 +1,16 @@
 //! [`ShardWriter`]: samples in, zstd Parquet shards out.
 //!
 //! Samples are buffered into row groups of `row_group_rows`; a shard is closed after the row group that
-//! brings it to `max_shard_bytes`. Each shard is written as `shards/.NAME.tmp`, hashed while it is written,
-//! synced and renamed to `shards/NAME` only when complete.
+//! brings it to `max_shard_bytes`. Each shard is written with [`crate::fsio::AtomicFile`] (a temporary
+//! name, hashed while it is written, synced, renamed to `shards/NAME` and the directory synced) only when
+//! complete.
 //!
 //! Several full row groups are encoded and compressed at once, one per rayon thread, and then appended to
 //! the file in order. Each row group is encoded on its own, from its own rows, so nothing in the output
 //! depends on the number of threads, their scheduling, time or hash-map order: the same samples give
 //! byte-identical shards.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -34,6 +34,7 @@ use sha2::{Digest, Sha256};
 use super::manifest::ShardEntry;
 use super::schema::{SchemaDef, ShapeParams};
 use super::{Sample, ShardError};
+use crate::fsio::AtomicFile;
 
 /// Shard writer settings.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -75,10 +76,11 @@ impl<W: Write> Write for HashingWriter<W> {
     }
 }
 
-type ShardSink = HashingWriter<BufWriter<File>>;
+type ShardSink = HashingWriter<AtomicFile>;
 
 struct OpenShard {
     name: String,
+    /// The temporary file's path, for errors.
     tmp: PathBuf,
     writer: SerializedFileWriter<ShardSink>,
     columns: ArrowRowGroupWriterFactory,
@@ -117,6 +119,19 @@ impl ShardWriter {
         params: ShapeParams,
         options: ShardWriterOptions,
     ) -> Result<Self, ShardError> {
+        Self::resume(dataset_dir, params, options, Vec::new(), 0)
+    }
+
+    /// Goes on writing after the complete shards `finished`, which hold the first `samples` samples: the
+    /// next shard and sample id follow them, so the rest comes out as an uninterrupted writer would
+    /// write it (shards end on row-group boundaries, and row groups are cut from the sample sequence).
+    pub fn resume(
+        dataset_dir: &Path,
+        params: ShapeParams,
+        options: ShardWriterOptions,
+        finished: Vec<ShardEntry>,
+        samples: u64,
+    ) -> Result<Self, ShardError> {
         let shards_dir = dataset_dir.join("shards");
         std::fs::create_dir_all(&shards_dir).map_err(ShardError::io(&shards_dir))?;
         let schema = SchemaDef::builtin().arrow_schema(&params)?;
@@ -128,10 +143,15 @@ impl ShardWriter {
             options,
             properties,
             current: None,
-            finished: Vec::new(),
+            finished,
             pending: Vec::new(),
-            next_sample_id: 0,
+            next_sample_id: samples,
         })
+    }
+
+    /// The shards completed so far.
+    pub fn finished(&self) -> &[ShardEntry] {
+        &self.finished
     }
 
     /// The Arrow schema of the rows.
@@ -220,10 +240,11 @@ impl ShardWriter {
 
     fn open_shard(&mut self) -> Result<(), ShardError> {
         let name = format!("shard-{:05}.parquet", self.finished.len());
-        let tmp = self.shards_dir.join(format!(".{name}.tmp"));
-        let file = File::create(&tmp).map_err(ShardError::io(&tmp))?;
+        let path = self.shards_dir.join(&name);
+        let file = AtomicFile::create(&path).map_err(ShardError::io(&path))?;
+        let tmp = file.temp().to_path_buf();
         let sink = HashingWriter {
-            inner: BufWriter::with_capacity(1 << 20, file),
+            inner: file,
             hasher: Sha256::new(),
             bytes: 0,
         };
@@ -258,14 +279,8 @@ impl ShardWriter {
             hasher,
             bytes,
         } = sink;
-        let file = inner.into_inner().map_err(|e| ShardError::Io {
-            path: shard.tmp.clone(),
-            source: e.into_error(),
-        })?;
-        file.sync_all().map_err(ShardError::io(&shard.tmp))?;
-        drop(file);
-        let path = self.shards_dir.join(&shard.name);
-        std::fs::rename(&shard.tmp, &path).map_err(ShardError::io(&path))?;
+        let path = inner.path().to_path_buf();
+        inner.commit().map_err(ShardError::io(&path))?;
         self.finished.push(ShardEntry {
             file: format!("shards/{}", shard.name),
             rows: shard.rows,

@@ -188,7 +188,7 @@ pub struct OpenXrRecording {
 
 /// Reads an `.xrhands` file.
 pub fn read(path: &Path) -> Result<OpenXrRecording, RetargetError> {
-    let bytes = std::fs::read(path).map_err(RetargetError::io(path))?;
+    let bytes = crate::limits::read_file(path).map_err(RetargetError::io(path))?;
     parse(&bytes, path)
 }
 

@@ -88,7 +88,7 @@ pub struct StreamerLog {
 
 /// Reads a log file.
 pub fn read(path: &Path) -> Result<StreamerLog, RetargetError> {
-    let text = std::fs::read_to_string(path).map_err(RetargetError::io(path))?;
+    let text = crate::limits::read_text(path).map_err(RetargetError::io(path))?;
     parse(&text, path)
 }
 

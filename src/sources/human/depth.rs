@@ -86,7 +86,10 @@ pub struct DepthImage {
 /// Reads a single-channel 16-bit PNG.
 pub fn read_depth_png(path: &Path) -> Result<DepthImage, SourceError> {
     let file = std::fs::File::open(path).map_err(SourceError::io(path))?;
-    let decoder = png::Decoder::new(BufReader::new(file));
+    let limits = png::Limits {
+        bytes: usize::try_from(crate::limits::memory_budget()).unwrap_or(usize::MAX),
+    };
+    let decoder = png::Decoder::new_with_limits(BufReader::new(file), limits);
     let mut reader = decoder
         .read_info()
         .map_err(|e| SourceError::format(path, format!("not a readable PNG: {e}")))?;
@@ -101,6 +104,8 @@ pub fn read_depth_png(path: &Path) -> Result<DepthImage, SourceError> {
         ));
     }
     let (width, height) = (info.width as usize, info.height as usize);
+    crate::limits::array_bytes(path, "IHDR width x height", &[width, height], 2)
+        .map_err(|e| SourceError::format(path, e.message))?;
     let mut buf = vec![0u8; reader.output_buffer_size()];
     let frame = reader
         .next_frame(&mut buf)
@@ -172,7 +177,7 @@ pub fn back_project(
 /// Reads camera poses from an Open3D/Redwood trajectory `.log` (HOI4D's `3Dseg/output.log`): per frame a
 /// line of three integers, then a 4x4 camera-to-world matrix in 4 rows.
 pub fn read_trajectory_log(path: &Path) -> Result<Vec<DMat4>, SourceError> {
-    let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
+    let text = crate::limits::read_text(path).map_err(SourceError::io(path))?;
     let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
     if !lines.len().is_multiple_of(5) {
         return Err(SourceError::format(
@@ -214,7 +219,7 @@ pub fn pose_from_rows(rows: &[[f64; 4]; 4]) -> DMat4 {
 
 /// Reads a whitespace-separated 4x4 matrix file (DexCap's `pose.txt`).
 pub fn read_pose_txt(path: &Path) -> Result<DMat4, SourceError> {
-    let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
+    let text = crate::limits::read_text(path).map_err(SourceError::io(path))?;
     let vals: Vec<f64> = text
         .split_whitespace()
         .map(|t| t.parse::<f64>())

@@ -252,7 +252,7 @@ pub fn egoexo_part(k: usize) -> String {
 
 /// Reads an Ego-Exo4D hand annotation JSON (`annotations/ego_pose/<split>/hand/annotation/<take>.json`).
 pub fn read_egoexo_json(path: &Path, rate: f64) -> Result<Vec<KeypointTrack>, SourceError> {
-    let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
+    let text = crate::limits::read_text(path).map_err(SourceError::io(path))?;
     let root: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| SourceError::format(path, format!("not JSON: {e}")))?;
     let frames = root
@@ -414,7 +414,7 @@ pub fn timestamps_path(path: &Path) -> PathBuf {
 
 /// Reads a DexCap `{left,right}_hand_joint.txt` (21 rows of x y z).
 pub fn read_dexcap_joints(path: &Path, frame: usize) -> Result<Keypoints, SourceError> {
-    let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
+    let text = crate::limits::read_text(path).map_err(SourceError::io(path))?;
     let rows: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
     if rows.len() != KEYPOINTS {
         return Err(SourceError::format(

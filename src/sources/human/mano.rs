@@ -73,7 +73,7 @@ pub struct ManoModel {
 impl ManoModel {
     /// Reads `hands_components` and `hands_mean` from a MANO model pickle (`MANO_RIGHT.pkl`, `MANO_LEFT.pkl`).
     pub fn read(path: &Path) -> Result<ManoModel, SourceError> {
-        let bytes = std::fs::read(path).map_err(SourceError::io(path))?;
+        let bytes = crate::limits::read_file(path).map_err(SourceError::io(path))?;
         let value = pickle::parse(&bytes).map_err(|e| SourceError::format(path, e))?;
         let entries = pickle::dict_entries(&value).ok_or_else(|| {
             SourceError::format(
@@ -239,7 +239,7 @@ pub fn read_hoi4d_frame(
     index: usize,
     time: f64,
 ) -> Result<(ManoFrame, Vec<f64>), SourceError> {
-    let bytes = std::fs::read(path).map_err(SourceError::io(path))?;
+    let bytes = crate::limits::read_file(path).map_err(SourceError::io(path))?;
     let value = pickle::parse(&bytes)
         .map_err(|e| SourceError::format(path, format!("frame {index}: {e}")))?;
     let entries = pickle::dict_entries(&value).ok_or_else(|| {
@@ -310,7 +310,7 @@ pub fn read_arctic(
     rate: f64,
     models: &ManoModels,
 ) -> Result<Vec<ManoTrack>, SourceError> {
-    let bytes = std::fs::read(path).map_err(SourceError::io(path))?;
+    let bytes = crate::limits::read_file(path).map_err(SourceError::io(path))?;
     let payload = pickle::npy_object_payload(&bytes).map_err(|e| SourceError::format(path, e))?;
     let value = pickle::parse(payload).map_err(|e| SourceError::format(path, e))?;
     let root = pickle::object_array_items(&value)
@@ -442,10 +442,16 @@ pub fn read_npz(path: &Path) -> Result<Vec<(String, NpyArray)>, SourceError> {
                 format!("entry `{name}` is not a .npy array"),
             ));
         };
-        let mut bytes = Vec::new();
-        entry
+        // The entry's claimed size is checked against the budget, and reading stops past it.
+        let claimed = crate::limits::check_budget(path, &format!("`{name}` size"), entry.size())
+            .map_err(|e| SourceError::format(path, e.to_string()))?;
+        let mut bytes = Vec::with_capacity(claimed.min(1 << 20));
+        (&mut entry)
+            .take(claimed as u64)
             .read_to_end(&mut bytes)
             .map_err(|e| SourceError::format(path, format!("`{name}`: {e}")))?;
+        crate::npy::check_header(path, &bytes)
+            .map_err(|e| SourceError::format(path, format!("`{stem}`: {e}")))?;
         let array = npy_from_bytes(&bytes)
             .map_err(|e| SourceError::format(path, format!("`{stem}`: {e}")))?;
         out.push((stem.to_string(), array));

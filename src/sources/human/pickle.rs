@@ -20,6 +20,8 @@ pub struct PyArray {
 
 /// Parses pickle bytes into a value (NumPy arrays become their restore state, see the module docs).
 pub fn parse(bytes: &[u8]) -> Result<Value, String> {
+    // serde-pickle copies memoized values: bound the decoded size before it builds anything.
+    crate::limits::pickle::check(bytes, crate::limits::memory_budget())?;
     let options = DeOptions::new()
         .keep_restore_state()
         .replace_unresolved_globals()

@@ -298,7 +298,7 @@ impl Mapping {
 
     /// Reads and checks a mapping file against the codebook.
     pub fn load(path: &Path, codebook: &Codebook) -> Result<ResolvedMapping, SourceError> {
-        let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
+        let text = crate::limits::read_text(path).map_err(SourceError::io(path))?;
         Self::parse(path, &text)?.resolve(path, codebook)
     }
 

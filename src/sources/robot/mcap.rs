@@ -120,6 +120,26 @@ fn chunk_compressions(buf: &[u8]) -> BTreeSet<String> {
         .collect()
 }
 
+/// Checks the uncompressed size every chunk header claims against the memory budget before a chunk is
+/// decompressed (the crate sizes its output buffer from it). Records that do not parse are left for the
+/// reading pass to report.
+fn check_chunk_sizes(path: &Path, buf: &[u8]) -> Result<(), SourceError> {
+    let Ok(reader) = mcap::read::LinearReader::new(buf) else {
+        return Ok(());
+    };
+    for record in reader {
+        match record {
+            Ok(Record::Chunk { header, .. }) => {
+                crate::limits::check_budget(path, "chunk uncompressed_size", header.uncompressed_size)
+                    .map_err(|e| SourceError::format(path, e.to_string()))?;
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    Ok(())
+}
+
 /// Reads every record (inside chunks too), calling `on_message(channels so far, channel, log_time, data)`
 /// for each message; returns the channels. A truncated or corrupt file is an error that says how far it got.
 fn scan(
@@ -130,6 +150,7 @@ fn scan(
     let mut schemas: HashMap<u16, String> = HashMap::new();
     let mut channels: Channels = HashMap::new();
     let mut seen = 0u64;
+    check_chunk_sizes(path, buf)?;
     let reader = mcap::read::ChunkFlattener::new(buf).map_err(|e| mcap_error(path, "header", e))?;
     for record in reader {
         let record = record.map_err(|e| {
@@ -222,6 +243,12 @@ pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sou
         chunks.sort_by_key(|c| c.chunk_start_offset);
         let mut topics: HashMap<u16, (Arc<str>, Encoding)> = HashMap::new();
         for index in chunks {
+            crate::limits::check_budget(
+                path,
+                &format!("chunk at offset {}: uncompressed_size", index.chunk_start_offset),
+                index.uncompressed_size,
+            )
+            .map_err(|e| SourceError::format(path, e.to_string()))?;
             let messages = summary
                 .stream_chunk(&buf, index)
                 .map_err(|e| mcap_error(path, "chunk", e))?;

@@ -264,6 +264,9 @@ impl Hdf5Store {
                 format!("shape {shape:?}, expected (steps,)"),
             ));
         }
+        let wanted = rows.as_ref().map_or(n, |r| r.len());
+        crate::limits::array_bytes(&self.path, &format!("{k} shape"), &[wanted], 8)
+            .map_err(|e| err(&self.path, &k, e.message))?;
         let values = if is_bool(&ds) {
             read_bools(&ds, rows.clone(), n)
                 .map_err(|e| err(&self.path, &k, e))?
@@ -302,6 +305,9 @@ impl Hdf5Store {
             ));
         }
         let width = shape[1];
+        let wanted = rows.as_ref().map_or(shape[0], |r| r.len());
+        crate::limits::array_bytes(&self.path, &format!("{k} shape"), &[wanted, width], 8)
+            .map_err(|e| err(&self.path, &k, e.message))?;
         let values: Vec<f64> = match &rows {
             Some(r) => ds
                 .read_slice_2d::<f64, _>((r.clone(), ..))

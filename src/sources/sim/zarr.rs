@@ -83,6 +83,12 @@ impl ZarrStore {
             }
         })?;
         let meta = ArrayMeta::parse(&text).map_err(|m| err(format!(".zarray: {m}")))?;
+        // Sizes the file claims: the whole array must not overflow, one chunk must fit the budget.
+        let limit = |e: crate::limits::LimitError| err(e.to_string());
+        crate::limits::checked_bytes(&meta_path, "shape", &meta.shape, meta.dtype.size())
+            .map_err(limit)?;
+        crate::limits::array_bytes(&meta_path, "chunks", &meta.chunks, meta.dtype.size())
+            .map_err(limit)?;
         Ok(ZarrArray {
             store: self.root.clone(),
             key: key.to_string(),
@@ -418,6 +424,15 @@ impl ZarrArray {
         }
         let nd = m.shape.len();
         let row_elems: usize = m.shape[1..].iter().product();
+        let mut wanted = m.shape.clone();
+        wanted[0] = rows.end - rows.start;
+        crate::limits::array_bytes(
+            &self.dir.join(".zarray"),
+            "shape",
+            &wanted,
+            std::mem::size_of::<T>(),
+        )
+        .map_err(|e| self.err(e.to_string()))?;
         let fill = T::from_f64(m.fill_value.unwrap_or(0.0));
         let mut out = vec![fill; (rows.end - rows.start) * row_elems];
         if out.is_empty() {
@@ -520,7 +535,7 @@ impl ZarrArray {
         let path = self.chunk_path(idx);
         let name: Vec<String> = idx.iter().map(|i| i.to_string()).collect();
         let name = name.join(&self.meta.separator.to_string());
-        let raw = match std::fs::read(&path) {
+        let raw = match crate::limits::read_file(&path) {
             Ok(b) => b,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 if self.meta.fill_value.is_none() {
@@ -534,13 +549,14 @@ impl ZarrArray {
         };
         let decoded = match self.meta.compressor {
             Compressor::None => Ok(raw),
-            Compressor::Blosc => blosc_decompress(&raw),
+            Compressor::Blosc => blosc_decompress_expected(&raw, nbytes),
             Compressor::Zstd => {
                 zstd::bulk::decompress(&raw, nbytes).map_err(|e| format!("zstd: {e}"))
             }
             Compressor::Zlib => {
                 let mut v = Vec::with_capacity(nbytes);
                 flate2::read::ZlibDecoder::new(&raw[..])
+                    .take(nbytes as u64 + 1)
                     .read_to_end(&mut v)
                     .map(|_| v)
                     .map_err(|e| format!("zlib: {e}"))
@@ -548,6 +564,7 @@ impl ZarrArray {
             Compressor::Gzip => {
                 let mut v = Vec::with_capacity(nbytes);
                 flate2::read::GzDecoder::new(&raw[..])
+                    .take(nbytes as u64 + 1)
                     .read_to_end(&mut v)
                     .map(|_| v)
                     .map_err(|e| format!("gzip: {e}"))
@@ -578,7 +595,18 @@ fn strides(shape: &[usize]) -> Vec<usize> {
 const BLOSC_CODECS: [&str; 5] = ["blosclz", "lz4", "snappy", "zlib", "zstd"];
 
 /// Decompresses one Blosc frame with c-blosc (validated header first, so a corrupt frame is an error).
+/// The header's uncompressed size must fit the memory budget.
 pub fn blosc_decompress(src: &[u8]) -> Result<Vec<u8>, String> {
+    blosc_decompress_limited(src, None)
+}
+
+/// [`blosc_decompress`] for a frame that must decompress to exactly `expected` bytes (checked against the
+/// header before anything is allocated).
+fn blosc_decompress_expected(src: &[u8], expected: usize) -> Result<Vec<u8>, String> {
+    blosc_decompress_limited(src, Some(expected))
+}
+
+fn blosc_decompress_limited(src: &[u8], expected: Option<usize>) -> Result<Vec<u8>, String> {
     let mut nbytes = 0usize;
     // SAFETY: c-blosc reads at most `src.len()` bytes of `src` (it checks the header's compressed size
     // against it) and writes `nbytes` through the pointer.
@@ -588,6 +616,17 @@ pub fn blosc_decompress(src: &[u8]) -> Result<Vec<u8>, String> {
         return Err(format!(
             "not a valid Blosc frame ({} bytes; the header's sizes do not match the chunk file)",
             src.len()
+        ));
+    }
+    if let Some(expected) = expected.filter(|&e| e != nbytes) {
+        return Err(format!(
+            "the Blosc header claims {nbytes} bytes after decompression, expected {expected}"
+        ));
+    }
+    if nbytes as u64 > crate::limits::memory_budget() {
+        return Err(format!(
+            "the Blosc header claims {nbytes} bytes, above the memory budget of {} bytes",
+            crate::limits::memory_budget()
         ));
     }
     let mut out = vec![0u8; nbytes];

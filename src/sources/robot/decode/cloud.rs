@@ -184,11 +184,15 @@ pub fn decode_points(cloud: &PointCloud2) -> Result<PointCloud, DecodeError> {
             format!("row_step {row_step} is less than width {width} x point_step {step}"),
         ));
     }
+    // Checked: the sizes are the message's own u32 fields, whose products can overflow.
     let needed = if height == 0 {
-        0
+        Some(0)
     } else {
-        (height - 1) * row_step + width * step
+        (height - 1)
+            .checked_mul(row_step)
+            .and_then(|a| a.checked_add(width.checked_mul(step)?))
     };
+    let needed = needed.unwrap_or(usize::MAX);
     if cloud.data.len() < needed {
         return Err(DecodeError::new(
             "data",
