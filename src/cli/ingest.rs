@@ -217,9 +217,9 @@ struct CommonArgs {
     /// Rows per Parquet row group.
     #[arg(long, default_value_t = 256)]
     row_group_rows: usize,
-    /// Start a new shard after this many MiB.
-    #[arg(long, default_value_t = 512)]
-    shard_mib: u64,
+    /// Start a new shard after this many MiB (fractions allowed).
+    #[arg(long, default_value_t = 512.0)]
+    shard_mib: f64,
     /// zstd compression level.
     #[arg(long, default_value_t = 3)]
     zstd_level: i32,
@@ -265,7 +265,7 @@ impl CommonArgs {
             },
             writer: ShardWriterOptions {
                 row_group_rows: self.row_group_rows,
-                max_shard_bytes: self.shard_mib.max(1) << 20,
+                max_shard_bytes: ((self.shard_mib * 1048576.0) as u64).max(1),
                 zstd_level: self.zstd_level,
             },
             overwrite: self.overwrite,

@@ -11,6 +11,7 @@ use super::Output;
 /// Checks a dataset: manifest (format version, checksums, row counts), each shard's schema against
 /// schemas/shard-v1.json, shapes, NaN/Inf, joint values within their codebook limits, (e, f, r) tags,
 /// action masks and padding, point counts. Prints one line per problem and exits non-zero if any.
+/// `--quick` checks the manifest and the shards' sizes and footers only.
 #[derive(Debug, Args)]
 pub struct ValidateCommand {
     /// Dataset directory.
@@ -18,6 +19,10 @@ pub struct ValidateCommand {
     /// Most problems printed per check and file.
     #[arg(long, default_value_t = 10)]
     max_per_check: usize,
+    /// Check only the manifest and each shard's size and Parquet footer (rows, schema), not the checksums
+    /// and values: seconds instead of a full read.
+    #[arg(long)]
+    quick: bool,
 }
 
 pub fn run(cmd: &ValidateCommand, out: &Output) -> anyhow::Result<ExitCode> {
@@ -25,6 +30,7 @@ pub fn run(cmd: &ValidateCommand, out: &Output) -> anyhow::Result<ExitCode> {
         &cmd.dataset,
         &ValidateOptions {
             max_per_check: cmd.max_per_check,
+            quick: cmd.quick,
         },
     );
     if out.json {

@@ -343,5 +343,15 @@ mod tests {
         let p = b"\x80\x02}q\x00(X\x01\x00\x00\x00aq\x01]q\x02(G?\xf0\x00\x00\x00\x00\x00\x00G@\x00\x00\x00\x00\x00\x00\x00eX\x01\x00\x00\x00bq\x03X\x01\x00\x00\x00xq\x04u.";
         check(p, 1 << 20).unwrap();
         assert!(serde_pickle::value_from_slice(p, Default::default()).is_ok());
+        // Protocol 4 (FRAME, MEMOIZE) and 5 by CPython 3.11: `x = [1]; [[x, x], [x, x]]` and
+        // `{'k': (1, 2.5, 's', b'b', None, True)}`.
+        let p4 = b"\x80\x04\x95\x12\x00\x00\x00\x00\x00\x00\x00]\x94(]\x94(]\x94K\x01ah\x02eh\x01e.";
+        let p5 = b"\x80\x05\x95 \x00\x00\x00\x00\x00\x00\x00}\x94\x8c\x01k\x94(K\x01G@\x04\x00\x00\x00\x00\x00\x00\x8c\x01s\x94C\x01b\x94N\x88t\x94s.";
+        for p in [&p4[..], &p5[..]] {
+            check(p, 4096).unwrap();
+            assert!(serde_pickle::value_from_slice(p, Default::default()).is_ok());
+        }
+        // The same shape nested 40 levels deep expands past any budget.
+        assert!(check(&memo_bomb(40), 1 << 40).is_err());
     }
 }

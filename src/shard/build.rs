@@ -196,10 +196,11 @@ impl BuildDir {
         let staging = staging_dir(out)?;
         let resume_dir = staging.join(RESUME_DIR);
         let mut point = None;
-        if resume && std::fs::read_to_string(resume_dir.join(RUN_FILE)).ok().as_deref() == Some(run)
-        {
+        // A staging directory without its run description was killed before anything was written.
+        let previous = std::fs::read_to_string(resume_dir.join(RUN_FILE)).ok();
+        if resume && previous.as_deref() == Some(run) {
             point = Some(Self::resume_point(&staging)?);
-        } else if resume && staging.exists() {
+        } else if resume && previous.is_some() {
             return Err(ShardError::Manifest {
                 path: staging.clone(),
                 message: "the interrupted build here was started with other inputs or options; it cannot be resumed with these".into(),

@@ -222,36 +222,3 @@ impl Manifest {
         Ok(path)
     }
 }
-
-/// Prepares `dir` for a new dataset: refuses an existing dataset unless `overwrite`, then removes the old
-/// manifest first (so a half-rewritten dataset never looks complete), old shards and temporary files.
-pub fn prepare_dataset_dir(dir: &Path, overwrite: bool) -> Result<(), ShardError> {
-    let manifest = dir.join(MANIFEST_FILE);
-    if manifest.exists() {
-        if !overwrite {
-            return Err(ShardError::Manifest {
-                path: manifest,
-                message: "a dataset already exists here; pass --overwrite to replace it"
-                    .to_string(),
-            });
-        }
-        std::fs::remove_file(&manifest).map_err(ShardError::io(&manifest))?;
-    }
-    let shards = dir.join("shards");
-    if shards.exists() {
-        let has_files = std::fs::read_dir(&shards)
-            .map_err(ShardError::io(&shards))?
-            .next()
-            .is_some();
-        if has_files && !overwrite {
-            return Err(ShardError::Manifest {
-                path: shards,
-                message: "holds shards of an unfinished dataset; pass --overwrite to replace them"
-                    .to_string(),
-            });
-        }
-        std::fs::remove_dir_all(&shards).map_err(ShardError::io(&shards))?;
-    }
-    std::fs::create_dir_all(dir.join(STATS_DIR)).map_err(ShardError::io(dir))?;
-    Ok(())
-}

@@ -46,11 +46,16 @@ impl fmt::Display for Problem {
 pub struct ValidateOptions {
     /// Most problems reported per check and file (the rest are counted in one line).
     pub max_per_check: usize,
+    /// Only the manifest and each shard's size and Parquet footer (rows, schema): no checksums, no values.
+    pub quick: bool,
 }
 
 impl Default for ValidateOptions {
     fn default() -> Self {
-        Self { max_per_check: 10 }
+        Self {
+            max_per_check: 10,
+            quick: false,
+        }
     }
 }
 
@@ -138,7 +143,7 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
             .collect();
         extra.sort();
         for p in extra {
-            let what = if p.to_string_lossy().ends_with(".tmp") {
+            let what = if p.to_string_lossy().contains(".tmp") {
                 "a temporary file of an interrupted write"
             } else {
                 "not listed in the manifest"
@@ -151,7 +156,12 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
     let mut total_rows = 0u64;
     for entry in &manifest.shards {
         let path = dir.join(&entry.file);
-        match file_digest(&path) {
+        let digest = if options.quick {
+            std::fs::metadata(&path).map(|m| (m.len(), entry.sha256.clone()))
+        } else {
+            file_digest(&path)
+        };
+        match digest {
             Err(e) => {
                 report.add(&path, "checksum", "file".into(), e.to_string());
                 continue;
@@ -214,6 +224,9 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
                     got.join(", ")
                 ),
             );
+            continue;
+        }
+        if options.quick {
             continue;
         }
         for g in 0..reader.num_row_groups() {

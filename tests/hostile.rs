@@ -1,0 +1,312 @@
+//! Tiny hostile files that claim huge sizes: each is refused with an error naming the file and the field,
+//! before anything is allocated from the claim (the process would abort on an 8 TB allocation otherwise).
+
+use std::io::Write;
+use std::path::Path;
+
+use satdata::sources::human::pickle;
+use satdata::sources::sim::zarr::ZarrStore;
+
+fn zarr_store(dir: &Path, zarray: &str) -> ZarrStore {
+    std::fs::write(dir.join(".zgroup"), r#"{"zarr_format": 2}"#).unwrap();
+    let a = dir.join("data/action");
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::write(a.join(".zarray"), zarray).unwrap();
+    ZarrStore::open(dir).unwrap()
+}
+
+#[test]
+fn zarr_shapes_and_chunks_that_claim_terabytes_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    // The issue's 100-byte `.zarray`: shape 1e12, missing chunks read as the fill value.
+    let zs = zarr_store(
+        d.path(),
+        r#"{"zarr_format":2,"shape":[1000000000000],"chunks":[1000],"dtype":"<f8","fill_value":0.0,"compressor":null,"filters":null,"order":"C"}"#,
+    );
+    let arr = zs.array("data/action").unwrap();
+    let e = arr.read_all::<f64>().unwrap_err().to_string();
+    assert!(
+        e.contains(".zarray") && e.contains("shape") && e.contains("memory budget"),
+        "{e}"
+    );
+    // One chunk of 1e12 elements.
+    let zs = zarr_store(
+        d.path(),
+        r#"{"zarr_format":2,"shape":[10],"chunks":[1000000000000],"dtype":"<f4","fill_value":0,"compressor":null,"order":"C"}"#,
+    );
+    let e = zs.array("data/action").unwrap_err().to_string();
+    assert!(e.contains("chunks") && e.contains("memory budget"), "{e}");
+    // A shape whose product overflows 64 bits.
+    let zs = zarr_store(
+        d.path(),
+        r#"{"zarr_format":2,"shape":[4294967296,4294967296,4294967296],"chunks":[1,1,1],"dtype":"<f8","fill_value":0,"compressor":null,"order":"C"}"#,
+    );
+    let e = zs.array("data/action").unwrap_err().to_string();
+    assert!(e.contains("overflows"), "{e}");
+}
+
+#[test]
+fn zarr_chunks_that_decompress_beyond_their_shape_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    // A zlib chunk of 16 bytes' shape that inflates to 64 MiB of zeros (a 64 KB file).
+    let zs = zarr_store(
+        d.path(),
+        r#"{"zarr_format":2,"shape":[4],"chunks":[4],"dtype":"<f4","fill_value":0,"compressor":{"id":"zlib","level":9},"order":"C"}"#,
+    );
+    let mut enc = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    enc.write_all(&vec![0u8; 64 << 20]).unwrap();
+    std::fs::write(d.path().join("data/action/0"), enc.finish().unwrap()).unwrap();
+    let e = zs
+        .array("data/action")
+        .unwrap()
+        .read_all::<f32>()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("chunk 0 is corrupt") && e.contains("expected 16"), "{e}");
+    // A Blosc header (c-blosc's 16-byte layout: version, versionlz, flags, typesize, nbytes, blocksize,
+    // cbytes) that claims 1 GiB for the same 16-byte chunk.
+    let zs = zarr_store(
+        d.path(),
+        r#"{"zarr_format":2,"shape":[4],"chunks":[4],"dtype":"<f4","fill_value":0,"compressor":{"id":"blosc","cname":"lz4","clevel":5,"shuffle":1},"order":"C"}"#,
+    );
+    let mut frame = vec![2u8, 1, 0x03, 4];
+    frame.extend_from_slice(&(1u32 << 30).to_le_bytes());
+    frame.extend_from_slice(&(1u32 << 16).to_le_bytes());
+    frame.extend_from_slice(&32u32.to_le_bytes());
+    frame.resize(32, 0);
+    std::fs::write(d.path().join("data/action/0"), frame).unwrap();
+    let e = zs
+        .array("data/action")
+        .unwrap()
+        .read_all::<f32>()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("data/action") && e.contains("chunk 0"), "{e}");
+}
+
+/// A `.npy` file with this header dict and `data` after it (format 1.0, padded to 64 bytes).
+fn npy_with_header(dict: &str, data: &[u8]) -> Vec<u8> {
+    let mut header = dict.to_string();
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out.extend_from_slice(data);
+    out
+}
+
+#[test]
+fn npy_and_npz_shapes_are_checked_against_the_file() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("positions.npy");
+    std::fs::write(
+        &p,
+        npy_with_header(
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000, 24), }",
+            &[0; 8],
+        ),
+    )
+    .unwrap();
+    let e = satdata::npy::read(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("positions.npy") && e.contains("needs 192000000000000 bytes"),
+        "{e}"
+    );
+    std::fs::write(
+        &p,
+        npy_with_header(
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296, 4294967296), }",
+            &[0; 8],
+        ),
+    )
+    .unwrap();
+    let e = satdata::npy::read(&p).unwrap_err().to_string();
+    assert!(e.contains("positions.npy") && e.contains("overflows"), "{e}");
+    // A well-formed one still reads.
+    std::fs::write(
+        &p,
+        npy_with_header(
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }",
+            &[0; 16],
+        ),
+    )
+    .unwrap();
+    assert_eq!(satdata::npy::read(&p).unwrap().values, vec![0.0, 0.0]);
+
+    // The same lie inside an npz archive.
+    let z = d.path().join("hand.npz");
+    let mut zip = zip::ZipWriter::new(std::fs::File::create(&z).unwrap());
+    zip.start_file("pose.npy", zip::write::SimpleFileOptions::default())
+        .unwrap();
+    zip.write_all(&npy_with_header(
+        "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000, 48), }",
+        &[0; 8],
+    ))
+    .unwrap();
+    zip.finish().unwrap();
+    let e = satdata::sources::human::mano::read_npz(&z)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("hand.npz") && e.contains("pose"), "{e}");
+}
+
+/// `L0 = []`, then `L_{k+1} = [L_k, L_k]` by memo references (protocol 2 opcodes as CPython's
+/// `pickletools` documents them: EMPTY_LIST `]`, BINPUT `q`, MARK `(`, BINGET `h`, LIST `l`, STOP `.`).
+fn memo_bomb(levels: u8) -> Vec<u8> {
+    let mut p = vec![0x80, 2, b']', b'q', 0];
+    for k in 0..levels {
+        p.extend_from_slice(&[b'(', b'h', k, b'h', k, b'l', b'q', k + 1]);
+    }
+    p.push(b'.');
+    p
+}
+
+#[test]
+fn pickles_that_expand_by_memo_copies_are_refused() {
+    // 2^64 lists from 500 bytes.
+    let e = pickle::parse(&memo_bomb(64)).unwrap_err();
+    assert!(e.contains("the pickle decodes to more than"), "{e}");
+    // Inside an ARCTIC-style object .npy: the error names the file.
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("s01_box.mano.npy");
+    std::fs::write(
+        &p,
+        npy_with_header(
+            "{'descr': '|O', 'fortran_order': False, 'shape': (), }",
+            &memo_bomb(64),
+        ),
+    )
+    .unwrap();
+    let e = satdata::sources::human::mano::read_arctic(&p, 30.0, &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("s01_box.mano.npy") && e.contains("more than"), "{e}");
+    // A small nesting decodes.
+    assert!(pickle::parse(&memo_bomb(3)).is_ok());
+}
+
+/// An MCAP record: opcode, u64 length, content.
+fn record(op: u8, content: &[u8]) -> Vec<u8> {
+    let mut r = vec![op];
+    r.extend_from_slice(&(content.len() as u64).to_le_bytes());
+    r.extend_from_slice(content);
+    r
+}
+
+fn mcap_string(s: &str) -> Vec<u8> {
+    let mut b = (s.len() as u32).to_le_bytes().to_vec();
+    b.extend_from_slice(s.as_bytes());
+    b
+}
+
+#[test]
+fn mcap_chunks_that_claim_exabytes_are_refused() {
+    // Records as the MCAP specification lays them out: Header (0x01), Chunk (0x06), Data End (0x0F),
+    // Footer (0x02), between the magic bytes.
+    let magic = b"\x89MCAP0\r\n";
+    let mut f = magic.to_vec();
+    let mut header = mcap_string("ros2");
+    header.extend(mcap_string("hostile"));
+    f.extend(record(0x01, &header));
+    let mut chunk = Vec::new();
+    chunk.extend_from_slice(&0u64.to_le_bytes()); // message_start_time
+    chunk.extend_from_slice(&0u64.to_le_bytes()); // message_end_time
+    chunk.extend_from_slice(&(1u64 << 62).to_le_bytes()); // uncompressed_size
+    chunk.extend_from_slice(&0u32.to_le_bytes()); // uncompressed_crc
+    chunk.extend(mcap_string("zstd"));
+    chunk.extend_from_slice(&4u64.to_le_bytes()); // records length
+    chunk.extend_from_slice(&[0x28, 0xb5, 0x2f, 0xfd]);
+    f.extend(record(0x06, &chunk));
+    f.extend(record(0x0f, &0u32.to_le_bytes()));
+    let mut footer = vec![0u8; 16];
+    footer.extend_from_slice(&0u32.to_le_bytes());
+    f.extend(record(0x02, &footer));
+    f.extend_from_slice(magic);
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("hostile.mcap");
+    std::fs::write(&p, f).unwrap();
+    let rec = satdata::sources::robot::recording::Recording::open(&p).unwrap();
+    let e = rec
+        .read(&Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("hostile.mcap") && e.contains("uncompressed_size") && e.contains("memory budget"),
+        "{e}"
+    );
+}
+
+fn png_chunk(kind: &[u8; 4], data: &[u8]) -> Vec<u8> {
+    let mut c = (data.len() as u32).to_be_bytes().to_vec();
+    c.extend_from_slice(kind);
+    c.extend_from_slice(data);
+    let mut crc = flate2::Crc::new();
+    crc.update(kind);
+    crc.update(data);
+    c.extend_from_slice(&crc.sum().to_be_bytes());
+    c
+}
+
+#[test]
+fn depth_pngs_that_claim_gigapixels_are_refused() {
+    // IHDR (PNG specification): width, height, bit depth 16, colour type 0 (grey), compression, filter,
+    // interlace.
+    let mut ihdr = 65_535u32.to_be_bytes().to_vec();
+    ihdr.extend_from_slice(&65_535u32.to_be_bytes());
+    ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(png_chunk(b"IHDR", &ihdr));
+    png.extend(png_chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]));
+    png.extend(png_chunk(b"IEND", &[]));
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("depth_000.png");
+    std::fs::write(&p, png).unwrap();
+    let e = satdata::sources::human::depth::read_depth_png(&p)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("depth_000.png"), "{e}");
+}
+
+#[test]
+fn the_memory_budget_is_configurable_from_the_command_line() {
+    // A valid 16 MB array, refused under a 1 MiB budget with the file and field named; the run goes on
+    // and reports it as the episode's failure.
+    let d = tempfile::tempdir().unwrap();
+    let ep = d.path().join("ep");
+    std::fs::create_dir_all(&ep).unwrap();
+    std::fs::write(
+        ep.join("episode.json"),
+        r#"{"embodiment": "xhand_right", "joint_names": ["right_hand_thumb_bend_joint"]}"#,
+    )
+    .unwrap();
+    let n = 2_000_000usize;
+    let mut data = Vec::with_capacity(n * 8);
+    for k in 0..n {
+        data.extend_from_slice(&(k as f64 / 30.0).to_le_bytes());
+    }
+    let dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({n},), }}");
+    std::fs::write(ep.join("timestamps.npy"), npy_with_header(&dict, &data)).unwrap();
+    std::fs::write(ep.join("positions.npy"), npy_with_header(&dict, &data)).unwrap();
+    let out = d.path().join("out");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_satdata"))
+        .args(["ingest", "npy"])
+        .arg(&ep)
+        .arg("--out")
+        .arg(&out)
+        .args(["--memory-budget", "1", "--json"])
+        .output()
+        .unwrap();
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.code().is_some(), "killed by a signal: {all}");
+    assert!(
+        all.contains("timestamps.npy") && all.contains("memory budget"),
+        "{all}"
+    );
+}
