@@ -143,7 +143,11 @@ pub fn validate_dataset(dir: &Path, options: &ValidateOptions) -> Vec<Problem> {
             .collect();
         extra.sort();
         for p in extra {
-            let what = if p.to_string_lossy().contains(".tmp") {
+            let name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let what = if name.starts_with('.') && name.contains(".tmp") {
                 "a temporary file of an interrupted write"
             } else {
                 "not listed in the manifest"
