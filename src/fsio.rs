@@ -12,7 +12,8 @@ pub fn temp_path(path: &Path) -> PathBuf {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "output".into());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    // The final name comes last, so the extension is kept (chart backends pick the format by it).
+    path.with_file_name(format!(".tmp-{}.{name}", std::process::id()))
 }
 
 fn parent(path: &Path) -> &Path {
@@ -109,10 +110,10 @@ impl Drop for AtomicFile {
     }
 }
 
-/// Writes `bytes` to `path` atomically.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let mut f = AtomicFile::create(path)?;
-    f.write_all(bytes)?;
+/// Writes `bytes` to `path` atomically (a drop-in for `std::fs::write`).
+pub fn write_atomic(path: impl AsRef<Path>, bytes: impl AsRef<[u8]>) -> io::Result<()> {
+    let mut f = AtomicFile::create(path.as_ref())?;
+    f.write_all(bytes.as_ref())?;
     f.commit()
 }
 
@@ -128,22 +129,27 @@ pub fn write_with<E: From<io::Error>>(
 }
 
 /// Writes `path` atomically with a function that writes a file by name (such as a chart backend): it is
-/// given the temporary path, then the file there is synced and renamed over `path`.
-pub fn write_via_path<E: From<io::Error>>(
+/// given the temporary path, then the file there is synced and renamed over `path` (`io` turns an I/O
+/// error of that step into the caller's error).
+pub fn write_via_path<E>(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), E>,
+    io: impl Fn(io::Error) -> E,
 ) -> Result<(), E> {
     let tmp = temp_path(path);
-    if let Err(e) = write(&tmp) {
+    let done = write(&tmp).and_then(|()| {
+        File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .and_then(|()| rename_durable(&tmp, path))
+            .map_err(&io)
+    });
+    if done.is_err() {
         let _ = std::fs::remove_file(&tmp);
-        return Err(e);
     }
-    File::open(&tmp)?.sync_all()?;
-    rename_durable(&tmp, path)?;
-    Ok(())
+    done
 }
 
-/// Removes the temporary files [`AtomicFile`] leaves behind after a crash (`.NAME.tmp-PID` with a PID
+/// Removes the temporary files [`AtomicFile`] leaves behind after a crash (`.tmp-PID.NAME` with a PID
 /// that is not running) from `dir`; returns how many it removed.
 pub fn remove_stale_temps(dir: &Path) -> io::Result<usize> {
     let mut removed = 0;
@@ -156,9 +162,9 @@ pub fn remove_stale_temps(dir: &Path) -> io::Result<usize> {
         let entry = entry?;
         let name = entry.file_name().to_string_lossy().into_owned();
         let Some(pid) = name
-            .strip_prefix('.')
-            .and_then(|n| n.rsplit_once(".tmp-"))
-            .and_then(|(_, pid)| pid.parse::<u32>().ok())
+            .strip_prefix(".tmp-")
+            .and_then(|n| n.split_once('.'))
+            .and_then(|(pid, _)| pid.parse::<u32>().ok())
         else {
             continue;
         };
@@ -196,14 +202,14 @@ mod tests {
             f.write_all(b"never committed").unwrap();
         }
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
-        let r: Result<(), io::Error> = write_via_path(&p, |tmp| std::fs::write(tmp, b"three"));
-        r.unwrap();
+        write_via_path(&p, |tmp| std::fs::write(tmp, b"three"), |e| e).unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"three");
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(names.len(), 1);
         // A temporary of a dead process is stale; one of this process is not.
-        std::fs::write(dir.path().join(".x.tmp-4294967295"), b"").unwrap();
-        std::fs::write(dir.path().join(format!(".y.tmp-{}", std::process::id())), b"").unwrap();
+        std::fs::write(dir.path().join(".tmp-4294967295.x"), b"").unwrap();
+        std::fs::write(dir.path().join(format!(".tmp-{}.y", std::process::id())), b"").unwrap();
+        assert!(temp_path(&p).to_string_lossy().ends_with(".a.json"));
         assert_eq!(remove_stale_temps(dir.path()).unwrap(), 1);
     }
 }

@@ -1,8 +1,6 @@
 //! NumPy `.npy` arrays of floats: the one reader and writer that the sources and the retargeting inputs
 //! share (built on the `npyz` crate).
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use npyz::WriterBuilder;
@@ -160,14 +158,15 @@ pub fn write<T: npyz::AutoSerialize + Copy>(
         path: path.to_path_buf(),
         source,
     };
-    let file = File::create(path).map_err(io)?;
     let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
+    let mut bytes = Vec::new();
     let mut w = npyz::WriteOptions::new()
         .default_dtype()
         .shape(&shape)
-        .writer(BufWriter::new(file))
+        .writer(&mut bytes)
         .begin_nd()
         .map_err(io)?;
     w.extend(values.iter().copied()).map_err(io)?;
-    w.finish().map_err(io)
+    w.finish().map_err(io)?;
+    crate::fsio::write_atomic(path, bytes).map_err(io)
 }

@@ -420,7 +420,8 @@ pub fn run(cli: &Cli, cmd: &RetargetCommand, out: &Output) -> anyhow::Result<Exi
         strip_timings(&mut value);
         let mut text = serde_json::to_string_pretty(&value)?;
         text.push('\n');
-        std::fs::write(&p, text).with_context(|| format!("write {}", p.display()))?;
+        satdata::fsio::write_atomic(&p, text.as_bytes())
+            .with_context(|| format!("write {}", p.display()))?;
     }
     print_report(&report, out)?;
     let dataset_failed = report
@@ -722,7 +723,8 @@ pub fn write_samples(dir: &Path, codebook: &Codebook, out: &Output) -> anyhow::R
         1_000_000_000_000,
     ));
     let p = dir.join("bimanual_wave_streamer.log");
-    std::fs::write(&p, text).with_context(|| format!("write {}", p.display()))?;
+    satdata::fsio::write_atomic(&p, text.as_bytes())
+        .with_context(|| format!("write {}", p.display()))?;
     out.say(format!("wrote {}", p.display()));
 
     // The benchmark recording: a right hand, 8 s at 30 Hz, human-sized keypoints in the xHand root

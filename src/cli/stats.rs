@@ -146,11 +146,9 @@ fn dataset_stats(cmd: &StatsCommand, format: Format, out: &Output) -> anyhow::Re
     }
     let normalization_path = match (&cmd.normalization, cmd.datasets.as_slice()) {
         (Some(p), _) => {
-            let tmp = p.with_extension("json.tmp");
             let mut text = serde_json::to_string_pretty(&stats.normalization)?;
             text.push('\n');
-            std::fs::write(&tmp, text)?;
-            std::fs::rename(&tmp, p)?;
+            satdata::fsio::write_atomic(p, text.as_bytes())?;
             Some(p.clone())
         }
         (None, [one]) => Some(write_normalization(one, &stats.normalization)?),

@@ -2,8 +2,7 @@
 //! files, and [`Episode`]s for the dataset pipeline (one hand, or both hands on a common timeline).
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -240,8 +239,7 @@ impl Trajectory {
     /// `iterations`; numbers in Rust's shortest round-trip form.
     pub fn write_csv(&self, path: &Path, order: JointOrder) -> Result<(), RetargetError> {
         let cols = self.columns(order)?;
-        let file = File::create(path).map_err(RetargetError::io(path))?;
-        let mut w = BufWriter::new(file);
+        let mut w = crate::fsio::AtomicFile::create(path).map_err(RetargetError::io(path))?;
         let mut header = vec!["time_s".to_string()];
         header.extend(cols.iter().map(|&c| csv_field(&self.joint_names[c])));
         header.extend(
@@ -261,7 +259,7 @@ impl Trajectory {
             ));
         }
         w.write_all(text.as_bytes())
-            .and_then(|_| w.flush())
+            .and_then(|_| w.commit())
             .map_err(RetargetError::io(path))
     }
 
@@ -316,11 +314,12 @@ impl Trajectory {
                 ZstdLevel::try_new(3).map_err(|e| out_err(e.to_string()))?,
             ))
             .build();
-        let file = File::create(path).map_err(RetargetError::io(path))?;
-        let mut writer = ArrowWriter::try_new(BufWriter::new(file), schema, Some(props))
-            .map_err(|e| out_err(e.to_string()))?;
+        let file = crate::fsio::AtomicFile::create(path).map_err(RetargetError::io(path))?;
+        let mut writer =
+            ArrowWriter::try_new(file, schema, Some(props)).map_err(|e| out_err(e.to_string()))?;
         writer.write(&batch).map_err(|e| out_err(e.to_string()))?;
-        writer.close().map_err(|e| out_err(e.to_string()))?;
+        let file = writer.into_inner().map_err(|e| out_err(e.to_string()))?;
+        file.commit().map_err(RetargetError::io(path))?;
         Ok(())
     }
 

@@ -250,7 +250,7 @@ pub fn write_episode(dir: &Path, episode: &Episode) -> Result<(), SourceError> {
     let mut text = serde_json::to_string_pretty(&meta)
         .map_err(|e| SourceError::format(&meta_path, e.to_string()))?;
     text.push('\n');
-    std::fs::write(&meta_path, text).map_err(SourceError::io(&meta_path))?;
+    crate::fsio::write_atomic(&meta_path, text).map_err(SourceError::io(&meta_path))?;
     let d = episode.joint_names.len();
     write_npy(
         &dir.join("timestamps.npy"),

@@ -606,13 +606,11 @@ pub fn write_normalization(
     };
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let path = dir.join("normalization.json");
-    let tmp = dir.join(".normalization.json.tmp");
     let mut text = serde_json::to_string_pretty(normalization).map_err(|e| StatsError::Io {
         path: path.clone(),
         source: std::io::Error::other(e),
     })?;
     text.push('\n');
-    std::fs::write(&tmp, text).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, &path).map_err(io(&path))?;
+    crate::fsio::write_atomic(&path, text.as_bytes()).map_err(io(&path))?;
     Ok(path)
 }

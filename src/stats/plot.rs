@@ -100,17 +100,27 @@ fn write_chart(
         path: path.display().to_string(),
         message: e,
     };
+    // Drawn under a temporary name, then synced and renamed into place (crate::fsio).
+    let io_err = |e: std::io::Error| draw_err(e.to_string());
     match ext.as_str() {
-        "svg" => {
-            let root = SVGBackend::new(path, size).into_drawing_area();
-            draw_svg(&root).map_err(draw_err)?;
-            root.present().map_err(|e| draw_err(e.to_string()))
-        }
-        "png" => {
-            let root = BitMapBackend::new(path, size).into_drawing_area();
-            draw_png(&root).map_err(draw_err)?;
-            root.present().map_err(|e| draw_err(e.to_string()))
-        }
+        "svg" => crate::fsio::write_via_path(
+            path,
+            |tmp| {
+                let root = SVGBackend::new(tmp, size).into_drawing_area();
+                draw_svg(&root).map_err(draw_err)?;
+                root.present().map_err(|e| draw_err(e.to_string()))
+            },
+            io_err,
+        ),
+        "png" => crate::fsio::write_via_path(
+            path,
+            |tmp| {
+                let root = BitMapBackend::new(tmp, size).into_drawing_area();
+                draw_png(&root).map_err(draw_err)?;
+                root.present().map_err(|e| draw_err(e.to_string()))
+            },
+            io_err,
+        ),
         _ => Err(PlotError::Extension(path.display().to_string())),
     }
 }

@@ -244,7 +244,7 @@ pub fn write_aria_csv(
         }
         out.push('\n');
     }
-    std::fs::write(path, out).map_err(SourceError::io(path))
+    crate::fsio::write_atomic(path, out).map_err(SourceError::io(path))
 }
 
 /// Writes an Ego-Exo4D hand annotation JSON; a hand that is `None` in a frame is not annotated there.
@@ -274,7 +274,7 @@ pub fn write_egoexo_json(
     let mut text = serde_json::to_string(&serde_json::Value::Object(root))
         .map_err(|e| SourceError::format(path, e.to_string()))?;
     text.push('\n');
-    std::fs::write(path, text).map_err(SourceError::io(path))
+    crate::fsio::write_atomic(path, text).map_err(SourceError::io(path))
 }
 
 /// A small depth image of a table seen from above with a box on it (mm); `shift` moves the box.
@@ -387,10 +387,10 @@ pub fn write_hoi4d(root: &Path) -> Result<Vec<HandPose>, SourceError> {
             ("kps2D".into(), PyValue::F32(vec![21, 2], f32s(kps2d))),
         ]);
         let path = hand_dir.join(format!("{f}.pickle"));
-        std::fs::write(&path, pickle::write(&value)).map_err(SourceError::io(&path))?;
+        crate::fsio::write_atomic(&path, pickle::write(&value)).map_err(SourceError::io(&path))?;
     }
     let log_path = log_dir.join("output.log");
-    std::fs::write(&log_path, log).map_err(SourceError::io(&log_path))?;
+    crate::fsio::write_atomic(&log_path, log).map_err(SourceError::io(&log_path))?;
     Ok(poses)
 }
 
@@ -438,7 +438,7 @@ pub fn write_arctic(path: &Path, frames: usize) -> Result<[Vec<HandPose>; 2], So
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).map_err(SourceError::io(d))?;
     }
-    std::fs::write(path, pickle::npy_object_file(&PyValue::Dict(hands)))
+    crate::fsio::write_atomic(path, pickle::npy_object_file(&PyValue::Dict(hands)))
         .map_err(SourceError::io(path))?;
     Ok([right, left])
 }
@@ -477,7 +477,7 @@ pub fn write_dexcap(dir: &Path, frames: usize) -> Result<(), SourceError> {
                 writeln!(text, "{:.9e} {:.9e} {:.9e}", p.x, p.y, p.z).ok();
             }
             let path = d.join(format!("{}_hand_joint.txt", side.as_str()));
-            std::fs::write(&path, text).map_err(SourceError::io(&path))?;
+            crate::fsio::write_atomic(&path, text).map_err(SourceError::io(&path))?;
         }
         // Depth only in a band of the image (the rest has no return), so the PNG stays small.
         let mut image = DepthImage {
@@ -497,7 +497,7 @@ pub fn write_dexcap(dir: &Path, frames: usize) -> Result<(), SourceError> {
             DVec3::new(0.0, 1.4, 0.0),
         );
         let path = d.join("pose.txt");
-        std::fs::write(&path, format_matrix_rows(&pose)).map_err(SourceError::io(&path))?;
+        crate::fsio::write_atomic(&path, format_matrix_rows(&pose)).map_err(SourceError::io(&path))?;
     }
     Ok(())
 }
@@ -523,7 +523,7 @@ Written by `satdata samples generate` from hand motions made with the project's 
 pub fn generate(dir: &Path) -> Result<Vec<PathBuf>, SourceError> {
     std::fs::create_dir_all(dir).map_err(SourceError::io(dir))?;
     let readme = dir.join("README.md");
-    std::fs::write(&readme, README).map_err(SourceError::io(&readme))?;
+    crate::fsio::write_atomic(&readme, README).map_err(SourceError::io(&readme))?;
     write_hoi4d(&dir.join("hoi4d"))?;
     write_arctic(&dir.join("arctic/s01/box_grab_01.mano.npy"), 45)?;
 
