@@ -8,8 +8,9 @@
 //! How the embedded interpreter finds rosbags: satdata links the CPython that pyo3 found at build time
 //! (`python3` on `PATH`, or `PYO3_PYTHON`) and, before importing rosbags, adds the `site-packages` of a
 //! virtual environment with `site.addsitedir`: `$SATDATA_PYTHON_VENV` if set, else the first that exists
-//! of `$VIRTUAL_ENV`, the venv of `$SATDATA_PYTHON` (`VENV/bin/python`), `./.venv`, and the repository's
-//! `.venv` (where `tests/run_all.sh` creates it). The venv must be made by the same Python minor version.
+//! of `$VIRTUAL_ENV`, the venv of `$SATDATA_PYTHON` (`VENV/bin/python`) and the repository's `.venv`
+//! (where `tests/run_all.sh` creates it). A `.venv` in the current directory is never used: its `.pth`
+//! files would run that directory's code. The venv must be made by the same Python minor version.
 //! Do not set `PYTHONHOME` to a venv: the interpreter then fails to start ("No module named
 //! 'encodings'").
 
@@ -89,7 +90,6 @@ mod imp {
         {
             v.push(venv.to_path_buf());
         }
-        v.push(PathBuf::from(".venv"));
         v.push(Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv"));
         v
     }
