@@ -310,3 +310,37 @@ fn the_memory_budget_is_configurable_from_the_command_line() {
         "{all}"
     );
 }
+
+#[test]
+fn an_mcap_record_longer_than_its_uncompressed_chunk_is_an_error() {
+    // An uncompressed chunk whose one record claims 100 bytes while the chunk holds 9: mcap 0.26
+    // subtracts past zero here (found by tests/mutation.rs on a rosbag2 test file).
+    let magic = b"\x89MCAP0\r\n";
+    let mut f = magic.to_vec();
+    let mut header = mcap_string("ros2");
+    header.extend(mcap_string("hostile"));
+    f.extend(record(0x01, &header));
+    let mut inner = vec![0x03u8];
+    inner.extend_from_slice(&100u64.to_le_bytes());
+    let mut chunk = Vec::new();
+    chunk.extend_from_slice(&0u64.to_le_bytes());
+    chunk.extend_from_slice(&0u64.to_le_bytes());
+    chunk.extend_from_slice(&(inner.len() as u64).to_le_bytes());
+    chunk.extend_from_slice(&0u32.to_le_bytes());
+    chunk.extend(mcap_string(""));
+    chunk.extend_from_slice(&(inner.len() as u64).to_le_bytes());
+    chunk.extend(inner);
+    f.extend(record(0x06, &chunk));
+    f.extend(vec![0u8; 256]);
+    f.extend(record(0x0f, &0u32.to_le_bytes()));
+    let mut footer = vec![0u8; 16];
+    footer.extend_from_slice(&0u32.to_le_bytes());
+    f.extend(record(0x02, &footer));
+    f.extend_from_slice(magic);
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("overlong.mcap");
+    std::fs::write(&p, f).unwrap();
+    let rec = satdata::sources::robot::recording::Recording::open(&p).unwrap();
+    let e = rec.read(&Default::default()).unwrap_err().to_string();
+    assert!(e.contains("overlong.mcap"), "{e}");
+}

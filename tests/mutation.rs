@@ -3,8 +3,9 @@
 //! the real files of `../shared/conformance`, and each parser must return (an error that names the
 //! file, or a value) without a panic.
 //!
-//! `SATDATA_MUTATION_ITERS` sets the number of mutants per input file (default 60); every test prints its
-//! counts (`MUTATION parser inputs errors`), which the README table reports.
+//! `SATDATA_MUTATION_ITERS` sets the number of mutants per input file (default 60) and
+//! `SATDATA_MUTATION_SEED` changes the seeds; every test prints its counts (`MUTATION parser inputs=...
+//! errors=...`), which the README table reports.
 
 mod common;
 
@@ -27,6 +28,15 @@ impl Rng {
     fn below(&mut self, n: usize) -> usize {
         (self.next() % n.max(1) as u64) as usize
     }
+}
+
+/// The seed of a parser, changed by `SATDATA_MUTATION_SEED` for runs that explore further.
+fn mix(seed: u64) -> u64 {
+    let extra: u64 = std::env::var("SATDATA_MUTATION_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    (seed ^ extra.wrapping_mul(0x9e37_79b9_7f4a_7c15)) | 1
 }
 
 fn iters() -> usize {
@@ -140,7 +150,7 @@ fn run(
     let name = template.file_name().unwrap();
     let copy = scratch.path().join(name);
     copy_tree(template, &copy);
-    let mut rng = Rng(seed | 1);
+    let mut rng = Rng(mix(seed));
     let mut t = Tally::default();
     for rel in files {
         let target = if rel.is_empty() {
@@ -265,7 +275,7 @@ fn mutated_cdr_and_ros1_messages() {
             ..Default::default()
         })
         .unwrap();
-    let mut rng = Rng(3);
+    let mut rng = Rng(mix(3));
     let mut t = Tally::default();
     let mut seen = std::collections::BTreeSet::new();
     for m in &read.messages {

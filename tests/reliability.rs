@@ -337,3 +337,52 @@ fn an_ingest_killed_with_sigkill_resumes_to_the_same_bytes() {
         }
     }
 }
+
+/// Mounts a tmpfs of `kib` KiB at `dir` (root only); None (with a printed reason) where mounting is not
+/// allowed.
+fn small_tmpfs(dir: &Path, kib: usize) -> Option<()> {
+    std::fs::create_dir_all(dir).unwrap();
+    let ok = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+        .arg(dir)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        eprintln!("SKIPPED disk-full test: cannot mount a tmpfs here (needs root)");
+    }
+    ok.then_some(())
+}
+
+#[test]
+fn a_full_disk_fails_the_run_with_the_file_named_and_keeps_the_previous_dataset() {
+    let parent = tempfile::tempdir().unwrap();
+    let mnt = parent.path().join("small");
+    if small_tmpfs(&mnt, 768).is_none() {
+        return;
+    }
+    let out = mnt.join("data");
+    let args = |episodes: &str| -> Vec<String> {
+        let mut a = ingest_args(&out);
+        let at = a.iter().position(|x| x == "--episodes").unwrap();
+        a[at + 1] = episodes.into();
+        a.push("--overwrite".into());
+        a
+    };
+    let strs = |v: &[String]| v.iter().map(String::as_str).collect::<Vec<_>>().join(" ");
+    let first = args("1");
+    common::ok(&common::satdata(&first.iter().map(String::as_str).collect::<Vec<_>>()));
+    let before = common::tree(&out);
+    let big = args("40");
+    let o = common::satdata(&big.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    let after = common::tree(&out);
+    let problems = validate_dataset(&out, &ValidateOptions::default());
+    let _ = Command::new("umount").arg(&mnt).status();
+    assert_eq!(o.status.code(), Some(1), "{}: {stderr}", strs(&big));
+    assert!(
+        stderr.contains("No space left on device") && stderr.contains("shard-"),
+        "{stderr}"
+    );
+    assert_eq!(after, before, "the previous dataset is untouched");
+    assert!(problems.is_empty(), "{problems:?}");
+}

@@ -104,7 +104,16 @@ pub fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("satdata: error: {e:#}");
+            // The chain, without a cause whose text an outer message already shows.
+            let mut text = e.to_string();
+            for cause in e.chain().skip(1) {
+                let c = cause.to_string();
+                if !text.contains(&c) {
+                    text.push_str(": ");
+                    text.push_str(&c);
+                }
+            }
+            eprintln!("satdata: error: {text}");
             ExitCode::FAILURE
         }
     }

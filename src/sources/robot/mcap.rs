@@ -44,6 +44,10 @@ fn profile(buf: &[u8]) -> Option<String> {
 
 /// Topics, counts and time range of one MCAP file (from its summary statistics when it has them).
 pub(crate) fn info(path: &Path) -> Result<FileInfo, SourceError> {
+    guard(path, || info_unguarded(path))
+}
+
+fn info_unguarded(path: &Path) -> Result<FileInfo, SourceError> {
     let buf = map(path)?;
     let mut out = FileInfo {
         profile: profile(&buf),
@@ -238,6 +242,24 @@ fn encoding_of(path: &Path, topic: &str, message_encoding: &str) -> Result<Encod
 /// Reads the messages `request` asks for. With a window and chunk indexes, only the chunks that overlap the
 /// window (or hold a topic read whole) are decompressed.
 pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, SourceError> {
+    guard(path, || read_unguarded(path, request))
+}
+
+/// Runs `f` and turns a panic inside the `mcap` crate into an error naming the file: with some damaged
+/// files it panics on an arithmetic overflow (seen with satdata's mutation tests on mcap 0.26).
+fn guard<T>(
+    path: &Path,
+    f: impl FnOnce() -> Result<T, SourceError>,
+) -> Result<T, SourceError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
+        Err(SourceError::format(
+            path,
+            "MCAP damaged: the reader failed on an inconsistent record length",
+        ))
+    })
+}
+
+fn read_unguarded(path: &Path, request: &ReadRequest) -> Result<ReadResult, SourceError> {
     let buf = map(path)?;
     let wanted = request.topics();
     let mut result = ReadResult::default();
