@@ -79,7 +79,10 @@ impl AtomicFile {
 
     /// Flushes, syncs the file, renames it over the final path and syncs the directory.
     pub fn commit(mut self) -> io::Result<()> {
-        let writer = self.file.take().ok_or_else(|| io::Error::other("already committed"))?;
+        let writer = self
+            .file
+            .take()
+            .ok_or_else(|| io::Error::other("already committed"))?;
         let file = writer.into_inner().map_err(|e| e.into_error())?;
         file.sync_all()?;
         drop(file);
@@ -208,7 +211,11 @@ mod tests {
         assert_eq!(names.len(), 1);
         // A temporary of a dead process is stale; one of this process is not.
         std::fs::write(dir.path().join(".tmp-4294967295.x"), b"").unwrap();
-        std::fs::write(dir.path().join(format!(".tmp-{}.y", std::process::id())), b"").unwrap();
+        std::fs::write(
+            dir.path().join(format!(".tmp-{}.y", std::process::id())),
+            b"",
+        )
+        .unwrap();
         assert!(temp_path(&p).to_string_lossy().ends_with(".a.json"));
         assert_eq!(remove_stale_temps(dir.path()).unwrap(), 1);
     }

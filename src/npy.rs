@@ -77,7 +77,10 @@ pub fn check_header(path: &Path, bytes: &[u8]) -> Result<(), String> {
     let item = header_value(header, "descr")
         .and_then(|d| {
             let d = d.trim_matches(|c| c == '\'' || c == '"');
-            d.trim_start_matches(['<', '>', '|', '=']).get(1..)?.parse::<usize>().ok()
+            d.trim_start_matches(['<', '>', '|', '='])
+                .get(1..)?
+                .parse::<usize>()
+                .ok()
         })
         .ok_or("the header has no simple `descr` (expected e.g. '<f8')")?;
     let shape = header_value(header, "shape").ok_or("the header has no `shape`")?;
@@ -98,8 +101,12 @@ pub fn check_header(path: &Path, bytes: &[u8]) -> Result<(), String> {
             "shape {dims:?} of {item}-byte items needs {need} bytes, the file holds {data_len} after its header (truncated or corrupt)"
         ));
     }
-    crate::limits::check_budget(path, "shape", need.saturating_mul(8 / item.clamp(1, 8) as u64))
-        .map_err(|e| e.message)?;
+    crate::limits::check_budget(
+        path,
+        "shape",
+        need.saturating_mul(8 / item.clamp(1, 8) as u64),
+    )
+    .map_err(|e| e.message)?;
     Ok(())
 }
 
@@ -119,7 +126,12 @@ fn split_header(bytes: &[u8]) -> Result<(&str, usize), String> {
     let end = start
         .checked_add(len)
         .filter(|&e| e <= bytes.len())
-        .ok_or_else(|| format!("the header claims {len} bytes, the file is {} bytes", bytes.len()))?;
+        .ok_or_else(|| {
+            format!(
+                "the header claims {len} bytes, the file is {} bytes",
+                bytes.len()
+            )
+        })?;
     let header = std::str::from_utf8(&bytes[start..end])
         .map_err(|_| "the header is not text".to_string())?;
     Ok((header, bytes.len() - end))
@@ -130,7 +142,10 @@ fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     let at = header
         .find(&format!("'{key}'"))
         .or_else(|| header.find(&format!("\"{key}\"")))?;
-    let rest = header[at + key.len() + 2..].trim_start().strip_prefix(':')?.trim_start();
+    let rest = header[at + key.len() + 2..]
+        .trim_start()
+        .strip_prefix(':')?
+        .trim_start();
     let mut depth = 0i32;
     for (i, c) in rest.char_indices() {
         match c {

@@ -253,7 +253,10 @@ pub fn ingest(
                 .enumerate()
                 .map(|(j, (s, key))| {
                     let item = first + k * window + j;
-                    (item, (*s, load_and_prepare(sources[*s], key, codebook, options)))
+                    (
+                        item,
+                        (*s, load_and_prepare(sources[*s], key, codebook, options)),
+                    )
                 })
                 .collect();
             if tx.send(prepared).is_err() {
@@ -415,7 +418,10 @@ fn load_and_prepare(
     match catch_unwind(AssertUnwindSafe(|| source.load(key))) {
         Err(panic) => vec![Err(skip(
             &key.id,
-            format!("the source panicked reading it{file}: {}", panic_message(&panic)),
+            format!(
+                "the source panicked reading it{file}: {}",
+                panic_message(&panic)
+            ),
         ))],
         Ok(Err(e)) => vec![Err(skip(&key.id, e.to_string()))],
         Ok(Ok(episodes)) => episodes

@@ -62,7 +62,10 @@ fn zarr_chunks_that_decompress_beyond_their_shape_are_refused() {
         .read_all::<f32>()
         .unwrap_err()
         .to_string();
-    assert!(e.contains("chunk 0 is corrupt") && e.contains("expected 16"), "{e}");
+    assert!(
+        e.contains("chunk 0 is corrupt") && e.contains("expected 16"),
+        "{e}"
+    );
     // A Blosc header (c-blosc's 16-byte layout: version, versionlz, flags, typesize, nbytes, blocksize,
     // cbytes) that claims 1 GiB for the same 16-byte chunk.
     let zs = zarr_store(
@@ -124,7 +127,10 @@ fn npy_and_npz_shapes_are_checked_against_the_file() {
     )
     .unwrap();
     let e = satdata::npy::read(&p).unwrap_err().to_string();
-    assert!(e.contains("positions.npy") && e.contains("overflows"), "{e}");
+    assert!(
+        e.contains("positions.npy") && e.contains("overflows"),
+        "{e}"
+    );
     // A well-formed one still reads.
     std::fs::write(
         &p,
@@ -183,7 +189,10 @@ fn pickles_that_expand_by_memo_copies_are_refused() {
     let e = satdata::sources::human::mano::read_arctic(&p, 30.0, &Default::default())
         .unwrap_err()
         .to_string();
-    assert!(e.contains("s01_box.mano.npy") && e.contains("more than"), "{e}");
+    assert!(
+        e.contains("s01_box.mano.npy") && e.contains("more than"),
+        "{e}"
+    );
     // A small nesting decodes.
     assert!(pickle::parse(&memo_bomb(3)).is_ok());
 }
@@ -229,12 +238,11 @@ fn mcap_chunks_that_claim_exabytes_are_refused() {
     let p = d.path().join("hostile.mcap");
     std::fs::write(&p, f).unwrap();
     let rec = satdata::sources::robot::recording::Recording::open(&p).unwrap();
-    let e = rec
-        .read(&Default::default())
-        .unwrap_err()
-        .to_string();
+    let e = rec.read(&Default::default()).unwrap_err().to_string();
     assert!(
-        e.contains("hostile.mcap") && e.contains("uncompressed_size") && e.contains("memory budget"),
+        e.contains("hostile.mcap")
+            && e.contains("uncompressed_size")
+            && e.contains("memory budget"),
         "{e}"
     );
 }
@@ -259,7 +267,10 @@ fn depth_pngs_that_claim_gigapixels_are_refused() {
     ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
     let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
     png.extend(png_chunk(b"IHDR", &ihdr));
-    png.extend(png_chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]));
+    png.extend(png_chunk(
+        b"IDAT",
+        &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
+    ));
     png.extend(png_chunk(b"IEND", &[]));
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("depth_000.png");

@@ -235,7 +235,12 @@ fn mutated_mcap_files() {
     );
     // Real files from the rosbag2 test suite.
     if let Some(shared) = common::shared("MCAP conformance mutants") {
-        for dir in ["talker", "cdr_test", "convert_b", "bag_with_topics_and_service_events"] {
+        for dir in [
+            "talker",
+            "cdr_test",
+            "convert_b",
+            "bag_with_topics_and_service_events",
+        ] {
             let d = shared.join("conformance/ros2_mcap").join(dir);
             let Some(file) = std::fs::read_dir(&d)
                 .unwrap()
@@ -248,7 +253,10 @@ fn mutated_mcap_files() {
                 let rec = satdata::sources::robot::recording::Recording::open(p)
                     .map_err(|e| e.to_string())?;
                 rec.info().map_err(|e| e.to_string())?;
-                let topics = rec.read(&Default::default()).map_err(|e| e.to_string())?.topics;
+                let topics = rec
+                    .read(&Default::default())
+                    .map_err(|e| e.to_string())?
+                    .topics;
                 let request = satdata::sources::robot::recording::ReadRequest {
                     whole: topics.keys().cloned().collect(),
                     ..Default::default()
@@ -338,9 +346,18 @@ fn mutated_npy_episodes() {
     let t = run(
         "npy",
         &sample("npy/xhand_right_pick"),
-        &["episode.json", "timestamps.npy", "positions.npy", "cloud_timestamps.npy"],
+        &[
+            "episode.json",
+            "timestamps.npy",
+            "positions.npy",
+            "cloud_timestamps.npy",
+        ],
         5,
-        |p| load_all(&satdata::sources::npy::NpySource::new(vec![p.to_path_buf()])),
+        |p| {
+            load_all(&satdata::sources::npy::NpySource::new(vec![
+                p.to_path_buf(),
+            ]))
+        },
     );
     finish("npy", t);
 }
@@ -355,10 +372,30 @@ fn human(p: &Path) -> Result<(), String> {
 fn mutated_human_inputs() {
     let mut all = Tally::default();
     for (name, template, files, seed) in [
-        ("npz (MANO)", "human/mano_npz/bimanual_wave.npz", &[""][..], 6),
-        ("MANO pickle (ARCTIC)", "human/arctic", &["s01/box_grab_01.mano.npy"][..], 7),
-        ("Aria MPS CSV", "human/aria/hand_tracking_results.csv", &[""][..], 8),
-        ("Ego-Exo4D JSON", "human/egoexo4d/take_0001.json", &[""][..], 9),
+        (
+            "npz (MANO)",
+            "human/mano_npz/bimanual_wave.npz",
+            &[""][..],
+            6,
+        ),
+        (
+            "MANO pickle (ARCTIC)",
+            "human/arctic",
+            &["s01/box_grab_01.mano.npy"][..],
+            7,
+        ),
+        (
+            "Aria MPS CSV",
+            "human/aria/hand_tracking_results.csv",
+            &[""][..],
+            8,
+        ),
+        (
+            "Ego-Exo4D JSON",
+            "human/egoexo4d/take_0001.json",
+            &[""][..],
+            9,
+        ),
     ] {
         let t = run(name, &sample(template), files, seed, human);
         println!("MUTATION {name} inputs={} errors={}", t.inputs, t.errors);
@@ -374,7 +411,10 @@ fn mutated_human_inputs() {
             10,
             human,
         );
-        println!("MUTATION Aria MPS CSV (conformance) inputs={} errors={}", t.inputs, t.errors);
+        println!(
+            "MUTATION Aria MPS CSV (conformance) inputs={} errors={}",
+            t.inputs, t.errors
+        );
         all.inputs += t.inputs;
         all.errors += t.errors;
         all.failures.extend(t.failures);
@@ -385,9 +425,13 @@ fn mutated_human_inputs() {
 #[test]
 fn mutated_openxr_and_streamer_logs() {
     use satdata::retarget::inputs::{openxr, streamer};
-    let mut t = run("OpenXR", &sample("quest/bimanual_pick.xrhands"), &[""], 11, |p| {
-        openxr::read(p).map(|_| ()).map_err(|e| e.to_string())
-    });
+    let mut t = run(
+        "OpenXR",
+        &sample("quest/bimanual_pick.xrhands"),
+        &[""],
+        11,
+        |p| openxr::read(p).map(|_| ()).map_err(|e| e.to_string()),
+    );
     let s = run(
         "streamer log",
         &sample("quest/bimanual_wave_streamer.log"),
@@ -395,7 +439,10 @@ fn mutated_openxr_and_streamer_logs() {
         12,
         |p| streamer::read(p).map(|_| ()).map_err(|e| e.to_string()),
     );
-    println!("MUTATION OpenXR inputs={} / streamer inputs={}", t.inputs, s.inputs);
+    println!(
+        "MUTATION OpenXR inputs={} / streamer inputs={}",
+        t.inputs, s.inputs
+    );
     t.inputs += s.inputs;
     t.errors += s.errors;
     t.failures.extend(s.failures);

@@ -83,7 +83,9 @@ fn a_panicking_source_fails_its_episode_alone_and_strict_still_fails() {
     assert_eq!(s.skipped.len(), 1);
     let reason = &s.skipped[0].reason;
     assert!(
-        reason.contains("panicked") && reason.contains("recordings/2.bin") && reason.contains("len is 3"),
+        reason.contains("panicked")
+            && reason.contains("recordings/2.bin")
+            && reason.contains("len is 3"),
         "{reason}"
     );
     assert!(validate_dataset(out.path(), &ValidateOptions::default()).is_empty());
@@ -116,7 +118,11 @@ fn a_failed_overwrite_leaves_the_previous_dataset_valid() {
     let cb = Codebook::builtin().unwrap();
     let err = ingest(&[&breaker], &cb, &out, &opts, &ProgressBar::hidden()).unwrap_err();
     assert!(err.to_string().contains("shards"), "{err}");
-    assert_eq!(common::tree(&out), before, "the previous dataset is untouched");
+    assert_eq!(
+        common::tree(&out),
+        before,
+        "the previous dataset is untouched"
+    );
     assert!(validate_dataset(&out, &ValidateOptions::default()).is_empty());
     // The lock was released: a good overwrite now succeeds and replaces it.
     opts.writer = common::small_options().writer;
@@ -134,9 +140,15 @@ fn a_directory_without_a_manifest_is_never_deleted() {
     let mut opts = common::small_options();
     opts.overwrite = true;
     let cb = Codebook::builtin().unwrap();
-    let err = ingest(&[&synthetic(1)], &cb, out.path(), &opts, &ProgressBar::hidden())
-        .unwrap_err()
-        .to_string();
+    let err = ingest(
+        &[&synthetic(1)],
+        &cb,
+        out.path(),
+        &opts,
+        &ProgressBar::hidden(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("no manifest.json"), "{err}");
     assert_eq!(
         std::fs::read(out.path().join("shards/precious.parquet")).unwrap(),
@@ -174,12 +186,19 @@ fn manifest_shard_paths_cannot_leave_the_dataset() {
     let out = parent.path().join("data");
     common::build(&[&synthetic(1)], &out, &common::small_options());
     let text = std::fs::read_to_string(out.join("manifest.json")).unwrap();
-    for evil in ["../outside.parquet", "/etc/passwd", "shards/../../x.parquet"] {
+    for evil in [
+        "../outside.parquet",
+        "/etc/passwd",
+        "shards/../../x.parquet",
+    ] {
         let bad = text.replace("shards/shard-00000.parquet", evil);
         assert_ne!(bad, text);
         std::fs::write(out.join("manifest.json"), &bad).unwrap();
         let e = Dataset::open(&out).unwrap_err().to_string();
-        assert!(e.contains("not a relative path inside the dataset"), "{evil}: {e}");
+        assert!(
+            e.contains("not a relative path inside the dataset"),
+            "{evil}: {e}"
+        );
         let problems = validate_dataset(&out, &ValidateOptions::default());
         assert!(
             problems[0].to_string().contains("not a relative path"),
@@ -313,7 +332,10 @@ fn an_ingest_killed_with_sigkill_resumes_to_the_same_bytes() {
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         if !finished {
-            assert!(!out.join("manifest.json").exists(), "killed before completion");
+            assert!(
+                !out.join("manifest.json").exists(),
+                "killed before completion"
+            );
         }
         // The completed shards are kept, not rewritten: their modification times survive the resume.
         let first_shard = staging_dir(&out)
@@ -326,7 +348,11 @@ fn an_ingest_killed_with_sigkill_resumes_to_the_same_bytes() {
         common::ok(&common::satdata(
             &args.iter().map(String::as_str).collect::<Vec<_>>(),
         ));
-        assert_eq!(common::tree(&out), expected, "killed after {kill_after} shards");
+        assert_eq!(
+            common::tree(&out),
+            expected,
+            "killed after {kill_after} shards"
+        );
         assert!(!staging_dir(&out).unwrap().exists());
         if let Some(kept) = kept {
             let after = std::fs::metadata(out.join("shards/shard-00000.parquet"))
@@ -370,7 +396,9 @@ fn a_full_disk_fails_the_run_with_the_file_named_and_keeps_the_previous_dataset(
     };
     let strs = |v: &[String]| v.iter().map(String::as_str).collect::<Vec<_>>().join(" ");
     let first = args("1");
-    common::ok(&common::satdata(&first.iter().map(String::as_str).collect::<Vec<_>>()));
+    common::ok(&common::satdata(
+        &first.iter().map(String::as_str).collect::<Vec<_>>(),
+    ));
     let before = common::tree(&out);
     let big = args("40");
     let o = common::satdata(&big.iter().map(String::as_str).collect::<Vec<_>>());

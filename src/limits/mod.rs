@@ -98,12 +98,19 @@ pub fn array_bytes(
 }
 
 /// Checks that a length read from a file fits in what is left of it (`available` bytes).
-pub fn check_len(path: &Path, field: &str, claimed: u64, available: u64) -> Result<usize, LimitError> {
+pub fn check_len(
+    path: &Path,
+    field: &str,
+    claimed: u64,
+    available: u64,
+) -> Result<usize, LimitError> {
     if claimed > available {
         return Err(LimitError::new(
             path,
             field,
-            format!("claims {claimed} bytes, but only {available} bytes follow (truncated or corrupt)"),
+            format!(
+                "claims {claimed} bytes, but only {available} bytes follow (truncated or corrupt)"
+            ),
         ));
     }
     check_budget(path, field, claimed)
@@ -113,7 +120,10 @@ pub fn check_len(path: &Path, field: &str, claimed: u64, available: u64) -> Resu
 pub fn read_file(path: &Path) -> Result<Vec<u8>, std::io::Error> {
     let len = std::fs::metadata(path)?.len();
     if let Err(e) = check_budget(path, "file size", len) {
-        return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, e.message));
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            e.message,
+        ));
     }
     std::fs::read(path)
 }
@@ -133,7 +143,11 @@ mod tests {
         let p = Path::new("x.zarray");
         assert!(checked_bytes(p, "shape", &[usize::MAX, 2], 8).is_err());
         let e = array_bytes(p, "shape", &[1_000_000_000_000], 8).unwrap_err();
-        assert!(e.to_string().contains("x.zarray: shape: claims 8000000000000 bytes"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("x.zarray: shape: claims 8000000000000 bytes"),
+            "{e}"
+        );
         assert_eq!(array_bytes(p, "shape", &[10, 3], 4).unwrap(), 120);
         assert!(check_len(p, "len", 10, 9).is_err());
         assert_eq!(check_len(p, "len", 9, 9).unwrap(), 9);

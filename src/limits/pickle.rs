@@ -113,7 +113,10 @@ pub fn check(bytes: &[u8], limit: u64) -> Result<(), String> {
 }
 
 fn take(bytes: &[u8], pos: &mut usize, n: usize) -> Result<u64, Stop> {
-    let end = pos.checked_add(n).filter(|&e| e <= bytes.len()).ok_or(Stop::Defer)?;
+    let end = pos
+        .checked_add(n)
+        .filter(|&e| e <= bytes.len())
+        .ok_or(Stop::Defer)?;
     let mut v = 0u64;
     for (i, b) in bytes[*pos..end].iter().enumerate().take(8) {
         v |= u64::from(*b) << (8 * i);
@@ -124,7 +127,10 @@ fn take(bytes: &[u8], pos: &mut usize, n: usize) -> Result<u64, Stop> {
 
 fn skip(bytes: &[u8], pos: &mut usize, n: u64) -> Result<(), Stop> {
     let n = usize::try_from(n).map_err(|_| Stop::Defer)?;
-    let end = pos.checked_add(n).filter(|&e| e <= bytes.len()).ok_or(Stop::Defer)?;
+    let end = pos
+        .checked_add(n)
+        .filter(|&e| e <= bytes.len())
+        .ok_or(Stop::Defer)?;
     *pos = end;
     Ok(())
 }
@@ -144,10 +150,10 @@ fn run(m: &mut Machine, bytes: &[u8]) -> Result<(), Stop> {
         pos += 1;
         let payload = |n: u64| NODE_BYTES.saturating_add(n);
         match op {
-            b'.' => return Ok(()),                          // STOP
-            b'(' => m.marks.push(m.stack.len()),            // MARK
-            b'0' => drop(m.pop()?),                         // POP
-            b'1' => drop(m.pop_mark()?),                    // POP_MARK
+            b'.' => return Ok(()),               // STOP
+            b'(' => m.marks.push(m.stack.len()), // MARK
+            b'0' => drop(m.pop()?),              // POP
+            b'1' => drop(m.pop_mark()?),         // POP_MARK
             b'2' => {
                 // DUP
                 let top = *m.stack.last().ok_or(Stop::Defer)?;
@@ -157,7 +163,7 @@ fn run(m: &mut Machine, bytes: &[u8]) -> Result<(), Stop> {
             // Constants without arguments: NONE, NEWTRUE, NEWFALSE, EMPTY_DICT, EMPTY_LIST, EMPTY_TUPLE,
             // EMPTY_SET, NEXT_BUFFER.
             b'N' | 0x88 | 0x89 | b'}' | b']' | b')' | 0x8f | 0x97 => m.push(NODE_BYTES, at)?,
-            0x98 => {}                                      // READONLY_BUFFER
+            0x98 => {} // READONLY_BUFFER
             // One-line arguments: INT, LONG, FLOAT, STRING, UNICODE, PERSID.
             b'I' | b'L' | b'F' | b'S' | b'V' | b'P' => {
                 let l = line(bytes, &mut pos)?;
@@ -179,13 +185,17 @@ fn run(m: &mut Machine, bytes: &[u8]) -> Result<(), Stop> {
             b'g' => {
                 // GET
                 let l = line(bytes, &mut pos)?;
-                let id = std::str::from_utf8(l).ok().and_then(|t| t.trim().parse().ok());
+                let id = std::str::from_utf8(l)
+                    .ok()
+                    .and_then(|t| t.trim().parse().ok());
                 m.stack.push(Item::Memo(id.ok_or(Stop::Defer)?));
             }
             b'p' => {
                 // PUT
                 let l = line(bytes, &mut pos)?;
-                let id = std::str::from_utf8(l).ok().and_then(|t| t.trim().parse().ok());
+                let id = std::str::from_utf8(l)
+                    .ok()
+                    .and_then(|t| t.trim().parse().ok());
                 m.memoize(id.ok_or(Stop::Defer)?)?;
             }
             b'K' | 0x82 => {
@@ -226,8 +236,8 @@ fn run(m: &mut Machine, bytes: &[u8]) -> Result<(), Stop> {
                 skip(bytes, &mut pos, n)?;
                 m.push(payload(n), at)?;
             }
-            0x80 => drop(take(bytes, &mut pos, 1)?),       // PROTO
-            0x95 => drop(take(bytes, &mut pos, 8)?),       // FRAME (its opcodes follow inline)
+            0x80 => drop(take(bytes, &mut pos, 1)?), // PROTO
+            0x95 => drop(take(bytes, &mut pos, 8)?), // FRAME (its opcodes follow inline)
             b'h' => {
                 // BINGET
                 let id = take(bytes, &mut pos, 1)?;
@@ -269,7 +279,13 @@ fn run(m: &mut Machine, bytes: &[u8]) -> Result<(), Stop> {
                 let a = m.pop()?;
                 let b = m.pop()?;
                 let c = m.pop()?;
-                m.push(NODE_BYTES.saturating_add(a).saturating_add(b).saturating_add(c), at)?;
+                m.push(
+                    NODE_BYTES
+                        .saturating_add(a)
+                        .saturating_add(b)
+                        .saturating_add(c),
+                    at,
+                )?;
             }
             0x93 => {
                 // STACK_GLOBAL
@@ -345,7 +361,8 @@ mod tests {
         assert!(serde_pickle::value_from_slice(p, Default::default()).is_ok());
         // Protocol 4 (FRAME, MEMOIZE) and 5 by CPython 3.11: `x = [1]; [[x, x], [x, x]]` and
         // `{'k': (1, 2.5, 's', b'b', None, True)}`.
-        let p4 = b"\x80\x04\x95\x12\x00\x00\x00\x00\x00\x00\x00]\x94(]\x94(]\x94K\x01ah\x02eh\x01e.";
+        let p4 =
+            b"\x80\x04\x95\x12\x00\x00\x00\x00\x00\x00\x00]\x94(]\x94(]\x94K\x01ah\x02eh\x01e.";
         let p5 = b"\x80\x05\x95 \x00\x00\x00\x00\x00\x00\x00}\x94\x8c\x01k\x94(K\x01G@\x04\x00\x00\x00\x00\x00\x00\x8c\x01s\x94C\x01b\x94N\x88t\x94s.";
         for p in [&p4[..], &p5[..]] {
             check(p, 4096).unwrap();

@@ -182,8 +182,7 @@ impl BuildDir {
             if !overwrite {
                 return Err(ShardError::Manifest {
                     path: manifest,
-                    message: "a dataset already exists here; pass --overwrite to replace it"
-                        .into(),
+                    message: "a dataset already exists here; pass --overwrite to replace it".into(),
                 });
             }
         } else if out.exists() && !is_empty_dir(out)? {
@@ -225,10 +224,16 @@ impl BuildDir {
             ),
             None => (String::new(), String::new()),
         };
-        fsio::write_atomic(&items_path, items_text.as_bytes()).map_err(ShardError::io(&items_path))?;
+        fsio::write_atomic(&items_path, items_text.as_bytes())
+            .map_err(ShardError::io(&items_path))?;
         fsio::write_atomic(&shards_path, shards_text.as_bytes())
             .map_err(ShardError::io(&shards_path))?;
-        let open = |p: &Path| OpenOptions::new().append(true).open(p).map_err(ShardError::io(p));
+        let open = |p: &Path| {
+            OpenOptions::new()
+                .append(true)
+                .open(p)
+                .map_err(ShardError::io(p))
+        };
         let dir = BuildDir {
             out: out.to_path_buf(),
             items: Some(BufWriter::new(open(&items_path)?)),

@@ -20,7 +20,12 @@ pub fn shared(what: &str) -> Option<PathBuf> {
     if p.is_dir() {
         Some(p)
     } else {
-        println!("SKIPPED {what}: ../shared is absent (it holds the public reference data)");
+        // In CI the reference data must be there: a missing folder fails instead of skipping.
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "{what}: ../shared is absent and CI is set"
+        );
+        eprintln!("SKIPPED {what}: ../shared is absent (it holds the public reference data)");
         None
     }
 }

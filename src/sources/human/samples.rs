@@ -497,7 +497,8 @@ pub fn write_dexcap(dir: &Path, frames: usize) -> Result<(), SourceError> {
             DVec3::new(0.0, 1.4, 0.0),
         );
         let path = d.join("pose.txt");
-        crate::fsio::write_atomic(&path, format_matrix_rows(&pose)).map_err(SourceError::io(&path))?;
+        crate::fsio::write_atomic(&path, format_matrix_rows(&pose))
+            .map_err(SourceError::io(&path))?;
     }
     Ok(())
 }

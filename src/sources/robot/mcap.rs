@@ -134,8 +134,12 @@ fn check_chunk_sizes(path: &Path, buf: &[u8]) -> Result<(), SourceError> {
     for record in reader {
         match record {
             Ok(Record::Chunk { header, .. }) => {
-                crate::limits::check_budget(path, "chunk uncompressed_size", header.uncompressed_size)
-                    .map_err(|e| SourceError::format(path, e.to_string()))?;
+                crate::limits::check_budget(
+                    path,
+                    "chunk uncompressed_size",
+                    header.uncompressed_size,
+                )
+                .map_err(|e| SourceError::format(path, e.to_string()))?;
             }
             Ok(_) => {}
             Err(_) => break,
@@ -172,9 +176,7 @@ impl Iterator for BoundedRecords<'_> {
             match event {
                 Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
                     let len = need.min(self.buf.len());
-                    self.reader
-                        .insert(len)
-                        .copy_from_slice(&self.buf[..len]);
+                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
                     self.reader.notify_read(len);
                     self.buf = &self.buf[len..];
                 }
@@ -247,10 +249,7 @@ pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sou
 
 /// Runs `f` and turns a panic inside the `mcap` crate into an error naming the file: with some damaged
 /// files it panics on an arithmetic overflow (seen with satdata's mutation tests on mcap 0.26).
-fn guard<T>(
-    path: &Path,
-    f: impl FnOnce() -> Result<T, SourceError>,
-) -> Result<T, SourceError> {
+fn guard<T>(path: &Path, f: impl FnOnce() -> Result<T, SourceError>) -> Result<T, SourceError> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
         Err(SourceError::format(
             path,
@@ -310,7 +309,10 @@ fn read_unguarded(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sour
         for index in chunks {
             crate::limits::check_budget(
                 path,
-                &format!("chunk at offset {}: uncompressed_size", index.chunk_start_offset),
+                &format!(
+                    "chunk at offset {}: uncompressed_size",
+                    index.chunk_start_offset
+                ),
                 index.uncompressed_size,
             )
             .map_err(|e| SourceError::format(path, e.to_string()))?;
