@@ -54,6 +54,8 @@
 pub mod chunk;
 pub mod codebook;
 pub mod episode;
+pub mod fsio;
+pub mod limits;
 pub mod npy;
 mod parse_error;
 pub mod pipeline;

@@ -50,9 +50,9 @@ pub struct PipelineArgs {
     /// Rows per Parquet row group.
     #[arg(long, default_value_t = defaults().writer.row_group_rows)]
     pub row_group_rows: usize,
-    /// Start a new shard after this many MiB.
-    #[arg(long, default_value_t = defaults().writer.max_shard_bytes >> 20)]
-    pub shard_mib: u64,
+    /// Start a new shard after this many MiB (fractions allowed).
+    #[arg(long, default_value_t = (defaults().writer.max_shard_bytes >> 20) as f64)]
+    pub shard_mib: f64,
     /// zstd compression level.
     #[arg(long, default_value_t = defaults().writer.zstd_level)]
     pub zstd_level: i32,
@@ -88,10 +88,11 @@ impl PipelineArgs {
             },
             writer: ShardWriterOptions {
                 row_group_rows: self.row_group_rows,
-                max_shard_bytes: self.shard_mib.max(1) << 20,
+                max_shard_bytes: ((self.shard_mib * 1048576.0) as u64).max(1),
                 zstd_level: self.zstd_level,
             },
             overwrite,
+            resume: false,
         })
     }
 }

@@ -502,7 +502,7 @@ fn write_summary(report: &BatchReport, path: &Path) -> Result<(), RetargetError>
     strip_timings(&mut value);
     let mut text = serde_json::to_string_pretty(&value).map_err(output)?;
     text.push('\n');
-    std::fs::write(path, text).map_err(RetargetError::io(path))
+    crate::fsio::write_atomic(path, text.as_bytes()).map_err(RetargetError::io(path))
 }
 
 /// Removes the wall-clock fields (`solve_seconds`, `frames_per_second`, `seconds`) everywhere.

@@ -64,7 +64,7 @@ pub fn write(dir: &Path, codebook: &Codebook) -> Result<Vec<PathBuf>, RetargetEr
         1_000_000_000_000,
     ));
     let p = dir.join("bimanual_wave_streamer.log");
-    std::fs::write(&p, text).map_err(RetargetError::io(&p))?;
+    crate::fsio::write_atomic(&p, text.as_bytes()).map_err(RetargetError::io(&p))?;
     written.push(p);
 
     // The benchmark recording: a right hand, 8 s at 30 Hz, human-sized keypoints in the xHand root

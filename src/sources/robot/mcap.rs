@@ -44,6 +44,10 @@ fn profile(buf: &[u8]) -> Option<String> {
 
 /// Topics, counts and time range of one MCAP file (from its summary statistics when it has them).
 pub(crate) fn info(path: &Path) -> Result<FileInfo, SourceError> {
+    guard(path, || info_unguarded(path))
+}
+
+fn info_unguarded(path: &Path) -> Result<FileInfo, SourceError> {
     let buf = map(path)?;
     let mut out = FileInfo {
         profile: profile(&buf),
@@ -120,6 +124,72 @@ fn chunk_compressions(buf: &[u8]) -> BTreeSet<String> {
         .collect()
 }
 
+/// Checks the uncompressed size every chunk header claims against the memory budget before a chunk is
+/// decompressed (the crate sizes its output buffer from it). Records that do not parse are left for the
+/// reading pass to report.
+fn check_chunk_sizes(path: &Path, buf: &[u8]) -> Result<(), SourceError> {
+    let Ok(reader) = mcap::read::LinearReader::new(buf) else {
+        return Ok(());
+    };
+    for record in reader {
+        match record {
+            Ok(Record::Chunk { header, .. }) => {
+                crate::limits::check_budget(
+                    path,
+                    "chunk uncompressed_size",
+                    header.uncompressed_size,
+                )
+                .map_err(|e| SourceError::format(path, e.to_string()))?;
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    Ok(())
+}
+
+/// Every record of a file, chunks unpacked (what `mcap::read::ChunkFlattener` yields), with the record and
+/// chunk sizes limited to the memory budget: the flattener sizes its buffers from lengths in the file
+/// without a limit.
+struct BoundedRecords<'a> {
+    buf: &'a [u8],
+    reader: mcap::sans_io::LinearReader,
+}
+
+impl<'a> BoundedRecords<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        let limit = usize::try_from(crate::limits::memory_budget()).unwrap_or(usize::MAX);
+        BoundedRecords {
+            buf,
+            reader: mcap::sans_io::LinearReader::new_with_options(
+                mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit),
+            ),
+        }
+    }
+}
+
+impl Iterator for BoundedRecords<'_> {
+    type Item = Result<Record<'static>, mcap::McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.buf.len());
+                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
+                    self.reader.notify_read(len);
+                    self.buf = &self.buf[len..];
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(|r| r.into_owned()));
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
 /// Reads every record (inside chunks too), calling `on_message(channels so far, channel, log_time, data)`
 /// for each message; returns the channels. A truncated or corrupt file is an error that says how far it got.
 fn scan(
@@ -130,8 +200,8 @@ fn scan(
     let mut schemas: HashMap<u16, String> = HashMap::new();
     let mut channels: Channels = HashMap::new();
     let mut seen = 0u64;
-    let reader = mcap::read::ChunkFlattener::new(buf).map_err(|e| mcap_error(path, "header", e))?;
-    for record in reader {
+    check_chunk_sizes(path, buf)?;
+    for record in BoundedRecords::new(buf) {
         let record = record.map_err(|e| {
             SourceError::format(
                 path,
@@ -174,6 +244,21 @@ fn encoding_of(path: &Path, topic: &str, message_encoding: &str) -> Result<Encod
 /// Reads the messages `request` asks for. With a window and chunk indexes, only the chunks that overlap the
 /// window (or hold a topic read whole) are decompressed.
 pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, SourceError> {
+    guard(path, || read_unguarded(path, request))
+}
+
+/// Runs `f` and turns a panic inside the `mcap` crate into an error naming the file: with some damaged
+/// files it panics on an arithmetic overflow (seen with satdata's mutation tests on mcap 0.26).
+fn guard<T>(path: &Path, f: impl FnOnce() -> Result<T, SourceError>) -> Result<T, SourceError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
+        Err(SourceError::format(
+            path,
+            "MCAP damaged: the reader failed on an inconsistent record length",
+        ))
+    })
+}
+
+fn read_unguarded(path: &Path, request: &ReadRequest) -> Result<ReadResult, SourceError> {
     let buf = map(path)?;
     let wanted = request.topics();
     let mut result = ReadResult::default();
@@ -222,6 +307,15 @@ pub(crate) fn read(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sou
         chunks.sort_by_key(|c| c.chunk_start_offset);
         let mut topics: HashMap<u16, (Arc<str>, Encoding)> = HashMap::new();
         for index in chunks {
+            crate::limits::check_budget(
+                path,
+                &format!(
+                    "chunk at offset {}: uncompressed_size",
+                    index.chunk_start_offset
+                ),
+                index.uncompressed_size,
+            )
+            .map_err(|e| SourceError::format(path, e.to_string()))?;
             let messages = summary
                 .stream_chunk(&buf, index)
                 .map_err(|e| mcap_error(path, "chunk", e))?;
