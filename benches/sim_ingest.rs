@@ -27,6 +27,7 @@ fn bench(c: &mut Criterion) {
             inputs: vec![store.clone()],
             preset: Some("adroit_door".into()),
             success: SuccessRule::default(),
+            keep_origin_points: false,
         },
         &codebook,
     )

@@ -36,6 +36,8 @@ pub struct IngestOptions {
     pub writer: ShardWriterOptions,
     /// Replace an existing dataset.
     pub overwrite: bool,
+    /// Values beyond the codebook's joint limits: clamp or keep (counted either way).
+    pub limits: crate::limits::LimitPolicy,
 }
 
 impl Default for IngestOptions {
@@ -59,6 +61,7 @@ impl Default for IngestOptions {
             },
             writer: ShardWriterOptions::default(),
             overwrite: false,
+            limits: crate::limits::LimitPolicy::default(),
         }
     }
 }
@@ -102,6 +105,8 @@ pub struct RunSummary {
     pub seconds: f64,
     /// Per-source counts.
     pub sources: Vec<SourceEntry>,
+    /// Joint values beyond the codebook limits, per joint, and the policy applied to them.
+    pub limits: crate::limits::LimitReport,
 }
 
 /// An episode turned into samples.
@@ -113,6 +118,8 @@ struct PreparedEpisode {
     frames: u64,
     gaps: u64,
     frames_without_cloud: u64,
+    embodiment: String,
+    beyond_limits: crate::limits::LimitCounts,
 }
 
 type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
@@ -149,6 +156,7 @@ pub fn ingest(
         per_source: Vec<(usize, usize)>,
         embodiments: BTreeSet<u16>,
         shards: Vec<crate::shard::ShardEntry>,
+        limits: crate::limits::LimitReport,
     }
 
     let collected: Result<Collected, ShardError> = std::thread::scope(|scope| {
@@ -160,6 +168,10 @@ pub fn ingest(
                 per_source: vec![(0, 0); names.len()],
                 embodiments: BTreeSet::new(),
                 shards: Vec::new(),
+                limits: crate::limits::LimitReport {
+                    policy: options.limits,
+                    ..Default::default()
+                },
             };
             let mut seen: HashSet<(usize, String)> = HashSet::new();
             for batch in rx {
@@ -183,6 +195,7 @@ pub fn ingest(
                                 c.totals.frames_without_cloud += ep.frames_without_cloud;
                                 c.totals.samples += ep.samples.len() as u64;
                                 c.embodiments.insert(ep.embodiment_id);
+                                c.limits.add(&ep.embodiment, &ep.beyond_limits);
                                 for sample in ep.samples {
                                     writer.write(sample)?;
                                 }
@@ -245,6 +258,7 @@ pub fn ingest(
     manifest.totals = c.totals.clone();
     manifest.shards = c.shards.clone();
     manifest.skipped = c.skipped.clone();
+    manifest.limits = c.limits.clone();
     manifest.write(out)?;
 
     Ok(RunSummary {
@@ -259,6 +273,7 @@ pub fn ingest(
         frames_without_cloud: c.totals.frames_without_cloud,
         seconds: started.elapsed().as_secs_f64(),
         sources: manifest.sources,
+        limits: c.limits,
     })
 }
 
@@ -358,7 +373,7 @@ fn prepare_episode(
         })
         .collect();
     let groups = crate::codebook::rot6d_groups(&tokens.rotation, codebook.vocabulary());
-    let ordered = Episode {
+    let mut ordered = Episode {
         joint_names: cols
             .iter()
             .map(|&(j, _)| emb.joints[j].name.clone())
@@ -367,6 +382,7 @@ fn prepare_episode(
         actions: ep.actions.as_ref().map(reorder),
         ..ep
     };
+    let beyond_limits = crate::limits::apply(&mut ordered, emb, options.limits);
     let resampled = resample::resample(&ordered, &interp, &groups, &options.resample);
 
     let plans: Vec<Vec<chunk::ChunkPlan>> = resampled
@@ -459,5 +475,7 @@ fn prepare_episode(
         frames,
         gaps: resampled.gaps.len() as u64,
         frames_without_cloud: resampled.frames_without_cloud as u64,
+        embodiment: emb.name.clone(),
+        beyond_limits,
     })
 }

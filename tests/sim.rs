@@ -27,6 +27,7 @@ fn source(inputs: &[&Path], preset: Option<&str>) -> Result<SimSource, String> {
             inputs: inputs.iter().map(|p| p.to_path_buf()).collect(),
             preset: preset.map(str::to_string),
             success: SuccessRule::default(),
+            keep_origin_points: false,
         },
         &Codebook::builtin().unwrap(),
     )
@@ -91,8 +92,8 @@ fn adroit_door_zarr_episodes_joints_and_a_known_frame() {
     // ARRz: ctrlrange [-1, 2] (the codebook's ARRz range covers the door task's).
     let arrz = -1.0 + (0.19901570677757263 + 1.0) / 2.0 * 3.0;
     assert!((a[3] - arrz).abs() < 1e-12, "{}", a[3]);
-    // WRJ1: ctrlrange [-0.52, 0.17]; its position is state column 0.
-    let wrj1 = -0.52 + (0.32893168926239014 + 1.0) / 2.0 * 0.69;
+    // WRJ1: ctrlrange [-0.524, 0.175] (DAPG_assets.xml); its position is state column 0.
+    let wrj1 = -0.524 + (0.32893168926239014 + 1.0) / 2.0 * 0.699;
     assert!((a[4] - wrj1).abs() < 1e-12, "{}", a[4]);
     assert_eq!(p[4], 0.09200867265462875);
     assert_eq!(
@@ -639,6 +640,7 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
                 inputs: vec![ds.clone()],
                 preset: None,
                 success: opts,
+                keep_origin_points: false,
             },
             &Codebook::builtin().unwrap(),
         )
@@ -675,4 +677,64 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
             "{r2}"
         );
     }
+}
+
+/// Pads frames of a copied store the way DP3 pads a cropped cloud with too few points
+/// (3D-Diffusion-Policy's `point_cloud_sampling`: `np.concatenate([point_cloud, np.zeros((num_points -
+/// point_cloud.shape[0], point_cloud_dim))])`, YanjieZe/3D-Diffusion-Policy@e65e2ae8c6fcc36d6ff016766aa3c56e86147ad2,
+/// MujocoPointcloudWrapperAdroit): frame k keeps its first 64 - (k % 5) points and is zero-filled after.
+const PAD_LIKE_DP3: &str = r#"
+import sys, numpy as np, zarr
+root = zarr.open(sys.argv[1], mode="r+")
+pc = root["data/point_cloud"]
+a = pc[:]
+for k in range(a.shape[0]):
+    n = a.shape[1] - (k % 5)
+    a[k] = np.concatenate([a[k, :n], np.zeros((a.shape[1] - n, a.shape[2]), dtype=a.dtype)], axis=0)
+pc[:] = a
+"#;
+
+#[test]
+fn dp3_zero_padding_rows_are_dropped_by_default_and_kept_on_request() {
+    let Some(py) = common::python_with(&["zarr", "numpy"], "DP3 zero padding") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let store = tmp.path().join("adroit_door_padded.zarr");
+    copy_dir(&sample("adroit_door_expert.zarr"), &store);
+    let o = Command::new(py)
+        .args(["-c", PAD_LIKE_DP3, store.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let open = |keep: bool| {
+        SimSource::new(
+            SimOptions {
+                inputs: vec![store.clone()],
+                preset: None,
+                success: SuccessRule::default(),
+                keep_origin_points: keep,
+            },
+            &Codebook::builtin().unwrap(),
+        )
+        .unwrap()
+    };
+    let src = open(false);
+    let key = &src.list().unwrap()[1]; // rows 40..73
+    let ep = src.load(key).unwrap().remove(0);
+    let mut padded = 0;
+    for (i, f) in ep.clouds.iter().enumerate() {
+        let pad = (40 + i) % 5;
+        padded += pad;
+        assert_eq!(f.cloud.len(), 64 - pad, "frame {i}");
+        assert!(f.cloud.xyz.iter().all(|p| p != &[0.0, 0.0, 0.0]));
+    }
+    assert!(
+        ep.metadata["padding_points_dropped"].starts_with(&format!("{padded} ")),
+        "{:?}",
+        ep.metadata.get("padding_points_dropped")
+    );
+    let kept = open(true).load(key).unwrap().remove(0);
+    assert!(kept.clouds.iter().all(|f| f.cloud.len() == 64));
+    assert!(!kept.metadata.contains_key("padding_points_dropped"));
 }

@@ -9,6 +9,7 @@ use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use satdata::chunk::ChunkOptions;
 use satdata::episode::Domain;
+use satdata::limits::LimitPolicy;
 use satdata::pipeline::{self, IngestOptions, RunSummary};
 use satdata::pointcloud::{CloudOptions, CropBox};
 use satdata::resample::ResampleOptions;
@@ -101,6 +102,9 @@ enum SourceCommand {
         /// Reward rule: keep HDF5 episodes whose return (sum of rewards) is at least this.
         #[arg(long, allow_negative_numbers = true)]
         min_return: Option<f64>,
+        /// Keep cloud points at exactly (0, 0, 0) (by default they are dropped as DP3's zero padding).
+        #[arg(long)]
+        keep_origin_points: bool,
         #[command(flatten)]
         common: CommonArgs,
     },
@@ -226,6 +230,10 @@ struct CommonArgs {
     /// Exit with an error if any episode is skipped.
     #[arg(long)]
     strict: bool,
+    /// Joint values beyond the codebook limits: `clamp` them onto the limits, or `keep` them as recorded.
+    /// Either way they are counted per joint in the summary and the manifest.
+    #[arg(long, value_parser = ["clamp", "keep"], default_value = "clamp")]
+    limits: String,
 }
 
 impl CommonArgs {
@@ -261,6 +269,11 @@ impl CommonArgs {
                 zstd_level: self.zstd_level,
             },
             overwrite: self.overwrite,
+            limits: if self.limits == "keep" {
+                LimitPolicy::Keep
+            } else {
+                LimitPolicy::Clamp
+            },
         })
     }
 }
@@ -311,6 +324,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             keep_all,
             success_steps,
             min_return,
+            keep_origin_points,
             common,
         } => {
             let source = SimSource::new(
@@ -322,6 +336,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                         min_success_steps: *success_steps,
                         min_return: *min_return,
                     },
+                    keep_origin_points: *keep_origin_points,
                 },
                 &codebook,
             )?;
@@ -449,6 +464,26 @@ fn report(s: &RunSummary, filter: Option<&FilterCounts>, out: &Output) -> anyhow
         s.skipped.len(),
         s.seconds
     ));
+    if s.limits.values > 0 {
+        let mut worst: Vec<(&String, &u64)> = s.limits.per_joint.iter().collect();
+        worst.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+        let list: Vec<String> = worst
+            .iter()
+            .take(8)
+            .map(|(j, n)| format!("{j} {n}"))
+            .collect();
+        out.say(format!(
+            "joint limits: {} value(s) beyond the codebook limits in {} joint(s), {} ({}{})",
+            s.limits.values,
+            s.limits.per_joint.len(),
+            match s.limits.policy {
+                LimitPolicy::Clamp => "clamped (--limits keep writes them as recorded)",
+                LimitPolicy::Keep => "kept as recorded",
+            },
+            list.join(", "),
+            if worst.len() > 8 { ", ..." } else { "" }
+        ));
+    }
     if let Some(f) = filter {
         out.say(format!(
             "success filter: kept {} episode(s), dropped {} unsuccessful",

@@ -123,6 +123,32 @@ pub struct Manifest {
     pub codebook_hash: String,
     /// The codebook the dataset was tagged with (vocabulary + its embodiments).
     pub codebook: CodebookSnapshot,
+    /// Joint values beyond the codebook's limits, and what was done with them (absent in older
+    /// manifests: read as none counted under the clamp policy).
+    #[serde(default)]
+    pub limits: LimitReport,
+}
+
+/// What happens to a joint value beyond its codebook limits (one policy for every source).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LimitPolicy {
+    /// Move it onto the nearest limit (the dataset then validates).
+    #[default]
+    Clamp,
+    /// Write it as recorded (`validate` accepts it for the joints counted here).
+    Keep,
+}
+
+/// Joint values found beyond the codebook's limits (positions and actions, before resampling).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct LimitReport {
+    /// The policy applied.
+    pub policy: LimitPolicy,
+    /// Values beyond the limits, in all.
+    pub values: u64,
+    /// Per `embodiment/joint`: values beyond its limits.
+    pub per_joint: std::collections::BTreeMap<String, u64>,
 }
 
 impl Manifest {
@@ -140,6 +166,7 @@ impl Manifest {
             statistics_dir: STATS_DIR.to_string(),
             codebook_hash: codebook.hash(),
             codebook,
+            limits: LimitReport::default(),
         }
     }
 

@@ -417,14 +417,29 @@ fn check_rows(
                     let lo = joint.lower - LIMIT_TOLERANCE;
                     let hi = joint.upper + LIMIT_TOLERANCE;
                     let values = a[k * t..(k + 1) * t].iter().chain(std::iter::once(&s[k]));
-                    if let Some(v) = values.map(|v| f64::from(*v)).find(|v| *v < lo || *v > hi) {
+                    // A `keep` dataset may hold values beyond the limits of the joints its manifest
+                    // counted; a `clamp` dataset none.
+                    let allowed = manifest.limits.allows(&emb.name, &joint.name);
+                    if let Some(v) = values
+                        .map(|v| f64::from(*v))
+                        .find(|v| !allowed && (*v < lo || *v > hi))
+                    {
                         report.add(
                             path,
                             "limits",
                             at("actions"),
                             format!(
-                                "joint `{}` = {v:.5} outside its limits [{}, {}]",
-                                joint.name, joint.lower, joint.upper
+                                "joint `{}` = {v:.5} outside its limits [{}, {}] (manifest: policy {:?}, {} value(s) of this joint counted beyond its limits)",
+                                joint.name,
+                                joint.lower,
+                                joint.upper,
+                                manifest.limits.policy,
+                                manifest
+                                    .limits
+                                    .per_joint
+                                    .get(&format!("{}/{}", emb.name, joint.name))
+                                    .copied()
+                                    .unwrap_or(0)
                             ),
                         );
                     }

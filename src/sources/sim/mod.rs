@@ -69,6 +69,10 @@ pub struct SimOptions {
     pub preset: Option<String>,
     /// Success filter for HDF5 episodes.
     pub success: SuccessRule,
+    /// Keep cloud points at exactly (0, 0, 0). DP3's generators pad a cropped cloud that has fewer points
+    /// than asked with all-zero rows (`point_cloud_sampling`: `np.concatenate([pc, np.zeros(...)])`), so
+    /// by default those rows are dropped as padding (counted in the episode metadata).
+    pub keep_origin_points: bool,
 }
 
 /// Episodes kept and dropped by the success filter, per store and in all.
@@ -272,12 +276,7 @@ impl SimSource {
         };
         let converted = store
             .preset
-            .convert(
-                layout,
-                &store.embodiment,
-                &actions,
-                state.as_ref().map(|(v, w)| (&v[..], *w)),
-            )
+            .convert(layout, &actions, state.as_ref().map(|(v, w)| (&v[..], *w)))
             .map_err(|m| {
                 bad(
                     if m.starts_with("state") {
@@ -309,11 +308,24 @@ impl SimSource {
                 ));
             }
             let values: Vec<f32> = pc.read_rows(rows.clone()).map_err(|e| zarr_error(e, at))?;
-            clouds_from(&values, shape[1], shape[2], &timestamps)
+            clouds_from(
+                &values,
+                shape[1],
+                shape[2],
+                &timestamps,
+                !self.options.keep_origin_points,
+            )
         } else {
-            Vec::new()
+            (Vec::new(), 0)
         };
-        let mut metadata = self.metadata(store, episode, layout.rate_hz, converted.clamped);
+        let (clouds, padding) = clouds;
+        let mut metadata = self.metadata(store, episode, layout.rate_hz);
+        if padding > 0 {
+            metadata.insert(
+                "padding_points_dropped".into(),
+                format!("{padding} (rows at exactly (0, 0, 0): DP3's zero padding)"),
+            );
+        }
         metadata.insert("rows".into(), format!("{}..{}", rows.start, rows.end));
         for optional in ["data/img", "data/depth"] {
             if zs.has_array(optional) {
@@ -342,13 +354,7 @@ impl SimSource {
         Ok(episode)
     }
 
-    fn metadata(
-        &self,
-        store: &Store,
-        episode: usize,
-        rate: f64,
-        clamped: usize,
-    ) -> BTreeMap<String, String> {
+    fn metadata(&self, store: &Store, episode: usize, rate: f64) -> BTreeMap<String, String> {
         let layout = store
             .preset
             .layout(store.format)
@@ -362,12 +368,6 @@ impl SimSource {
         m.insert("store_episode".into(), episode.to_string());
         m.insert("rate_hz".into(), rate.to_string());
         m.insert("positions".into(), store.preset.position_sources(layout));
-        if clamped > 0 {
-            m.insert(
-                "clamped_values".into(),
-                format!("{clamped} (moved onto the codebook joint limits)"),
-            );
-        }
         m
     }
 
@@ -396,7 +396,7 @@ impl SimSource {
         let state = (!layout.state_joints.is_empty()).then_some((&e.observations[..], e.obs_width));
         let converted = store
             .preset
-            .convert(layout, &store.embodiment, &e.actions, state)
+            .convert(layout, &e.actions, state)
             .map_err(|m| {
                 bad(
                     if m.starts_with("state") {
@@ -408,7 +408,7 @@ impl SimSource {
                 )
             })?;
         let frames = e.actions.len() / d;
-        let mut metadata = self.metadata(store, k, layout.rate_hz, converted.clamped);
+        let mut metadata = self.metadata(store, k, layout.rate_hz);
         metadata.insert("group".into(), summary.name.clone());
         metadata.insert("return".into(), format!("{}", summary.episode_return));
         if let Some(s) = summary.success_steps {
@@ -493,15 +493,23 @@ fn zarr_episodes(zs: &ZarrStore) -> Result<EpisodeTable, SourceError> {
     Ok(out)
 }
 
-/// Point clouds from (frames, P, 3|6) values: NaN rows are padding; colours are 0..1 when every colour
-/// value of the episode is at most 1, else 0..255.
-fn clouds_from(values: &[f32], points: usize, width: usize, timestamps: &[f64]) -> Vec<CloudFrame> {
+/// Point clouds from (frames, P, 3|6) values: NaN rows are padding, and so are rows at exactly (0, 0, 0)
+/// when `drop_origin` (DP3's zero padding); colours are 0..1 when every colour value of the episode is at
+/// most 1, else 0..255. Returns the clouds and the number of origin rows dropped.
+fn clouds_from(
+    values: &[f32],
+    points: usize,
+    width: usize,
+    timestamps: &[f64],
+    drop_origin: bool,
+) -> (Vec<CloudFrame>, usize) {
+    let mut dropped = 0usize;
     let unit_colours = width == 6
         && values
             .chunks_exact(6)
             .all(|p| p[3..].iter().all(|c| c.is_nan() || *c <= 1.0));
     let scale = if unit_colours { 255.0 } else { 1.0 };
-    timestamps
+    let clouds = timestamps
         .iter()
         .enumerate()
         .map(|(k, &t)| {
@@ -514,6 +522,10 @@ fn clouds_from(values: &[f32], points: usize, width: usize, timestamps: &[f64]) 
                 if p[..3].iter().any(|v| v.is_nan()) {
                     continue;
                 }
+                if drop_origin && p[..3].iter().all(|v| *v == 0.0) {
+                    dropped += 1;
+                    continue;
+                }
                 cloud.xyz.push([p[0], p[1], p[2]]);
                 if let Some(rgb) = &mut cloud.rgb {
                     rgb.push([3, 4, 5].map(|c| (p[c] * scale).round().clamp(0.0, 255.0) as u8));
@@ -524,7 +536,8 @@ fn clouds_from(values: &[f32], points: usize, width: usize, timestamps: &[f64]) 
                 cloud,
             }
         })
-        .collect()
+        .collect();
+    (clouds, dropped)
 }
 
 #[cfg(feature = "hdf5")]

@@ -28,19 +28,33 @@ pub enum Unit {
     /// The joint's measured position one frame later (for controllers that integrate a velocity or
     /// end-effector command into the next joint target); the last frame holds its own position.
     NextState,
+    /// A column that is not a joint command (Bi-DexHands' normalized base force / torque entries): read,
+    /// and left out of the episode. Such a column names no joint.
+    Dropped,
 }
 
 /// One action column.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ActionColumn {
-    /// Codebook joint name (in the preset's embodiment).
+    /// Codebook joint name (in the preset's embodiment); empty for a `dropped` column.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
     pub joint: String,
     /// Unit conversion.
     pub unit: Unit,
     /// Control range [lo, hi] of a `normalized` column.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub range: Option<[f64; 2]>,
+    /// What the column holds (free text; says what a `dropped` column was).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+impl ActionColumn {
+    /// Whether the column becomes a joint of the episode.
+    pub fn kept(&self) -> bool {
+        self.unit != Unit::Dropped
+    }
 }
 
 /// What a store format records for this task.
@@ -110,15 +124,13 @@ impl Format {
     }
 }
 
-/// One episode's joint data after conversion (columns in preset action order).
+/// One episode's joint data after conversion (the kept columns, in preset action order).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Converted {
     /// Measured (or, where unknown, commanded) joint positions.
     pub positions: JointMatrix,
     /// Commanded joint targets.
     pub actions: JointMatrix,
-    /// Values moved onto the codebook's joint limits.
-    pub clamped: usize,
 }
 
 impl Preset {
@@ -127,9 +139,13 @@ impl Preset {
         toml::from_str(text).map_err(|e| SourceError::format(origin, format!("preset: {e}")))
     }
 
-    /// The codebook joints the action columns fill, in column order.
+    /// The codebook joints the kept action columns fill, in column order.
     pub fn joint_names(&self) -> Vec<String> {
-        self.actions.iter().map(|a| a.joint.clone()).collect()
+        self.actions
+            .iter()
+            .filter(|a| a.kept())
+            .map(|a| a.joint.clone())
+            .collect()
     }
 
     /// Reads a preset file.
@@ -202,7 +218,8 @@ impl Preset {
         }
     }
 
-    /// Number of action columns (D_a).
+    /// Number of stored action columns (dropped ones included; the episode's D_a is
+    /// `joint_names().len()`).
     pub fn width(&self) -> usize {
         self.actions.len()
     }
@@ -232,6 +249,15 @@ impl Preset {
         }
         let mut seen = std::collections::BTreeSet::new();
         for (c, a) in self.actions.iter().enumerate() {
+            if !a.kept() {
+                if !a.joint.is_empty() || a.range.is_some() {
+                    return bad(format!(
+                        "action column {c}: a dropped column names no joint and no range (got joint `{}`, range {:?})",
+                        a.joint, a.range
+                    ));
+                }
+                continue;
+            }
             if emb.joint_index(&a.joint).is_none() {
                 return bad(format!(
                     "action column {c}: `{}` is not a joint of embodiment `{}`",
@@ -292,6 +318,9 @@ impl Preset {
                 }
             }
         }
+        if self.joint_names().is_empty() {
+            return bad("every action column is dropped".into());
+        }
         if self.zarr.is_none() && self.hdf5.is_none() {
             return bad("neither a [zarr] nor an [hdf5] section".into());
         }
@@ -299,12 +328,11 @@ impl Preset {
     }
 
     /// Converts one episode: `actions` is frames x width (the stored action columns), `state` frames x
-    /// `state_width` when the store has a state. Values are clamped onto the codebook's joint limits
-    /// (continuous joints excepted) and the count of clamped values is returned.
+    /// `state_width` when the store has a state. Values beyond the codebook's joint limits are written as
+    /// converted: the ingest pipeline applies the one limit policy of every source (`crate::limits`).
     pub fn convert(
         &self,
         layout: &FormatLayout,
-        emb: &Embodiment,
         actions: &[f64],
         state: Option<(&[f64], usize)>,
     ) -> Result<Converted, String> {
@@ -351,55 +379,46 @@ impl Preset {
             }
             None => None,
         };
-        let limits: Vec<Option<(f64, f64)>> = self
-            .actions
-            .iter()
-            .map(|a| {
-                let j = &emb.joints[emb.joint_index(&a.joint).expect("validated preset")];
-                (!j.continuous).then_some((j.lower, j.upper))
-            })
-            .collect();
-        let mut clamped = 0usize;
-        let mut clamp = |c: usize, v: f64| -> f64 {
-            match limits[c] {
-                Some((lo, hi)) if v < lo || v > hi => {
-                    clamped += 1;
-                    v.clamp(lo, hi)
-                }
-                _ => v,
-            }
-        };
         let measured = |k: usize, c: usize| -> Option<f64> {
             let (values, width) = state?;
             state_col[c].map(|s| values[k * width + s])
         };
-        let mut act = Vec::with_capacity(frames * d);
-        let mut pos = Vec::with_capacity(frames * d);
+        let kept = self.joint_names().len();
+        let mut act = Vec::with_capacity(frames * kept);
+        let mut pos = Vec::with_capacity(frames * kept);
         for k in 0..frames {
             for (c, col) in self.actions.iter().enumerate() {
                 let raw = actions[k * d + c];
-                let target = match col.unit {
-                    Unit::Raw => raw,
-                    Unit::Normalized => {
-                        let [lo, hi] = col.range.expect("validated preset");
+                let target = match (col.unit, col.range) {
+                    (Unit::Dropped, _) => continue,
+                    (Unit::Raw, _) => raw,
+                    (Unit::Normalized, Some([lo, hi])) => {
                         lo + (raw.clamp(-1.0, 1.0) + 1.0) / 2.0 * (hi - lo)
                     }
-                    Unit::NextState => measured((k + 1).min(frames - 1), c)
-                        .expect("validated preset: next_state joints are state joints"),
+                    (Unit::Normalized, None) => {
+                        return Err(format!(
+                            "action column {c} (`{}`): normalized without a range (preset not validated)",
+                            col.joint
+                        ));
+                    }
+                    (Unit::NextState, _) => match measured((k + 1).min(frames - 1), c) {
+                        Some(v) => v,
+                        None => {
+                            return Err(format!(
+                                "action column {c} (`{}`): next_state, but no state column holds the joint",
+                                col.joint
+                            ));
+                        }
+                    },
                 };
-                let target = clamp(c, target);
-                let position = match measured(k, c) {
-                    Some(v) => clamp(c, v),
-                    None => target,
-                };
+                let position = measured(k, c).unwrap_or(target);
                 act.push(target);
                 pos.push(position);
             }
         }
         Ok(Converted {
-            positions: JointMatrix::from_values(d, pos),
-            actions: JointMatrix::from_values(d, act),
-            clamped,
+            positions: JointMatrix::from_values(kept, pos),
+            actions: JointMatrix::from_values(kept, act),
         })
     }
 
@@ -408,17 +427,18 @@ impl Preset {
         if layout.state_joints.is_empty() {
             return "actions".into();
         }
+        let kept = self.joint_names().len();
         let from_state = self
             .actions
             .iter()
-            .filter(|a| layout.state_joints.contains(&a.joint))
+            .filter(|a| a.kept() && layout.state_joints.contains(&a.joint))
             .count();
-        if from_state == self.width() {
+        if from_state == kept {
             "state".into()
         } else {
             format!(
                 "state ({from_state} joints), actions ({} joints)",
-                self.width() - from_state
+                kept - from_state
             )
         }
     }
@@ -446,6 +466,20 @@ mod tests {
         }
         assert_eq!(width("bidexhands_handover"), 40);
         assert_eq!(width("bidexhands_door_open_outward"), 52);
+        // The 52-D tasks' 12 base force / torque columns are dropped: 40 finger joints remain.
+        for t in [
+            "catch_underarm",
+            "door_open_outward",
+            "lift_underarm",
+            "push_block",
+        ] {
+            let p = all
+                .iter()
+                .find(|p| p.name == format!("bidexhands_{t}"))
+                .unwrap();
+            assert_eq!(p.joint_names().len(), 40, "{t}");
+            assert!(p.joint_names().iter().all(|j| !j.contains("base_")), "{t}");
+        }
     }
 
     #[test]
@@ -465,24 +499,24 @@ mod tests {
     fn normalized_columns_map_onto_the_control_range() {
         let cb = Codebook::builtin().unwrap();
         let p = Preset::builtin("adroit_pen").unwrap();
-        let emb = p.validate(&cb).unwrap();
+        p.validate(&cb).unwrap();
         let layout = FormatLayout {
             rate_hz: 50.0,
             state_offset: 0,
             state_joints: vec![],
             state_width: None,
         };
-        // WRJ1 ctrlrange [-0.52, 0.17]: -1 -> -0.52 (clamped onto the joint limit -0.524 is not needed),
-        // 0 -> -0.175, 2 (clipped to 1) -> 0.17.
+        // WRJ1 ctrlrange [-0.524, 0.175] (DAPG_assets.xml): -1 -> -0.524, 0 -> -0.1745, 2 (clipped to 1)
+        // -> 0.175.
         let mut a = vec![0.0; 3 * 24];
         a[0] = -1.0;
         a[24] = 0.0;
         a[48] = 2.0;
-        let c = p.convert(&layout, emb, &a, None).unwrap();
-        assert!((c.actions.frame(0)[0] + 0.52).abs() < 1e-12);
-        assert!((c.actions.frame(1)[0] + 0.175).abs() < 1e-12);
-        assert!((c.actions.frame(2)[0] - 0.17).abs() < 1e-12);
+        let c = p.convert(&layout, &a, None).unwrap();
+        assert!((c.actions.frame(0)[0] + 0.524).abs() < 1e-12);
+        assert!((c.actions.frame(1)[0] + 0.1745).abs() < 1e-12);
+        assert!((c.actions.frame(2)[0] - 0.175).abs() < 1e-12);
         assert_eq!(c.positions, c.actions);
-        assert!(p.convert(&layout, emb, &a[..30], None).is_err());
+        assert!(p.convert(&layout, &a[..30], None).is_err());
     }
 }
