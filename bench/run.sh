@@ -45,7 +45,10 @@ fi
 if [ "$what" = sim ] || [ "$what" = all ]; then
   [ -f target/bench-data/sim_bench.zarr/.zgroup ] || .venv/bin/python bench/sim_compare.py make
   cargo bench --bench sim_ingest -- --noplot 2>&1 | grep -E "^sim_ingest|time:|thrpt:"
-  .venv/bin/python bench/sim_compare.py convert
+  # satdata's output on the same store and shapes, which sim_compare.py checks its own against.
+  cargo run --profile fast -q -- --quiet ingest sim target/bench-data/sim_bench.zarr --preset adroit_door \
+    --fps 50 -T 16 --obs-horizon 2 -N 256 --out target/bench-data/sim_bench_ds --overwrite
+  .venv/bin/python bench/sim_compare.py convert target/bench-data/sim_bench_ds
 fi
 if [ "$what" = human ] || [ "$what" = all ]; then
   cargo bench --bench human -- --noplot 2>&1 | grep -E "^human|time:|thrpt:"

@@ -2,14 +2,17 @@
 
     python bench/sim_compare.py make      writes target/bench-data/sim_bench.zarr (DP3 Adroit door layout,
                                           20 episodes x 200 frames, 512-point clouds, Blosc zstd chunks of 100)
-    python bench/sim_compare.py convert   times the conversion on it and prints frames/s
+    python bench/sim_compare.py convert [DATASET]
+                                          times the conversion on it and prints frames/s; with DATASET (what
+                                          `satdata ingest sim` wrote from the same store with the same shapes)
+                                          it then checks that both sides produced the same samples
 
 The conversion does what `satdata ingest sim --preset adroit_door --fps 50 -T 16 --obs-horizon 2 -N 256`
 does on that store: read data/action, data/state, data/point_cloud and meta/episode_ends; map the
 normalized commands onto the actuator ranges of presets/sim/adroit_door.toml and clamp them to the
 codebook's joint limits; take hand positions from the state; cut one sample per frame (T = 16 steps, edge
-padded, with a validity mask); order each needed cloud by exact farthest point sampling to 256 points (each
-cloud once); write zstd Parquet with the action chunks as list<fixed_size_list<float32, 16>>, the mask, the
+padded, with a validity mask); order each needed cloud by farthest point sampling to 256 points with
+fpsample's `fps_sampling` (start index 0, as the FPS benchmark uses it; each cloud once); write zstd Parquet with the action chunks as list<fixed_size_list<float32, 16>>, the mask, the
 state and the two point-cloud frames as fixed-size binary. It writes no codebook tags, instructions or
 manifest, so it does a little less work than satdata.
 """
@@ -20,6 +23,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import fpsample
 import numcodecs
 import numpy as np
 import pyarrow as pa
@@ -55,15 +59,8 @@ def make():
     print(f"wrote {STORE}: {n} frames")
 
 
-def exact_fps(p, k):
-    d = np.full(len(p), np.inf, dtype=np.float32)
-    out = np.empty(k, dtype=np.int64)
-    out[0] = 0
-    for i in range(1, k):
-        q = p[out[i - 1]]
-        d = np.minimum(d, ((p - q) ** 2).sum(axis=1, dtype=np.float32))
-        out[i] = int(np.argmax(d))
-    return out
+def fps(p, k):
+    return np.asarray(fpsample.fps_sampling(np.ascontiguousarray(p, dtype=np.float32), k, start_idx=0))
 
 
 def limits(names):
@@ -100,7 +97,7 @@ def convert(out_dir):
     start = 0
     for e, end in enumerate(ends):
         n = end - start
-        ordered = [cloud[start + k][exact_fps(cloud[start + k], N)] for k in range(n)]
+        ordered = [cloud[start + k][fps(cloud[start + k], N)] for k in range(n)]
         for k in range(n):
             steps = np.arange(k, k + T)
             rows = start + np.minimum(steps, n - 1)
@@ -128,7 +125,43 @@ def convert(out_dir):
                    row_group_size=256)
     seconds = time.perf_counter() - started
     frames = int(ends[-1])
-    return frames, len(chunks), seconds
+    return frames, len(chunks), seconds, table
+
+
+def compare(table, dataset):
+    """Checks that satdata's dataset holds the same samples: actions, mask and state to float32 rounding,
+    and the same points in each cloud frame (the same FPS order where the two FPS codes agree)."""
+    files = sorted(Path(dataset, "shards").glob("*.parquet"))
+    theirs = pa.concat_tables([pq.read_table(f, columns=["episode_id", "start_frame", "actions",
+                                                          "action_mask", "state", "points"]) for f in files])
+    key = lambda ep, k: (str(ep).split("/")[-1], int(k))
+    index = {key(e, k): i for i, (e, k) in enumerate(zip(theirs["episode_id"].to_pylist(),
+                                                        theirs["start_frame"].to_pylist()))}
+    mine = {key(e, k): i for i, (e, k) in enumerate(zip(table["episode_id"].to_pylist(),
+                                                       table["start_frame"].to_pylist()))}
+    if set(index) != set(mine):
+        print(f"DIFFERENT: {len(mine)} python samples, {len(index)} satdata samples "
+              f"({len(set(mine) ^ set(index))} keys on one side only)")
+        return False
+    order = [index[k] for k in mine]
+    theirs = theirs.take(pa.array(order))
+    flat = lambda col: np.asarray(col.combine_chunks().flatten().flatten(), dtype=np.float64)
+    a_diff = np.abs(flat(table["actions"]) - flat(theirs["actions"])).max()
+    s_diff = np.abs(np.concatenate(table["state"].to_numpy(zero_copy_only=False)).astype(np.float64)
+                    - np.concatenate(theirs["state"].to_numpy(zero_copy_only=False))).max()
+    m_same = np.array_equal(np.asarray(table["action_mask"].combine_chunks().flatten()),
+                            np.asarray(theirs["action_mask"].combine_chunks().flatten()))
+    pts = lambda t: np.frombuffer(t["points"].combine_chunks().buffers()[1], dtype="<f4").reshape(
+        len(t) * T_O, N, 3)
+    p1, p2 = pts(table), pts(theirs)
+    same_order = np.all(p1 == p2, axis=(1, 2))
+    same_set = np.array([same_order[i] or np.array_equal(np.unique(p1[i], axis=0), np.unique(p2[i], axis=0))
+                         for i in range(len(p1))])
+    ok = a_diff < 1e-6 and s_diff < 1e-6 and m_same and same_set.all()
+    print(f"{'SAME' if ok else 'DIFFERENT'} output: {len(order)} samples; actions max |diff| {a_diff:.1e}, "
+          f"state {s_diff:.1e}, masks {'equal' if m_same else 'differ'}; cloud frames with the same points "
+          f"{same_set.mean():.1%}, in the same FPS order {same_order.mean():.1%}")
+    return ok
 
 
 def main():
@@ -137,9 +170,14 @@ def main():
         make()
         return
     with tempfile.TemporaryDirectory() as out:
-        frames, samples, seconds = convert(out)
-    print(f"python zarr + numpy + pyarrow: {frames} frames, {samples} samples in {seconds:.2f} s: "
+        frames, samples, seconds, table = convert(out)
+    print(f"python zarr + numpy + fpsample + pyarrow: {frames} frames, {samples} samples in {seconds:.2f} s: "
           f"{frames / seconds:,.0f} frames/s")
+    if len(sys.argv) > 2:
+        if not compare(table, sys.argv[2]):
+            sys.exit(1)
+    else:
+        print("output not compared: pass the dataset `satdata ingest sim` wrote from this store (bench/run.sh sim)")
 
 
 if __name__ == "__main__":

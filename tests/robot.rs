@@ -766,6 +766,8 @@ fn bad_recordings_fail_alone_naming_file_topic_and_joint() {
             .map(|(_, r)| r.clone())
             .unwrap_or_else(|| panic!("{id} not skipped: {skips:?}"))
     };
+    // The copy cut at 60% ends inside its only chunk, one zstd block: nothing before the break can be
+    // decoded, and the error says the file is truncated (tests/robot_logs.rs checks recovered prefixes).
     let r = reason("b_truncated");
     assert!(
         r.contains("b_truncated.mcap") && r.contains("truncated"),
@@ -780,13 +782,12 @@ fn bad_recordings_fail_alone_naming_file_topic_and_joint() {
             "{r}"
         );
     }
-    let r = reason("d_no_pinky2/ep0001");
+    // A hand driver that stops publishing `pinky2` is merged by name like a second publisher: the frames
+    // its remaining messages cannot cover are dropped and reported (a name no message ever carries is an
+    // error, tests/robot_logs.rs), so d_no_pinky2's second demonstration is written, shorter.
     assert!(
-        r.contains("d_no_pinky2.mcap")
-            && r.contains("/xhand/joint_states")
-            && r.contains("`pinky2`")
-            && r.contains("right_hand_pinky_joint2"),
-        "{r}"
+        skips.iter().all(|(e, _)| !e.starts_with("d_no_pinky2")),
+        "{skips:?}"
     );
     let r = reason("e_no_z/ep0001");
     assert!(
@@ -807,9 +808,9 @@ fn bad_recordings_fail_alone_naming_file_topic_and_joint() {
         r.contains("g_no_start.mcap") && r.contains("no `start` marker on /episode/marker"),
         "{r}"
     );
-    assert_eq!(skips.len(), 1 + 2 + 3 + 1, "{skips:?}");
-    // Everything else goes on: a_good (2), and the first demonstration of d, e and f.
-    assert_eq!(s["episodes"], 2 + 3, "{s}");
+    assert_eq!(skips.len(), 1 + 2 + 2 + 1, "{skips:?}");
+    // Everything else goes on: a_good (2), d (2), and the first demonstration of e and f.
+    assert_eq!(s["episodes"], 2 + 2 + 2, "{s}");
 
     // A mapping that names a joint the embodiment lacks fails up front, naming the file and joint.
     let bad = dir.path().join("bad.toml");

@@ -263,6 +263,8 @@ pub struct ResolvedJoint {
     pub factor: f64,
     /// Offset.
     pub offset: f64,
+    /// The codebook joint is continuous (its angle wraps at +-pi): interpolated the short way round.
+    pub continuous: bool,
 }
 
 /// A checked mapping, ready to use.
@@ -371,11 +373,15 @@ impl Mapping {
                         t.topic, e.joint
                     ));
                 }
+                let continuous = emb
+                    .joint_index(&e.joint)
+                    .is_some_and(|i| emb.joints[i].continuous);
                 resolved.push(ResolvedJoint {
                     name: e.name.clone(),
                     joint: e.joint.clone(),
                     factor: sign * scale,
                     offset,
+                    continuous,
                 });
             }
             topics.push((t.topic.clone(), resolved));

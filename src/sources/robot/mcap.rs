@@ -2,6 +2,10 @@
 //! `ros1` (`ros1msg`, `ros1`); zstd, lz4 and uncompressed chunks; indexed files (a summary with
 //! statistics and chunk indexes) and unindexed ones (read by a linear scan).
 //!
+//! A file that ends early (a recorder that crashed: no summary, no footer, no end magic, maybe a partial
+//! record) is read up to its last complete record: [`damage`] finds that point, every message before it
+//! is recovered, and the loss is reported ([`Damage::note`]) instead of failing the file.
+//!
 //! The schemas are not parsed: satdata decodes the message types it knows by name, so a schema that other
 //! tools fail to parse (service events, IDL) does not stop a file from being inspected or ingested.
 
@@ -30,6 +34,67 @@ fn mcap_error(path: &Path, what: &str, e: mcap::McapError) -> SourceError {
 
 /// Channel id -> (topic, schema name, message encoding).
 type Channels = HashMap<u16, (Arc<str>, String, String)>;
+
+/// Where a file that does not end with the MCAP end magic stops being readable.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Damage {
+    /// Bytes of the file.
+    pub len: usize,
+    /// Bytes up to the end of the last complete top-level record (the rest is lost).
+    pub readable: usize,
+}
+
+impl Damage {
+    /// A one-line warning for the summary: what was lost and how to rebuild the index.
+    pub fn note(&self, path: &Path, recovered: u64) -> String {
+        format!(
+            "{}: MCAP truncated (no end magic, summary or footer: the recorder did not finish it):              recovered {recovered} messages from the first {} of {} bytes; the last {} bytes (a partial              record, and any message in it) are lost. `mcap recover` rewrites such a file with an index",
+            path.display(),
+            self.readable,
+            self.len,
+            self.len - self.readable
+        )
+    }
+}
+
+/// None for a file that ends with the end magic; otherwise where its last complete top-level record ends
+/// (records are opcode u8, length u64 little-endian, body).
+pub fn damage(buf: &[u8]) -> Option<Damage> {
+    let magic = mcap::MAGIC.len();
+    if buf.len() >= 2 * magic && buf.ends_with(mcap::MAGIC) {
+        return None;
+    }
+    let mut pos = magic.min(buf.len());
+    while let Some(head) = buf.get(pos..pos + 9) {
+        let mut len = [0u8; 8];
+        len.copy_from_slice(&head[1..9]);
+        let end = usize::try_from(u64::from_le_bytes(len))
+            .ok()
+            .and_then(|l| (pos + 9).checked_add(l));
+        match end {
+            Some(end) if end <= buf.len() => pos = end,
+            _ => break,
+        }
+    }
+    Some(Damage {
+        len: buf.len(),
+        readable: pos,
+    })
+}
+
+/// The damage of the MCAP file at `path`, as a warning naming how many messages were recovered.
+pub(crate) fn damage_note(path: &Path) -> Result<Option<String>, SourceError> {
+    let buf = map(path)?;
+    let Some(d) = damage(&buf) else {
+        return Ok(None);
+    };
+    let mut n = 0u64;
+    scan(path, &buf, |_, _, _, _| {
+        n += 1;
+        Ok(())
+    })?;
+    Ok(Some(d.note(path, n)))
+}
 
 /// The profile of the header record.
 fn profile(buf: &[u8]) -> Option<String> {
@@ -88,6 +153,9 @@ pub(crate) fn info(path: &Path) -> Result<FileInfo, SourceError> {
         out.end_ns = Some(out.end_ns.map_or(log_time, |s| s.max(log_time)));
         Ok(())
     })?;
+    if let Some(d) = damage(&buf) {
+        out.notes.push(d.note(path, out.messages));
+    }
     for (id, (topic, ty, enc)) in &channels {
         let e = out
             .topics
@@ -109,19 +177,29 @@ fn compression_name(c: &str) -> String {
 }
 
 fn chunk_compressions(buf: &[u8]) -> BTreeSet<String> {
-    let Ok(reader) = mcap::read::LinearReader::new(buf) else {
+    let (buf, options) = match damage(buf) {
+        Some(d) => (
+            &buf[..d.readable],
+            enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic),
+        ),
+        None => (buf, enumset::EnumSet::empty()),
+    };
+    let Ok(reader) = mcap::read::LinearReader::new_with_options(buf, options) else {
         return BTreeSet::new();
     };
+    // A reader error repeats forever: stop at the first one.
     reader
+        .map_while(Result::ok)
         .filter_map(|r| match r {
-            Ok(Record::Chunk { header, .. }) => Some(compression_name(&header.compression)),
+            Record::Chunk { header, .. } => Some(compression_name(&header.compression)),
             _ => None,
         })
         .collect()
 }
 
 /// Reads every record (inside chunks too), calling `on_message(channels so far, channel, log_time, data)`
-/// for each message; returns the channels. A truncated or corrupt file is an error that says how far it got.
+/// for each message; returns the channels. A file without its end (see [`damage`]) is read up to its last
+/// complete record; a corrupt record before that is an error that says how far it got.
 fn scan(
     path: &Path,
     buf: &[u8],
@@ -130,14 +208,15 @@ fn scan(
     let mut schemas: HashMap<u16, String> = HashMap::new();
     let mut channels: Channels = HashMap::new();
     let mut seen = 0u64;
-    let reader = mcap::read::ChunkFlattener::new(buf).map_err(|e| mcap_error(path, "header", e))?;
-    for record in reader {
-        let record = record.map_err(|e| {
-            SourceError::format(
-                path,
-                format!("MCAP damaged or truncated after {seen} messages: {e}"),
-            )
-        })?;
+    let damaged = damage(buf);
+    let (whole, options) = match &damaged {
+        Some(d) => (
+            &buf[..d.readable],
+            enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic),
+        ),
+        None => (buf, enumset::EnumSet::empty()),
+    };
+    let mut handle = |record: Record<'_>, seen: &mut u64| -> Result<(), SourceError> {
         match record {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, header.name);
@@ -150,14 +229,101 @@ fn scan(
                 );
             }
             Record::Message { header, data } => {
-                seen += 1;
+                *seen += 1;
                 on_message(&channels, header.channel_id, header.log_time, data)
                     .map_err(|m| SourceError::format(path, format!("MCAP message {seen}: {m}")))?;
             }
             _ => {}
         }
+        Ok(())
+    };
+    let reader = mcap::read::ChunkFlattener::new_with_options(whole, options)
+        .map_err(|e| mcap_error(path, "header", e))?;
+    for record in reader {
+        let record = record.map_err(|e| {
+            SourceError::format(
+                path,
+                format!("MCAP damaged or truncated after {seen} messages: {e}"),
+            )
+        })?;
+        handle(record, &mut seen)?;
+    }
+    // The record the file breaks in: a chunk's complete inner records are recovered.
+    if let Some(d) = &damaged {
+        for (op, body) in partial_chunk_records(&buf[d.readable..]) {
+            match mcap::read::parse_record(op, &body) {
+                Ok(record) => handle(record, &mut seen)?,
+                Err(_) => break,
+            }
+        }
     }
     Ok(channels)
+}
+
+/// The complete records inside a chunk cut off by the end of the file (`tail` starts at the chunk's
+/// opcode): uncompressed chunks directly, zstd chunks through a streaming decoder that yields the
+/// decompressed prefix. Any other record, or an lz4 chunk, gives nothing.
+fn partial_chunk_records(tail: &[u8]) -> Vec<(u8, Vec<u8>)> {
+    const CHUNK: u8 = 0x06;
+    let mut out = Vec::new();
+    if tail.first() != Some(&CHUNK) || tail.len() < 9 {
+        return out;
+    }
+    let body = &tail[9..];
+    let u64_at = |b: &[u8], at: usize| -> Option<u64> {
+        let mut x = [0u8; 8];
+        x.copy_from_slice(b.get(at..at + 8)?);
+        Some(u64::from_le_bytes(x))
+    };
+    // message_start_time, message_end_time, uncompressed_size (u64 each), uncompressed_crc (u32),
+    // compression (u32 length + bytes), records length (u64), records.
+    let Some(uncompressed) = u64_at(body, 16) else {
+        return out;
+    };
+    let Some(name_len) = body
+        .get(28..32)
+        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    else {
+        return out;
+    };
+    let name_end = 32 + name_len as usize;
+    let Some(compression) = body.get(32..name_end) else {
+        return out;
+    };
+    let Some(records) = body.get(name_end + 8..) else {
+        return out;
+    };
+    let data: Vec<u8> = match compression {
+        b"" => records.to_vec(),
+        b"zstd" => {
+            use std::io::Read;
+            let mut data = Vec::new();
+            if let Ok(d) = zstd::stream::read::Decoder::new(records) {
+                // A read error marks the cut; what was decoded before it is kept. Bounded by the size
+                // the chunk header declares (at most 1 GiB).
+                let limit = uncompressed.min(1 << 30);
+                let _ = d.take(limit).read_to_end(&mut data);
+            }
+            data
+        }
+        _ => return out,
+    };
+    let mut pos = 0usize;
+    while let Some(head) = data.get(pos..pos + 9) {
+        let len = u64::from_le_bytes([
+            head[1], head[2], head[3], head[4], head[5], head[6], head[7], head[8],
+        ]);
+        let Some(end) = usize::try_from(len)
+            .ok()
+            .and_then(|l| (pos + 9).checked_add(l))
+            .filter(|&e| e <= data.len())
+        else {
+            break;
+        };
+        out.push((head[0], data[pos + 9..end].to_vec()));
+        pos = end;
+    }
+    out
 }
 
 fn encoding_of(path: &Path, topic: &str, message_encoding: &str) -> Result<Encoding, SourceError> {

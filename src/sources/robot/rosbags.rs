@@ -145,6 +145,24 @@ mod imp {
         })
     }
 
+    /// A rosbags error, with the fix for a ROS1 bag whose index is missing or damaged (the recorder
+    /// stopped before writing it: rosbags reads only indexed bags).
+    fn bag_error(path: &Path, container: Container, e: String) -> SourceError {
+        let unindexed = e.contains("not indexed") || e.contains("index looks damaged");
+        if container == Container::Ros1Bag && unindexed {
+            let name = path.display();
+            return SourceError::format(
+                path,
+                format!(
+                    "{e}: the ROS1 bag has no usable index (a recording that did not finish). Rebuild it \
+                     with `rosbag reindex {name}` (ROS1; keeps the original as .orig.bag), then ingest \
+                     the reindexed bag"
+                ),
+            );
+        }
+        SourceError::format(path, e)
+    }
+
     fn python_error(py: Python<'_>, e: PyErr) -> String {
         let name = e
             .get_type(py)
@@ -175,7 +193,7 @@ mod imp {
             let compression: Vec<String> = get("compression")?.extract()?;
             Ok((conns, messages, start, end, compression))
         })
-        .map_err(|e| SourceError::format(path, e))?;
+        .map_err(|e| bag_error(path, container, e))?;
         let mut out = FileInfo {
             indexed: true,
             messages,
@@ -241,7 +259,7 @@ mod imp {
             }
             Ok((conns, raw))
         })
-        .map_err(|e| SourceError::format(path, e))?;
+        .map_err(|e| bag_error(path, container, e))?;
         let mut result = ReadResult::default();
         let mut encodings = std::collections::BTreeMap::new();
         for (topic, ty, enc) in conns {

@@ -184,9 +184,19 @@ impl RobotSource {
         }
         let read = recording.read(&request)?;
         let by_topic = group(&read);
+        let mut damaged = Vec::new();
+        if recording.container == super::recording::Container::Mcap {
+            for f in &recording.files {
+                if let Some(note) = super::mcap::damage_note(f)? {
+                    damaged.push(note);
+                }
+            }
+        }
 
-        // Joints.
-        let mut streams = Vec::with_capacity(self.mapping.topics.len());
+        // Joints: one stream per publisher of a topic (the set of mapped names its messages carry), each
+        // filling its own episode columns.
+        let mut streams: Vec<(JointStream, Vec<usize>, String)> = Vec::new();
+        let mut first_col = 0usize;
         for (topic, joints) in &self.mapping.topics {
             require_topic(recording, &read.topics, topic, "[[joints]] topic")?;
             require_type(
@@ -199,7 +209,11 @@ impl RobotSource {
                 .get(topic.as_str())
                 .map(Vec::as_slice)
                 .unwrap_or(&[]);
-            streams.push(self.joint_stream(recording, topic, joints, msgs)?);
+            for (stream, cols) in self.joint_streams(recording, topic, joints, msgs)? {
+                let cols = cols.iter().map(|c| first_col + c).collect();
+                streams.push((stream, cols, topic.clone()));
+            }
+            first_col += joints.len();
         }
         for (p, (topic, _)) in m.poses.iter().zip(&self.mapping.poses) {
             require_topic(recording, &read.topics, topic, "[[poses]] topic")?;
@@ -221,16 +235,12 @@ impl RobotSource {
                 .get(topic.as_str())
                 .map(Vec::as_slice)
                 .unwrap_or(&[]);
-            streams.push(self.pose_stream(recording, topic, kind, p.extrinsic, msgs)?);
+            let stream = self.pose_stream(recording, topic, kind, p.extrinsic, msgs)?;
+            let cols = (first_col..first_col + stream.width).collect();
+            first_col += stream.width;
+            streams.push((stream, cols, topic.clone()));
         }
-        let stream_topics: Vec<&str> = self
-            .mapping
-            .topics
-            .iter()
-            .map(|(t, _)| t.as_str())
-            .chain(self.mapping.poses.iter().map(|(t, _)| t.as_str()))
-            .collect();
-        let (reference, others) = streams
+        let ((reference, reference_cols, _), others) = streams
             .split_first()
             .expect("the mapping has a joint topic");
         if reference.times.is_empty() {
@@ -247,22 +257,29 @@ impl RobotSource {
                 ),
             ));
         }
-        let d: usize = streams.iter().map(|s| s.width).sum();
+        let d: usize = first_col;
         let mut times = Vec::with_capacity(reference.times.len());
         let mut values = Vec::with_capacity(reference.times.len() * d);
         let mut dropped: BTreeMap<&str, usize> = BTreeMap::new();
         let max_ns = (m.max_interval * 1e9) as i64;
         let mut row = vec![0.0; d];
+        let mut tmp = vec![0.0; d];
         'frames: for (k, &t) in reference.times.iter().enumerate() {
-            row[..reference.width]
-                .copy_from_slice(&reference.values[k * reference.width..(k + 1) * reference.width]);
-            let mut col = reference.width;
-            for (s, topic) in others.iter().zip(&stream_topics[1..]) {
-                if !s.sample(t, max_ns, &mut row[col..col + s.width]) {
-                    *dropped.entry(topic).or_insert(0) += 1;
+            let w = reference.width;
+            for (c, v) in reference_cols
+                .iter()
+                .zip(&reference.values[k * w..(k + 1) * w])
+            {
+                row[*c] = *v;
+            }
+            for (s, cols, topic) in others {
+                if !s.sample(t, max_ns, &mut tmp[..s.width]) {
+                    *dropped.entry(topic.as_str()).or_insert(0) += 1;
                     continue 'frames;
                 }
-                col += s.width;
+                for (c, v) in cols.iter().zip(&tmp[..s.width]) {
+                    row[*c] = *v;
+                }
             }
             times.push(t);
             values.extend_from_slice(&row);
@@ -272,16 +289,18 @@ impl RobotSource {
                 .iter()
                 .map(|(t, n)| format!("{n} without a sample of {t} within {} s", m.max_interval))
                 .collect();
-            let note = format!(
+            damaged.push(format!(
                 "{} of {} frames of {} dropped ({})",
                 reference.times.len() - times.len(),
                 reference.times.len(),
                 self.mapping.topics[0].0,
                 what.join("; ")
-            );
-            if let Ok(mut n) = self.notes.lock() {
-                n.insert(id.to_string(), note);
-            }
+            ));
+        }
+        if !damaged.is_empty()
+            && let Ok(mut n) = self.notes.lock()
+        {
+            n.insert(id.to_string(), damaged.join("; "));
         }
         let Some(&t0) = times.first() else {
             return Err(SourceError::format(
@@ -427,6 +446,9 @@ impl RobotSource {
         metadata.insert("container".into(), recording.container.as_str().to_string());
         metadata.insert("start_time_ns".into(), t0.to_string());
         metadata.insert("mapping".into(), self.mapping.path.display().to_string());
+        if !damaged.is_empty() {
+            metadata.insert("notes".into(), damaged.join("; "));
+        }
         let episode = Episode {
             id: id.to_string(),
             source: "robot".into(),
@@ -467,6 +489,7 @@ impl RobotSource {
             times: Vec::with_capacity(msgs.len()),
             values: Vec::with_capacity(msgs.len() * 9),
             pose: true,
+            angle: vec![false; 9],
         };
         for (k, raw) in msgs.iter().enumerate() {
             let (header, pose) = match decode::decode(kind, &raw.data, raw.encoding)
@@ -497,24 +520,25 @@ impl RobotSource {
         Ok(s)
     }
 
-    fn joint_stream(
+    /// A JointState topic's samples, one stream per publisher: messages are grouped by the set of mapped
+    /// names they carry (an arm driver and a gripper driver on one `/joint_states` each publish a subset),
+    /// and each mapped name is taken from the first group (in order of first message) that carries it.
+    /// Returns the streams with the topic columns (indices into `joints`) each fills; the stream holding
+    /// the topic's first mapped joint comes first.
+    fn joint_streams(
         &self,
         recording: &Recording,
         topic: &str,
         joints: &[super::mapping::ResolvedJoint],
         msgs: &[&RawMessage],
-    ) -> Result<JointStream, SourceError> {
+    ) -> Result<Vec<(JointStream, Vec<usize>)>, SourceError> {
         let clock = self.mapping.mapping.clock;
-        let width = joints.len();
-        let mut s = JointStream {
-            width,
-            times: Vec::with_capacity(msgs.len()),
-            values: Vec::with_capacity(msgs.len() * width),
-            pose: false,
-        };
-        // Column of each mapped name, cached while the message's names stay the same.
+        // Per group (keyed by the mapped columns present, in mapping order): its samples.
+        let mut groups: Vec<(Vec<usize>, JointStream)> = Vec::new();
+        // Message columns of each mapped joint, cached while the message's names stay the same.
         let mut names: Vec<String> = Vec::new();
-        let mut cols: Vec<usize> = Vec::new();
+        let mut present: Vec<(usize, usize)> = Vec::new();
+        let mut seen_names: BTreeSet<String> = BTreeSet::new();
         for (k, raw) in msgs.iter().enumerate() {
             let js = match decode::decode(MessageType::JointState, &raw.data, raw.encoding)
                 .map_err(|e| message_error(recording, topic, k, raw.log_time, e))?
@@ -523,25 +547,6 @@ impl RobotSource {
                 _ => unreachable!("decoded as sensor_msgs/JointState"),
             };
             let at = |what: String| message_error(recording, topic, k, raw.log_time, what);
-            let t = message_time(clock, js.header.stamp, raw.log_time).map_err(at)?;
-            s.check_next(t, clock).map_err(at)?;
-            if js.name != names {
-                cols.clear();
-                for j in joints {
-                    match js.name.iter().position(|n| *n == j.name) {
-                        Some(c) => cols.push(c),
-                        None => {
-                            return Err(at(format!(
-                                "joint `{}` (mapped to `{}`) is not in the message; its names: {}",
-                                j.name,
-                                j.joint,
-                                js.name.join(", ")
-                            )));
-                        }
-                    }
-                }
-                names = js.name.clone();
-            }
             if js.position.len() != js.name.len() {
                 return Err(at(format!(
                     "{} positions for {} names",
@@ -549,16 +554,114 @@ impl RobotSource {
                     js.name.len()
                 )));
             }
-            for (j, &c) in joints.iter().zip(&cols) {
+            if js.name != names {
+                present = joints
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(j, rj)| {
+                        js.name.iter().position(|n| *n == rj.name).map(|c| (j, c))
+                    })
+                    .collect();
+                names = js.name.clone();
+                if seen_names.len() < 4096 {
+                    seen_names.extend(js.name.iter().cloned());
+                }
+            }
+            if present.is_empty() {
+                continue; // a publisher of names this mapping does not use
+            }
+            let key: Vec<usize> = present.iter().map(|p| p.0).collect();
+            let g = match groups.iter().position(|(k, _)| *k == key) {
+                Some(g) => g,
+                None => {
+                    groups.push((
+                        key.clone(),
+                        JointStream {
+                            width: key.len(),
+                            times: Vec::new(),
+                            values: Vec::new(),
+                            pose: false,
+                            angle: key.iter().map(|&j| joints[j].continuous).collect(),
+                        },
+                    ));
+                    groups.len() - 1
+                }
+            };
+            let s = &mut groups[g].1;
+            let t = message_time(clock, js.header.stamp, raw.log_time).map_err(at)?;
+            s.check_next(t, clock).map_err(at)?;
+            for &(j, c) in &present {
                 let v = js.position[c];
                 if !v.is_finite() {
-                    return Err(at(format!("joint `{}` position is {v}", j.name)));
+                    return Err(at(format!("joint `{}` position is {v}", joints[j].name)));
                 }
-                s.values.push(j.factor * v + j.offset);
+                s.values.push(joints[j].factor * v + joints[j].offset);
             }
             s.times.push(t);
         }
-        Ok(s)
+        if msgs.is_empty() {
+            // No messages in this window: an empty stream, reported by the caller.
+            let all: Vec<usize> = (0..joints.len()).collect();
+            let stream = JointStream {
+                width: joints.len(),
+                times: Vec::new(),
+                values: Vec::new(),
+                pose: false,
+                angle: joints.iter().map(|j| j.continuous).collect(),
+            };
+            return Ok(vec![(stream, all)]);
+        }
+        // Each mapped joint from the first group that carries it.
+        let mut owner: Vec<Option<usize>> = vec![None; joints.len()];
+        for (g, (key, _)) in groups.iter().enumerate() {
+            for &j in key {
+                owner[j].get_or_insert(g);
+            }
+        }
+        if let Some(j) = owner.iter().position(Option::is_none) {
+            let mut have: Vec<&str> = seen_names.iter().map(String::as_str).collect();
+            have.truncate(64);
+            return Err(SourceError::format(
+                &recording.path,
+                format!(
+                    "topic {topic}: joint `{}` (mapped to `{}`) is in no message{}; the names its messages carry: {}",
+                    joints[j].name,
+                    joints[j].joint,
+                    if msgs.is_empty() {
+                        " (the topic has no messages here)"
+                    } else {
+                        ""
+                    },
+                    if have.is_empty() {
+                        "none".to_string()
+                    } else {
+                        have.join(", ")
+                    }
+                ),
+            ));
+        }
+        let mut out = Vec::new();
+        for (g, (key, stream)) in groups.into_iter().enumerate() {
+            let keep: Vec<usize> = (0..key.len())
+                .filter(|&i| owner[key[i]] == Some(g))
+                .collect();
+            if keep.is_empty() {
+                continue;
+            }
+            let cols: Vec<usize> = keep.iter().map(|&i| key[i]).collect();
+            let stream = if keep.len() == key.len() {
+                stream
+            } else {
+                stream.select(&keep)
+            };
+            out.push((stream, cols));
+        }
+        // The stream with the topic's first mapped joint first (it times the episode for the first topic).
+        if let Some(first) = out.iter().position(|(_, cols)| cols.contains(&0)) {
+            let s = out.remove(first);
+            out.insert(0, s);
+        }
+        Ok(out)
     }
 }
 
@@ -569,9 +672,28 @@ struct JointStream {
     values: Vec<f64>,
     /// A pose stream: translation, then a 6D rotation that is re-orthonormalized after interpolation.
     pose: bool,
+    /// Per column: a continuous joint's angle, interpolated the short way round (as the resampler
+    /// unwraps it: the step between two samples is taken modulo 2 pi into [-pi, pi]).
+    angle: Vec<bool>,
 }
 
 impl JointStream {
+    /// The stream of columns `keep` only.
+    fn select(&self, keep: &[usize]) -> JointStream {
+        let w = self.width;
+        JointStream {
+            width: keep.len(),
+            times: self.times.clone(),
+            values: self
+                .values
+                .chunks_exact(w.max(1))
+                .flat_map(|row| keep.iter().map(move |&i| row[i]))
+                .collect(),
+            pose: self.pose,
+            angle: keep.iter().map(|&i| self.angle[i]).collect(),
+        }
+    }
+
     /// Checks that a sample at `t` may follow the ones so far: stamps must increase.
     fn check_next(&self, t: i64, clock: Clock) -> Result<(), String> {
         match self.times.last() {
@@ -610,7 +732,11 @@ impl JointStream {
             &self.values[i * w..(i + 1) * w],
         );
         for k in 0..w {
-            out[k] = v0[k] + (v1[k] - v0[k]) * a;
+            let mut step = v1[k] - v0[k];
+            if self.angle[k] {
+                step -= std::f64::consts::TAU * (step / std::f64::consts::TAU).round();
+            }
+            out[k] = v0[k] + step * a;
         }
         if self.pose {
             orthonormalize_rot6d(&mut out[3..9]);
@@ -813,10 +939,14 @@ impl Source for RobotSource {
                         index: entries.len(),
                         path: Some(path.clone()),
                     });
-                    let (path, error) = match e {
+                    let (path, mut error) = match e {
                         SourceError::Format { path, message } => (path, message),
                         other => (path, other.to_string()),
                     };
+                    // A recording cut short that yields too little to list: say so.
+                    if let Ok(Some(note)) = super::mcap::damage_note(&path) {
+                        error = format!("{error} ({note})");
+                    }
                     entries.push(Entry::Failed { path, error });
                 }
             }
