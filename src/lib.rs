@@ -55,6 +55,7 @@ pub mod chunk;
 pub mod codebook;
 pub mod episode;
 pub mod fsio;
+pub mod joint_limits;
 pub mod limits;
 pub mod npy;
 mod parse_error;

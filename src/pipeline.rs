@@ -40,6 +40,8 @@ pub struct IngestOptions {
     pub overwrite: bool,
     /// Go on from an interrupted build of the same inputs and options.
     pub resume: bool,
+    /// Values beyond the codebook's joint limits: clamp or keep (counted either way).
+    pub limits: crate::joint_limits::LimitPolicy,
 }
 
 impl Default for IngestOptions {
@@ -64,6 +66,7 @@ impl Default for IngestOptions {
             writer: ShardWriterOptions::default(),
             overwrite: false,
             resume: false,
+            limits: crate::joint_limits::LimitPolicy::default(),
         }
     }
 }
@@ -107,6 +110,8 @@ pub struct RunSummary {
     pub seconds: f64,
     /// Per-source counts.
     pub sources: Vec<SourceEntry>,
+    /// Joint values beyond the codebook limits, per joint, and the policy applied to them.
+    pub limits: crate::joint_limits::LimitReport,
 }
 
 /// An episode turned into samples.
@@ -118,6 +123,8 @@ struct PreparedEpisode {
     frames: u64,
     gaps: u64,
     frames_without_cloud: u64,
+    embodiment: String,
+    beyond_limits: crate::joint_limits::LimitCounts,
 }
 
 type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
@@ -169,6 +176,10 @@ pub fn ingest(
         embodiments: BTreeSet::new(),
         shards: Vec::new(),
         seen: HashSet::new(),
+        limits: crate::joint_limits::LimitReport {
+            policy: options.limits,
+            ..Default::default()
+        },
     };
     // Inputs whose samples are all in the completed shards: counted from the journal, not loaded again.
     for record in &resume.items {
@@ -217,6 +228,8 @@ pub fn ingest(
                                     frames: ep.frames,
                                     gaps: ep.gaps,
                                     frames_without_cloud: ep.frames_without_cloud,
+                                    embodiment: ep.embodiment.clone(),
+                                    beyond_limits: ep.beyond_limits.clone(),
                                 };
                                 to_write.extend(ep.samples);
                                 o
@@ -299,6 +312,7 @@ pub fn ingest(
     manifest.totals = c.totals.clone();
     manifest.shards = c.shards.clone();
     manifest.skipped = c.skipped.clone();
+    manifest.limits = c.limits.clone();
     manifest.write(build.dir())?;
     build.commit()?;
 
@@ -314,6 +328,7 @@ pub fn ingest(
         frames_without_cloud: c.totals.frames_without_cloud,
         seconds: started.elapsed().as_secs_f64(),
         sources: manifest.sources,
+        limits: c.limits,
     })
 }
 
@@ -325,6 +340,7 @@ struct Collected {
     embodiments: BTreeSet<u16>,
     shards: Vec<crate::shard::ShardEntry>,
     seen: HashSet<(usize, String)>,
+    limits: crate::joint_limits::LimitReport,
 }
 
 impl Collected {
@@ -339,7 +355,10 @@ impl Collected {
                 frames,
                 gaps,
                 frames_without_cloud,
+                embodiment,
+                beyond_limits,
             } => {
+                self.limits.add(&embodiment, &beyond_limits);
                 self.seen.insert((s, id));
                 self.per_source[s].0 += 1;
                 self.totals.episodes += 1;
@@ -509,7 +528,7 @@ fn prepare_episode(
         })
         .collect();
     let groups = crate::codebook::rot6d_groups(&tokens.rotation, codebook.vocabulary());
-    let ordered = Episode {
+    let mut ordered = Episode {
         joint_names: cols
             .iter()
             .map(|&(j, _)| emb.joints[j].name.clone())
@@ -518,6 +537,7 @@ fn prepare_episode(
         actions: ep.actions.as_ref().map(reorder),
         ..ep
     };
+    let beyond_limits = crate::joint_limits::apply(&mut ordered, emb, options.limits);
     let resampled = resample::resample(&ordered, &interp, &groups, &options.resample);
 
     let plans: Vec<Vec<chunk::ChunkPlan>> = resampled
@@ -610,5 +630,7 @@ fn prepare_episode(
         frames,
         gaps: resampled.gaps.len() as u64,
         frames_without_cloud: resampled.frames_without_cloud as u64,
+        embodiment: emb.name.clone(),
+        beyond_limits,
     })
 }

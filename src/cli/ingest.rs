@@ -8,6 +8,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use satdata::episode::Domain;
+use satdata::joint_limits::LimitPolicy;
 use satdata::pipeline::{self, IngestOptions, RunSummary};
 use satdata::sources::Source;
 use satdata::sources::human::depth::{DepthOptions, Intrinsics};
@@ -98,6 +99,9 @@ enum SourceCommand {
         /// Reward rule: keep HDF5 episodes whose return (sum of rewards) is at least this.
         #[arg(long, allow_negative_numbers = true)]
         min_return: Option<f64>,
+        /// Keep cloud points at exactly (0, 0, 0) (by default they are dropped as DP3's zero padding).
+        #[arg(long)]
+        keep_origin_points: bool,
         #[command(flatten)]
         common: CommonArgs,
     },
@@ -258,6 +262,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             keep_all,
             success_steps,
             min_return,
+            keep_origin_points,
             common,
         } => {
             let source = SimSource::new(
@@ -269,6 +274,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                         min_success_steps: *success_steps,
                         min_return: *min_return,
                     },
+                    keep_origin_points: *keep_origin_points,
                 },
                 &codebook,
             )?;
@@ -396,6 +402,26 @@ fn report(s: &RunSummary, filter: Option<&FilterCounts>, out: &Output) -> anyhow
         s.skipped.len(),
         s.seconds
     ));
+    if s.limits.values > 0 {
+        let mut worst: Vec<(&String, &u64)> = s.limits.per_joint.iter().collect();
+        worst.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+        let list: Vec<String> = worst
+            .iter()
+            .take(8)
+            .map(|(j, n)| format!("{j} {n}"))
+            .collect();
+        out.say(format!(
+            "joint limits: {} value(s) beyond the codebook limits in {} joint(s), {} ({}{})",
+            s.limits.values,
+            s.limits.per_joint.len(),
+            match s.limits.policy {
+                LimitPolicy::Clamp => "clamped (--limits keep writes them as recorded)",
+                LimitPolicy::Keep => "kept as recorded",
+            },
+            list.join(", "),
+            if worst.len() > 8 { ", ..." } else { "" }
+        ));
+    }
     if let Some(f) = filter {
         out.say(format!(
             "success filter: kept {} episode(s), dropped {} unsuccessful",

@@ -1,7 +1,8 @@
 //! The dataset-shaping flags every command that writes a dataset shares (`ingest SOURCE`, `retarget
 //! --dataset`), with their defaults taken from the library's [`IngestOptions::default`].
 
-use clap::Args;
+use clap::{Args, ValueEnum};
+use satdata::joint_limits::LimitPolicy;
 use satdata::chunk::ChunkOptions;
 use satdata::pipeline::IngestOptions;
 use satdata::pointcloud::{CloudOptions, CropBox};
@@ -56,6 +57,37 @@ pub struct PipelineArgs {
     /// zstd compression level.
     #[arg(long, default_value_t = defaults().writer.zstd_level)]
     pub zstd_level: i32,
+    /// Joint values beyond the codebook limits: `clamp` them onto the limits, or `keep` them as recorded.
+    /// Either way they are counted per joint in the summary and the manifest.
+    #[arg(long, value_enum, default_value_t = LimitsArg::from(defaults().limits))]
+    pub limits: LimitsArg,
+}
+
+/// `--limits`: what happens to joint values beyond the codebook limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LimitsArg {
+    /// Move them onto the nearest limit.
+    Clamp,
+    /// Write them as recorded.
+    Keep,
+}
+
+impl From<LimitPolicy> for LimitsArg {
+    fn from(p: LimitPolicy) -> LimitsArg {
+        match p {
+            LimitPolicy::Clamp => LimitsArg::Clamp,
+            LimitPolicy::Keep => LimitsArg::Keep,
+        }
+    }
+}
+
+impl From<LimitsArg> for LimitPolicy {
+    fn from(a: LimitsArg) -> LimitPolicy {
+        match a {
+            LimitsArg::Clamp => LimitPolicy::Clamp,
+            LimitsArg::Keep => LimitPolicy::Keep,
+        }
+    }
 }
 
 impl PipelineArgs {
@@ -93,6 +125,7 @@ impl PipelineArgs {
             },
             overwrite,
             resume: false,
+            limits: self.limits.into(),
         })
     }
 }

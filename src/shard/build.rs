@@ -49,6 +49,12 @@ pub enum Outcome {
         gaps: u64,
         /// Frames without a fresh cloud.
         frames_without_cloud: u64,
+        /// Embodiment name (keys the joint-limit counts).
+        #[serde(default)]
+        embodiment: String,
+        /// Values beyond the codebook limits, per joint.
+        #[serde(default)]
+        beyond_limits: std::collections::BTreeMap<String, u64>,
     },
     /// Skipped, with the reason.
     Skipped(SkippedEpisode),
