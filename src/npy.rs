@@ -37,38 +37,75 @@ pub enum NpyError {
     },
 }
 
+/// The element types a parse accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Accept {
+    /// float32 and float64 only.
+    Floats,
+    /// Floats, signed and unsigned 8/32/64-bit integers, and bools (as 0 and 1).
+    Numbers,
+}
+
+/// Parses the bytes of a C-order `.npy` array into f64 values; the message says what was wrong.
+pub fn parse(bytes: &[u8], accept: Accept) -> Result<NpyArray, String> {
+    let npy = npyz::NpyFile::new(bytes).map_err(|e| format!("not a .npy file: {e}"))?;
+    if npy.order() != npyz::Order::C {
+        return Err(
+            "Fortran-order arrays are not supported: save with np.ascontiguousarray".into(),
+        );
+    }
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let dtype = npy.dtype().descr();
+    let truncated = |e: std::io::Error| format!("truncated data: {e}");
+    macro_rules! try_as {
+        ($npy:expr, $($t:ty),*) => {{
+            let npy = $npy;
+            $(
+                let npy = match npy.try_data::<$t>() {
+                    Ok(data) => {
+                        let values = data
+                            .into_iter()
+                            .map(|v| v.map(|x| x as f64))
+                            .collect::<Result<Vec<f64>, _>>()
+                            .map_err(truncated)?;
+                        return Ok(NpyArray { shape, values });
+                    }
+                    Err(npy) => npy,
+                };
+            )*
+            npy
+        }};
+    }
+    let npy = try_as!(npy, f64, f32);
+    if accept == Accept::Floats {
+        return Err(format!("dtype {dtype}: expected float32 or float64"));
+    }
+    let npy = try_as!(npy, i64, i32, u8, i8, u32, u64);
+    match npy.try_data::<bool>() {
+        Ok(data) => {
+            let values = data
+                .into_iter()
+                .map(|v| v.map(|b| if b { 1.0 } else { 0.0 }))
+                .collect::<Result<Vec<f64>, _>>()
+                .map_err(truncated)?;
+            Ok(NpyArray { shape, values })
+        }
+        Err(_) => Err(format!(
+            "dtype {dtype}: expected a float, integer or bool array"
+        )),
+    }
+}
+
 /// Reads a C-order float32 or float64 `.npy` file.
 pub fn read(path: &Path) -> Result<NpyArray, NpyError> {
-    let format = |message: String| NpyError::Format {
-        path: path.to_path_buf(),
-        message,
-    };
     let bytes = std::fs::read(path).map_err(|source| NpyError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let npy =
-        npyz::NpyFile::new(&bytes[..]).map_err(|e| format(format!("not a .npy file: {e}")))?;
-    if npy.order() != npyz::Order::C {
-        return Err(format(
-            "Fortran-order arrays are not supported: save with np.ascontiguousarray".into(),
-        ));
-    }
-    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
-    let dtype = npy.dtype().descr();
-    let values = match npy.try_data::<f64>() {
-        Ok(data) => data.into_iter().collect::<Result<Vec<f64>, _>>(),
-        Err(npy) => match npy.try_data::<f32>() {
-            Ok(data) => data.into_iter().map(|v| v.map(f64::from)).collect(),
-            Err(_) => {
-                return Err(format(format!(
-                    "dtype {dtype}: expected float32 or float64"
-                )));
-            }
-        },
-    }
-    .map_err(|e| format(format!("truncated data: {e}")))?;
-    Ok(NpyArray { shape, values })
+    parse(&bytes, Accept::Floats).map_err(|message| NpyError::Format {
+        path: path.to_path_buf(),
+        message,
+    })
 }
 
 /// Writes a little-endian `.npy` file of the given shape (C order).

@@ -49,6 +49,25 @@ pub struct KeypointTrack {
     pub metadata: BTreeMap<String, String>,
 }
 
+impl KeypointTrack {
+    /// An empty track of one hand whose points are in `frame` (recorded as the episode's `frame` fact).
+    pub fn new(side: Side, frame: &str) -> KeypointTrack {
+        KeypointTrack {
+            side,
+            frames: Vec::new(),
+            metadata: BTreeMap::from([("frame".to_string(), frame.to_string())]),
+        }
+    }
+
+    /// Empty tracks of both hands (right first) in `frame`.
+    pub fn both(frame: &str) -> Vec<KeypointTrack> {
+        Side::BOTH
+            .iter()
+            .map(|&side| KeypointTrack::new(side, frame))
+            .collect()
+    }
+}
+
 /// Aria landmark index of each MANO/MediaPipe keypoint (`None`: the thumb CMC, which MPS lacks).
 pub const ARIA_TO_MEDIAPIPE: [Option<usize>; KEYPOINTS] = [
     Some(5),
@@ -168,21 +187,15 @@ pub fn read_aria_csv(
     } else {
         "v1"
     };
-    let mut tracks: Vec<KeypointTrack> = Side::BOTH
-        .iter()
-        .map(|&side| KeypointTrack {
-            side,
-            frames: Vec::new(),
-            metadata: BTreeMap::from([
-                ("frame".to_string(), "Aria device frame (m)".to_string()),
-                ("aria_mps_format".to_string(), version.to_string()),
-                (
-                    "thumb_cmc".to_string(),
-                    "estimated from the palm (MPS has no thumb CMC landmark)".to_string(),
-                ),
-            ]),
-        })
-        .collect();
+    let mut tracks = KeypointTrack::both("Aria device frame (m)");
+    for t in tracks.iter_mut() {
+        t.metadata
+            .insert("aria_mps_format".to_string(), version.to_string());
+        t.metadata.insert(
+            "thumb_cmc".to_string(),
+            "estimated from the palm (MPS has no thumb CMC landmark)".to_string(),
+        );
+    }
     for (row, record) in reader.records().enumerate() {
         let record = record.map_err(|e| SourceError::format(path, format!("frame {row}: {e}")))?;
         let num = |c: usize, what: &str| -> Result<f64, SourceError> {
@@ -267,17 +280,7 @@ pub fn read_egoexo_json(path: &Path, rate: f64) -> Result<Vec<KeypointTrack>, So
         parsed.push((n, v));
     }
     parsed.sort_by_key(|(n, _)| *n);
-    let mut tracks: Vec<KeypointTrack> = Side::BOTH
-        .iter()
-        .map(|&side| KeypointTrack {
-            side,
-            frames: Vec::new(),
-            metadata: BTreeMap::from([(
-                "frame".to_string(),
-                "Ego-Exo4D take world frame (m)".to_string(),
-            )]),
-        })
-        .collect();
+    let mut tracks = KeypointTrack::both("Ego-Exo4D take world frame (m)");
     for (n, v) in parsed {
         let ann = match v {
             serde_json::Value::Array(a) => a.first(),
@@ -397,9 +400,8 @@ pub fn read_keypoints_npy(
         });
     }
     Ok(KeypointTrack {
-        side,
         frames,
-        metadata: BTreeMap::from([("frame".to_string(), "as recorded (m)".to_string())]),
+        ..KeypointTrack::new(side, "as recorded (m)")
     })
 }
 

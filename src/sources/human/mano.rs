@@ -30,8 +30,8 @@ use glam::DVec3;
 
 use super::hand_model::Side;
 use super::pickle;
+use crate::npy::NpyArray;
 use crate::sources::SourceError;
-use crate::sources::npy::NpyArray;
 
 /// One frame of MANO parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -446,52 +446,11 @@ pub fn read_npz(path: &Path) -> Result<Vec<(String, NpyArray)>, SourceError> {
         entry
             .read_to_end(&mut bytes)
             .map_err(|e| SourceError::format(path, format!("`{name}`: {e}")))?;
-        let array = npy_from_bytes(&bytes)
+        let array = crate::npy::parse(&bytes, crate::npy::Accept::Numbers)
             .map_err(|e| SourceError::format(path, format!("`{stem}`: {e}")))?;
         out.push((stem.to_string(), array));
     }
     Ok(out)
-}
-
-/// Parses `.npy` bytes of float, integer or bool dtype into f64 values.
-pub fn npy_from_bytes(bytes: &[u8]) -> Result<NpyArray, String> {
-    let npy = npyz::NpyFile::new(bytes).map_err(|e| format!("not a .npy array: {e}"))?;
-    if npy.order() != npyz::Order::C {
-        return Err("Fortran-order arrays are not supported".into());
-    }
-    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
-    let descr = npy.dtype().descr();
-    macro_rules! try_as {
-        ($npy:expr, $($t:ty),*) => {{
-            let npy = $npy;
-            $(
-                let npy = match npy.try_data::<$t>() {
-                    Ok(data) => {
-                        return data
-                            .into_iter()
-                            .map(|v| v.map(|x| x as f64))
-                            .collect::<Result<Vec<f64>, _>>()
-                            .map(|values| NpyArray { shape, values })
-                            .map_err(|e| format!("truncated data: {e}"));
-                    }
-                    Err(npy) => npy,
-                };
-            )*
-            npy
-        }};
-    }
-    let npy = try_as!(npy, f64, f32, i64, i32, u8, i8);
-    match npy.try_data::<bool>() {
-        Ok(data) => data
-            .into_iter()
-            .map(|v| v.map(|b| if b { 1.0 } else { 0.0 }))
-            .collect::<Result<Vec<f64>, _>>()
-            .map(|values| NpyArray { shape, values })
-            .map_err(|e| format!("truncated data: {e}")),
-        Err(_) => Err(format!(
-            "dtype {descr}: expected a float, integer or bool array"
-        )),
-    }
 }
 
 /// Reads the project's generic MANO npz (see the module docs).
