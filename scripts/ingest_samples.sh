@@ -24,7 +24,7 @@ run ingest robot samples/robot/mcap/pick_place.mcap --mapping mappings/robot/sam
 run ingest sim samples/sim/adroit_door_expert.zarr samples/sim/dexart_laptop_expert.zarr \
   samples/sim/bidexhands_handover.zarr --out "$out/sim" --fps 50 --points 512 --overwrite
 run ingest human samples/human/hoi4d samples/human/arctic samples/human/mano_npz samples/human/aria \
-  samples/human/egoexo4d samples/human/keypoints --out "$out/human" --points 512 --overwrite
+  samples/human/egoexo4d samples/human/keypoints --arctic-without-mean --out "$out/human" --points 512 --overwrite
 run retarget samples/quest/bimanual_pick.xrhands samples/quest/bimanual_wave_streamer.log --robot xhand \
   --out "$out/quest-joints" --dataset "$out/quest" --overwrite --quiet
 for d in npy robot sim human quest; do run validate "$out/$d"; done

@@ -8,45 +8,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use arrow_array::types::{Float32Type, UInt32Type};
 use glam::{DMat3, DQuat, DVec3};
 use satdata::codebook::Codebook;
 use satdata::shard::{Dataset, SampleView};
 use satdata::sources::Source;
-use satdata::sources::human::hand_model::{self, HandPose, HandSkeleton, JOINTS, Side};
+use satdata::sources::human::hand_model::{self, JOINTS, Side};
 use satdata::sources::human::mano::{NpzArray, write_npz};
 use satdata::sources::human::pickle::{self, PyValue};
 use satdata::sources::human::{HumanFormat, HumanOptions, HumanSource, samples};
-
-/// Per (episode, anchor frame): joint name -> state value.
-type States = BTreeMap<(String, u32), BTreeMap<String, f32>>;
-
-fn read_states(dir: &Path) -> States {
-    let cb = Codebook::builtin().unwrap();
-    let ds = Dataset::open(dir).unwrap();
-    let mut out = States::new();
-    for reader in ds.readers().unwrap() {
-        for g in 0..reader.num_row_groups() {
-            let batch = reader.read_row_group(g, None).unwrap();
-            let v = SampleView::new(&batch, reader.path());
-            let episodes = v.strings("episode_id").unwrap();
-            let embodiments = v.strings("embodiment").unwrap();
-            let starts = v.primitive::<UInt32Type>("start_frame").unwrap();
-            let state = v.list::<Float32Type>("state").unwrap();
-            let index = v.tags("joint_index").unwrap();
-            for row in 0..v.rows() {
-                let emb = cb.embodiment(embodiments[row].as_deref().unwrap()).unwrap();
-                let names = index
-                    .row(row)
-                    .iter()
-                    .map(|&j| emb.joints[j as usize].name.clone());
-                let values = names.zip(state.row(row).iter().copied()).collect();
-                out.insert((episodes[row].clone().unwrap(), starts.value(row)), values);
-            }
-        }
-    }
-    out
-}
 
 fn ingest(inputs: &[PathBuf], options: HumanOptions, out: &Path) -> satdata::pipeline::RunSummary {
     let src = HumanSource::new(inputs.to_vec(), options).unwrap();
@@ -59,127 +28,351 @@ fn samples_dir() -> PathBuf {
     common::root().join("samples/human")
 }
 
-/// The two paths: a motion made from known angles (no twist, which keypoints cannot see), written as MANO
-/// axis-angle (npz) and as 21 keypoints (npy), ingested, recovers the angles and the wrist pose.
-#[test]
-fn mano_and_keypoint_paths_recover_the_known_angles_within_a_degree() {
-    let dir = tempfile::tempdir().unwrap();
-    let n = 45;
-    let times: Vec<f64> = (0..n).map(|k| k as f64 / 30.0).collect();
-    let motions: Vec<(Side, Vec<HandPose>)> = vec![
-        (
-            Side::Right,
-            samples::motion(
-                n,
-                30.0,
-                DVec3::new(0.2, 0.1, 0.6),
-                DMat3::from_rotation_y(0.7),
-                0.3,
-                false,
-            ),
-        ),
-        (
-            Side::Left,
-            samples::motion(
-                n,
-                30.0,
-                DVec3::new(-0.2, 0.1, 0.6),
-                DMat3::from_rotation_x(-2.0),
-                1.9,
-                false,
-            ),
-        ),
+// ---- MANO's own kinematic tree, written here independently of the library ---------------------------
+
+/// MANO_RIGHT.pkl's mean-shape rest joints (J_regressor . v_template, metres, MANO joint order), as
+/// printed by public smplx users of the model (the `default` table of a smplx MANO inverse-kinematics
+/// script; the wrist row is also the `t_mano` / `BIAS` constant of several MANO repositories).
+const MANO_J: [[f64; 3]; 16] = [
+    [0.09566994, 0.00638343, 0.0061863],
+    [0.00757268, 0.00118307, 0.0268723],
+    [-0.02510622, 0.00519243, 0.02908936],
+    [-0.04726213, 0.003894, 0.02897524],
+    [0.00100949, 0.00490447, 0.00282876],
+    [-0.03017318, 0.00676579, -0.00276574],
+    [-0.05307782, 0.00551369, -0.00671026],
+    [0.02688296, -0.0035569, -0.03702303],
+    [0.00986855, -0.00349507, -0.04952181],
+    [-0.00599835, -0.00418623, -0.05985371],
+    [0.01393437, 0.00242601, -0.02048689],
+    [-0.0143799, 0.00449301, -0.02558542],
+    [-0.03790042, 0.0028049, -0.03321924],
+    [0.07158022, -0.00913891, 0.03199915],
+    [0.05194698, -0.00824762, 0.0556987],
+    [0.02972924, -0.01368059, 0.07022282],
+];
+
+/// Fingertips (index, middle, pinky, ring, thumb): each continues the finger's last bone by 0.9 of its
+/// length (MANO's tip vertices are not in a citable source; see human/hand_skeleton.toml).
+fn mano_tip(finger: usize) -> DVec3 {
+    let j = |i: usize| DVec3::from(MANO_J[i]);
+    let (pip, dip) = (j(2 + finger * 3), j(3 + finger * 3));
+    dip + 0.9 * (dip - pip)
+}
+
+/// Rodrigues' formula.
+fn rodrigues(v: DVec3) -> DMat3 {
+    let theta = v.length();
+    if theta < 1e-15 {
+        return DMat3::IDENTITY;
+    }
+    let k = v / theta;
+    let kx = DMat3::from_cols(
+        DVec3::new(0.0, k.z, -k.y),
+        DVec3::new(-k.z, 0.0, k.x),
+        DVec3::new(k.y, -k.x, 0.0),
+    );
+    DMat3::IDENTITY + kx * theta.sin() + kx * kx * (1.0 - theta.cos())
+}
+
+/// Axis-angle of a rotation matrix (angle below pi).
+fn log_rotation(r: &DMat3) -> DVec3 {
+    let c = ((r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0);
+    let theta = c.acos();
+    let w = DVec3::new(
+        r.y_axis.z - r.z_axis.y,
+        r.z_axis.x - r.x_axis.z,
+        r.x_axis.y - r.y_axis.x,
+    );
+    if theta < 1e-12 {
+        return w / 2.0;
+    }
+    w * (theta / (2.0 * theta.sin()))
+}
+
+/// The documented anatomical frame of MANO joint `j` (1..=15) of the right template: x along the rest
+/// bone, z the palm normal (fingers) or minus the palm's long axis (thumb) made orthogonal to x.
+fn anatomical_frame(j: usize) -> DMat3 {
+    let p = |i: usize| DVec3::from(MANO_J[i]);
+    let finger = (j - 1) / 3;
+    let child = if (j - 1) % 3 == 2 {
+        mano_tip(finger)
+    } else {
+        p(j + 1)
+    };
+    let x = (child - p(j)).normalize();
+    let long = (p(4) - p(0)).normalize();
+    let normal = {
+        let n = (p(7) - p(0)).cross(p(1) - p(0));
+        (n - long * n.dot(long)).normalize()
+    };
+    let reference = if finger == 4 { -long } else { normal };
+    let z = (reference - x * reference.dot(x)).normalize();
+    DMat3::from_cols(x, z.cross(x), z)
+}
+
+const MIRROR_X: DMat3 = DMat3::from_cols(DVec3::NEG_X, DVec3::Y, DVec3::Z);
+
+/// Posed MANO joints (+ tips) in MediaPipe order for `theta` (15 axis-angles relative to the parent, in
+/// the canonical frame), `global` and `trans`: every point rotates about the rest wrist J_0, then trans.
+fn mano_keypoints(theta: &[DVec3; 15], global: DVec3, trans: DVec3, left: bool) -> [DVec3; 21] {
+    let m = |v: DVec3| if left { MIRROR_X * v } else { v };
+    let rest = |i: usize| m(DVec3::from(MANO_J[i]));
+    let g0 = rodrigues(global);
+    let wrist = rest(0) + trans;
+    // MediaPipe keypoints of MANO finger f (index, middle, pinky, ring, thumb).
+    let kp = [
+        [5, 6, 7, 8],
+        [9, 10, 11, 12],
+        [17, 18, 19, 20],
+        [13, 14, 15, 16],
+        [1, 2, 3, 4],
     ];
-    let npz = dir.path().join("mano/take.npz");
-    std::fs::create_dir_all(npz.parent().unwrap()).unwrap();
-    samples::write_mano_npz(
-        &npz,
-        &times,
-        &motions
-            .iter()
-            .map(|(s, m)| (*s, m.as_slice(), vec![true; n]))
-            .collect::<Vec<_>>(),
-    )
-    .unwrap();
+    let mut out = [DVec3::ZERO; 21];
+    out[0] = wrist;
+    for f in 0..5 {
+        let mut g = g0;
+        let mut pos = wrist;
+        let mut parent_rest = rest(0);
+        for k in 0..3 {
+            let j = 1 + f * 3 + k;
+            pos += g * (rest(j) - parent_rest);
+            out[kp[f][k]] = pos;
+            g *= rodrigues(theta[j - 1]);
+            parent_rest = rest(j);
+        }
+        out[kp[f][3]] = pos + g * (m(mano_tip(f)) - parent_rest);
+    }
+    out
+}
+
+/// A small deterministic generator (xorshift) of uniform numbers.
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// Random anatomically plausible angles (degrees in the ranges below, radians out), fists included:
+/// every third frame is a fist (MCP 75-90, PIP 90-110).
+fn plausible_angles(rng: &mut Rng, fist: bool) -> [[f64; 3]; 15] {
+    let d = f64::to_radians;
+    std::array::from_fn(|j| {
+        let (finger, k) = (j / 3, j % 3);
+        let mut u = |lo: f64, hi: f64| d(rng.uniform(lo, hi));
+        if finger == 4 {
+            match k {
+                0 => [u(-20.0, 50.0), u(-10.0, 50.0), u(-20.0, 20.0)],
+                1 => [u(0.0, 60.0), u(-5.0, 5.0), u(-5.0, 5.0)],
+                _ => [u(-10.0, 80.0), u(-5.0, 5.0), u(-5.0, 5.0)],
+            }
+        } else {
+            match (k, fist) {
+                (0, false) => [u(-10.0, 90.0), u(-15.0, 15.0), u(-10.0, 10.0)],
+                (0, true) => [u(75.0, 90.0), u(-10.0, 10.0), u(-10.0, 10.0)],
+                (1, false) => [u(0.0, 110.0), u(-5.0, 5.0), u(-5.0, 5.0)],
+                (1, true) => [u(90.0, 110.0), u(-5.0, 5.0), u(-5.0, 5.0)],
+                _ => [u(0.0, 80.0), u(-5.0, 5.0), u(-5.0, 5.0)],
+            }
+        }
+    })
+}
+
+/// The error statistics of one channel kind.
+#[derive(Default)]
+struct Errors(Vec<f64>);
+impl Errors {
+    fn mean(&self) -> f64 {
+        self.0.iter().sum::<f64>() / self.0.len() as f64
+    }
+    fn quantile(&self, q: f64) -> f64 {
+        let mut v = self.0.clone();
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize]
+    }
+    fn max(&self) -> f64 {
+        self.0.iter().copied().fold(0.0, f64::max)
+    }
+}
+
+fn rotation_from_6d(v: &[f64]) -> DMat3 {
+    let x = DVec3::new(v[0], v[1], v[2]).normalize();
+    let y = DVec3::new(v[3], v[4], v[5]);
+    let y = (y - x * y.dot(x)).normalize();
+    DMat3::from_cols(x, y, x.cross(y))
+}
+
+/// Both paths against ground truth that the library did not make: poses drawn in the documented joint
+/// frames of MANO's published template, turned into MANO axis-angles and posed with MANO's own
+/// kinematic tree (Rodrigues per joint, twist included, rotation about J_0 then trans), written as a
+/// MANO npz and as keypoint npy files, and read back by `ingest human`.
+#[test]
+fn mano_tree_poses_come_back_on_both_paths() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 600;
+    let times: Vec<f64> = (0..n).map(|k| k as f64 / 30.0).collect();
+    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    let mut truth: Vec<(Side, Vec<[[f64; 3]; 15]>)> = Vec::new();
+    let mut arrays = Vec::new();
     let kp_dir = dir.path().join("kp");
     std::fs::create_dir_all(&kp_dir).unwrap();
-    for (side, m) in &motions {
-        let frames: Vec<_> = m
-            .iter()
-            .map(|p| Some(samples::keypoints(p, *side)))
-            .collect();
-        samples::write_keypoints_npy(
-            &kp_dir.join(format!("take_{}.npy", side.as_str())),
-            &frames,
-            Some(&times),
+    let mut wrists: BTreeMap<(&str, usize), (DVec3, DMat3)> = BTreeMap::new();
+    for side in [Side::Right, Side::Left] {
+        let left = side == Side::Left;
+        let s = side.as_str();
+        let (mut g_all, mut p_all, mut t_all, mut kp_all) = (vec![], vec![], vec![], vec![]);
+        let mut angles_all = Vec::new();
+        for f in 0..n {
+            let angles = plausible_angles(&mut rng, f % 3 == 0);
+            let theta: [DVec3; 15] = std::array::from_fn(|j| {
+                let a = anatomical_frame(j + 1);
+                let [b, sp, tw] = angles[j];
+                let local = DMat3::from_rotation_y(b)
+                    * DMat3::from_rotation_z(sp)
+                    * DMat3::from_rotation_x(tw);
+                let r = a * local * a.transpose();
+                log_rotation(&if left { MIRROR_X * r * MIRROR_X } else { r })
+            });
+            let global = DVec3::new(
+                rng.uniform(-2.0, 2.0),
+                rng.uniform(-2.0, 2.0),
+                rng.uniform(-2.0, 2.0),
+            );
+            let trans = DVec3::new(
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(0.2, 0.8),
+            );
+            let kp = mano_keypoints(&theta, global, trans, left);
+            // The documented wrist frame, from the posed palm.
+            let x = (kp[9] - kp[0]).normalize();
+            let (index, pinky) = (kp[5] - kp[0], kp[17] - kp[0]);
+            let dorsal = if left {
+                index.cross(pinky)
+            } else {
+                pinky.cross(index)
+            };
+            let z = (dorsal - x * dorsal.dot(x)).normalize();
+            wrists.insert((s, f), (kp[0], DMat3::from_cols(x, z.cross(x), z)));
+            g_all.extend(global.to_array());
+            p_all.extend(theta.iter().flat_map(|v| v.to_array()));
+            t_all.extend(trans.to_array());
+            kp_all.extend(kp.iter().flat_map(|v| v.to_array()));
+            angles_all.push(angles);
+        }
+        arrays.push((format!("{s}_global_orient"), vec![n, 3], g_all));
+        arrays.push((format!("{s}_pose"), vec![n, 45], p_all));
+        arrays.push((format!("{s}_trans"), vec![n, 3], t_all));
+        let kp_path = kp_dir.join(format!("fist_{s}.npy"));
+        satdata::npy::write(&kp_path, &[n, 21, 3], &kp_all).unwrap();
+        satdata::npy::write(
+            &kp_dir.join(format!("fist_{s}.timestamps.npy")),
+            &[n],
+            &times,
         )
         .unwrap();
+        truth.push((side, angles_all));
     }
-    let out_m = dir.path().join("out_mano");
-    let out_k = dir.path().join("out_kp");
-    let sm = ingest(&[npz], HumanOptions::default(), &out_m);
-    let sk = ingest(&[kp_dir], HumanOptions::default(), &out_k);
-    assert_eq!((sm.episodes, sk.episodes), (2, 2));
-    assert!(sm.skipped.is_empty() && sk.skipped.is_empty());
-    let mano = read_states(&out_m);
-    let kp = read_states(&out_k);
-    let skeleton = HandSkeleton::builtin();
-    let tolerance = 1f64.to_radians();
-    let mut worst: f64 = 0.0;
-    let mut checked = 0;
-    for (side, m) in &motions {
-        for ((episode, frame), values) in &mano {
-            if !episode.ends_with(side.as_str()) {
-                continue;
-            }
-            let truth = &m[*frame as usize];
-            let kp_values = &kp[&(format!("take_{0}/{0}", side.as_str()), *frame)];
-            // MANO episodes have twist, keypoint episodes do not.
-            assert_eq!(values.len(), 54);
-            assert_eq!(kp_values.len(), 39);
+    arrays.push(("timestamps".into(), vec![n], times.clone()));
+    let npz = dir.path().join("fist.npz");
+    let entries: Vec<NpzArray> = arrays
+        .iter()
+        .map(|(name, shape, v)| NpzArray::F64(name, shape.clone(), v.clone()))
+        .collect();
+    write_npz(&npz, &entries).unwrap();
+
+    let load = |input: &Path| -> Vec<satdata::episode::Episode> {
+        let src = HumanSource::new(vec![input.to_path_buf()], HumanOptions::default()).unwrap();
+        src.list()
+            .unwrap()
+            .iter()
+            .flat_map(|k| src.load(k).unwrap())
+            .collect()
+    };
+    let mano = load(&npz);
+    let kp = load(&kp_dir);
+    assert_eq!((mano.len(), kp.len()), (2, 2));
+    let (mut mano_err, mut bend, mut splay) =
+        (Errors::default(), Errors::default(), Errors::default());
+    let (mut wrist_mm, mut wrist_deg) = (0.0f64, 0.0f64);
+    for (side, angles) in &truth {
+        let s = side.as_str();
+        let m = mano
+            .iter()
+            .find(|e| e.embodiment == side.embodiment())
+            .unwrap();
+        let k = kp
+            .iter()
+            .find(|e| e.embodiment == side.embodiment())
+            .unwrap();
+        assert_eq!(m.joint_names.len(), 54);
+        // Keypoints: wrist, MCP/CMC bend + splay, PIP/DIP bend: nothing keypoints do not determine.
+        assert_eq!(k.joint_names.len(), 9 + 5 * 4);
+        assert!(
+            !k.joint_names
+                .iter()
+                .any(|n| n.ends_with(".twist") || n == "index2.splay")
+        );
+        assert_eq!((m.positions.frames(), k.positions.frames()), (n, n));
+        let col = |e: &satdata::episode::Episode, name: &str| {
+            e.joint_names.iter().position(|x| x == name)
+        };
+        for (f, want) in angles.iter().enumerate() {
+            let (mrow, krow) = (m.positions.frame(f), k.positions.frame(f));
             for j in 0..JOINTS {
                 for c in 0..3 {
                     let name = hand_model::joint_name(j, c);
-                    let want = truth.angles[j][c];
-                    let got = f64::from(values[&name]);
-                    assert!(
-                        (got - want).abs() < tolerance,
-                        "{side:?} frame {frame} {name}: MANO {got} vs {want}"
-                    );
-                    worst = worst.max((got - want).abs());
-                    if c < 2 {
-                        let got_k = f64::from(kp_values[&name]);
-                        assert!(
-                            (got_k - want).abs() < tolerance,
-                            "{side:?} frame {frame} {name}: keypoints {got_k} vs {want}"
-                        );
-                        worst = worst.max((got_k - want).abs());
+                    let i = col(m, &name).unwrap();
+                    mano_err.0.push((mrow[i] - want[j][c]).abs().to_degrees());
+                    if let Some(i) = col(k, &name) {
+                        let e = (krow[i] - want[j][c]).abs().to_degrees();
+                        if c == 0 {
+                            bend.0.push(e)
+                        } else {
+                            splay.0.push(e)
+                        }
                     }
                 }
             }
-            // Wrist: position and the 6D rotation of the documented wrist frame, equal on both paths.
-            let frame_truth = skeleton.wrist_frame_from_global(&truth.global, *side);
-            let want = hand_model::wrist_channels(&frame_truth, truth.wrist);
-            for (i, (name, _)) in satdata::codebook::FLOATING_WRIST_CHANNELS
-                .iter()
-                .enumerate()
-            {
-                for (path, v) in [("MANO", values), ("keypoints", kp_values)] {
-                    let got = f64::from(v[*name]);
-                    assert!(
-                        (got - want[i]).abs() < 1e-4,
-                        "{path} {name} frame {frame}: {got} vs {}",
-                        want[i]
-                    );
-                }
+            // Wrist channels: both paths, against the posed wrist and its documented frame.
+            let (pos, frame) = wrists[&(s, f)];
+            for row in [mrow, krow] {
+                let p = DVec3::new(row[0], row[1], row[2]);
+                wrist_mm = wrist_mm.max((p - pos).length() * 1000.0);
+                let r = rotation_from_6d(&row[3..9]);
+                wrist_deg =
+                    wrist_deg.max(log_rotation(&(r.transpose() * frame)).length().to_degrees());
             }
-            checked += 1;
         }
     }
-    // Every anchor of both hands was compared (44 anchors per 45-frame episode).
-    assert_eq!(checked, 2 * 44);
-    println!("worst angle error over both paths: {:.2e} rad", worst);
-    assert!(worst < 1e-4);
+    eprintln!(
+        "MANO-tree poses ({} per hand, a third of them fists): MANO path max error {:.2e} deg; keypoint path bend mean {:.2} / p99 {:.2} / max {:.2} deg, MCP/CMC splay mean {:.2} / p99 {:.2} deg; wrist max {:.3} mm, {:.3} deg",
+        n,
+        mano_err.max(),
+        bend.mean(),
+        bend.quantile(0.99),
+        bend.max(),
+        splay.mean(),
+        splay.quantile(0.99),
+        wrist_mm,
+        wrist_deg
+    );
+    assert!(mano_err.max() <= 0.1, "MANO path: {}", mano_err.max());
+    assert!(
+        bend.mean() <= 2.0 && bend.quantile(0.99) <= 6.0,
+        "keypoint bend: mean {} p99 {}",
+        bend.mean(),
+        bend.quantile(0.99)
+    );
+    assert!(splay.mean() <= 3.0, "keypoint splay: mean {}", splay.mean());
+    assert!(
+        wrist_mm <= 1.0 && wrist_deg <= 1.0,
+        "wrist: {wrist_mm} mm, {wrist_deg} deg"
+    );
 }
 
 fn satdata_json(args: &[&str]) -> serde_json::Value {
@@ -356,10 +549,25 @@ fn hoi4d_missing_depth_frame_and_bad_pickle_name_file_and_frame_and_others_go_on
 
 #[test]
 fn arctic_sample_recovers_angles_and_mano_model_adds_the_mean() {
-    let (_out, s) = ingest_sample("arctic", &[]);
-    assert_eq!(s["episodes"], 2);
+    // Without the MANO model (ARCTIC's poses are relative to its mean pose) the input is refused...
     let path = samples_dir().join("arctic/s01/box_grab_01.mano.npy");
     let src = HumanSource::new(vec![path.clone()], HumanOptions::default()).unwrap();
+    let e = src.load(&src.list().unwrap()[0]).unwrap_err().to_string();
+    assert!(
+        e.contains("box_grab_01.mano.npy")
+            && e.contains("relative to MANO's mean pose")
+            && e.contains("--mano-model")
+            && e.contains("--arctic-without-mean"),
+        "{e}"
+    );
+    // ... unless the user asks for the poses as they are.
+    let (_out, s) = ingest_sample("arctic", &["--arctic-without-mean"]);
+    assert_eq!(s["episodes"], 2);
+    let opts = HumanOptions {
+        arctic_without_mean: true,
+        ..HumanOptions::default()
+    };
+    let src = HumanSource::new(vec![path.clone()], opts).unwrap();
     let eps = src.load(&src.list().unwrap()[0]).unwrap();
     assert_eq!(
         eps.iter().map(|e| e.id.as_str()).collect::<Vec<_>>(),
@@ -615,7 +823,8 @@ fn aria_sample_splits_at_invalid_hands() {
     // Keypoint episodes: 9 wrist + 15 x (bend, splay).
     let src = HumanSource::new(vec![samples_dir().join("aria")], HumanOptions::default()).unwrap();
     let eps = src.load(&src.list().unwrap()[0]).unwrap();
-    assert_eq!(eps[0].joint_names.len(), 39);
+    // Wrist, MCP / CMC bend and splay, PIP / DIP bend: what keypoints determine.
+    assert_eq!(eps[0].joint_names.len(), 29);
     assert_eq!(eps[1].frames(), 45 - 11);
     // A higher threshold drops the right hand's early rows (confidence 0.9 + 0.001 k).
     let opts = HumanOptions {
@@ -889,16 +1098,9 @@ fn real_dexcap_frame() {
     for e in &eps {
         let emb = cb.embodiment(&e.embodiment).unwrap();
         let row = e.positions.frame(0);
-        // Wrist = the recorded hand joint 0; angles within the codebook limits.
-        let side = if e.embodiment == "mano_right" {
-            "right"
-        } else {
-            "left"
-        };
-        let first =
-            std::fs::read_to_string(dir.join(format!("frame_0/{side}_hand_joint.txt"))).unwrap();
-        let x0: f64 = first.split_whitespace().next().unwrap().parse().unwrap();
-        assert!((row[0] - x0).abs() < 1e-12);
+        // Wrist = the registered hand joint 0; angles within the codebook limits.
+        let wrist = dexcap_keypoints(&dir, &e.embodiment)[0];
+        assert!((DVec3::new(row[0], row[1], row[2]) - wrist).length() < 1e-12);
         for (k, name) in e.joint_names.iter().enumerate().skip(9) {
             let j = &emb.joints[emb.joint_index(name).unwrap()];
             assert!(
@@ -908,6 +1110,49 @@ fn real_dexcap_frame() {
                 row[k]
             );
         }
+    }
+    // Registration (DexCap's visualizer steps): the registered hand keypoints against the cloud of the
+    // same frame. Distances from each keypoint to its nearest cloud point, and where it projects into
+    // the colour image (fx 898.2, fy 897.9, cx 657.5, cy 364.3; camera = pose.txt @ between_cam).
+    let pose =
+        satdata::sources::human::depth::read_pose_txt(&dir.join("frame_0/pose.txt")).unwrap();
+    let camera = satdata::sources::human::dexcap::camera_to_world(&pose).inverse();
+    let points: Vec<DVec3> = cloud
+        .xyz
+        .iter()
+        .map(|p| DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .collect();
+    for e in &eps {
+        let mut d = Vec::new();
+        let kp = dexcap_keypoints(&dir, &e.embodiment);
+        for p in &kp {
+            let nearest = points
+                .iter()
+                .map(|q| (*q - *p).length())
+                .fold(f64::INFINITY, f64::min);
+            d.push(nearest);
+        }
+        let pix: Vec<(i64, i64)> = kp
+            .iter()
+            .map(|p| {
+                let c = camera.transform_point3(*p);
+                (
+                    (898.2 * c.x / c.z + 657.5) as i64,
+                    (897.9 * c.y / c.z + 364.3) as i64,
+                )
+            })
+            .collect();
+        let mut sorted = d.clone();
+        sorted.sort_by(f64::total_cmp);
+        eprintln!(
+            "{}: keypoint to nearest cloud point median {:.3} m, max {:.3} m; wrist {:.3} m; wrist pixel {:?}, tips {:?}",
+            e.embodiment,
+            sorted[10],
+            sorted[20],
+            d[0],
+            pix[0],
+            [pix[4], pix[8], pix[12], pix[16], pix[20]]
+        );
     }
     // The pipeline's preparation: FPS to 1,024 points, in FPS order.
     let prepared = satdata::pointcloud::prepare(
@@ -921,6 +1166,28 @@ fn real_dexcap_frame() {
     assert_eq!(prepared.count, 1024);
     let order = satdata::pointcloud::farthest_point_sampling_reference(&prepared.xyz, 64, 0);
     assert_eq!(order, (0..64).collect::<Vec<u32>>());
+}
+
+/// The registered keypoints of the real DexCap frame's hand, through the library's registration.
+fn dexcap_keypoints(dir: &Path, embodiment: &str) -> [DVec3; 21] {
+    use satdata::sources::human::dexcap;
+    let (side, s, pose) = if embodiment == "mano_right" {
+        (Side::Right, "right", "pose_3.txt")
+    } else {
+        (Side::Left, "left", "pose_2.txt")
+    };
+    let f = dir.join("frame_0");
+    let raw: Vec<f64> = std::fs::read_to_string(f.join(format!("{s}_hand_joint.txt")))
+        .unwrap()
+        .split_whitespace()
+        .map(|t| t.parse().unwrap())
+        .collect();
+    let raw: [DVec3; 21] =
+        std::array::from_fn(|i| DVec3::new(raw[3 * i], raw[3 * i + 1], raw[3 * i + 2]));
+    let q = dexcap::read_wrist_quaternion(&f.join(format!("{s}_hand_joint_ori.txt")), 0).unwrap();
+    let hand = satdata::sources::human::depth::read_pose_txt(&f.join(pose)).unwrap();
+    let map = dexcap::glove_to_world(side, q, &hand, &dexcap::Calibration::defaults());
+    dexcap::register(&raw, &map)
 }
 
 #[test]

@@ -151,6 +151,14 @@ enum SourceCommand {
         /// Depth camera intrinsics fx,fy,cx,cy (pixels), overriding the layout's.
         #[arg(long, value_delimiter = ',', num_args = 4)]
         intrinsics: Option<Vec<f64>>,
+        /// Keypoint formats: also write PIP / DIP (thumb MCP / IP) splay, an estimate keypoints do not
+        /// determine (it reads the parent joint's twist as splay).
+        #[arg(long)]
+        keypoint_distal_splay: bool,
+        /// ARCTIC without --mano-model: read the poses anyway, relative to MANO's mean pose (wrong by that
+        /// pose); without this flag such input is refused.
+        #[arg(long)]
+        arctic_without_mean: bool,
         #[command(flatten)]
         common: CommonArgs,
     },
@@ -342,6 +350,8 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             depth_range,
             depth_stride,
             intrinsics,
+            keypoint_distal_splay,
+            arctic_without_mean,
             common,
         } => {
             let intrinsics = match intrinsics.as_deref() {
@@ -376,6 +386,8 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                     stride: *depth_stride,
                 },
                 intrinsics,
+                distal_splay: *keypoint_distal_splay,
+                arctic_without_mean: *arctic_without_mean,
             };
             (Arc::new(HumanSource::new(inputs.clone(), opts)?), common)
         }

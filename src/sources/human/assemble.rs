@@ -31,6 +31,35 @@ impl HandTrack {
     }
 }
 
+/// What channels a hand episode carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Channels {
+    /// MANO rotations: bend, splay and twist of every joint.
+    pub mano: bool,
+    /// Keypoints: also write the PIP / DIP (thumb MCP / IP) splay estimate, which keypoints do not
+    /// determine (see [`hand_model::DISTAL_SPLAY_NOTE`]).
+    pub distal_splay: bool,
+}
+
+impl Channels {
+    /// The (MANO joint, channel) pairs written after the wrist channels, in order. MANO tracks carry all
+    /// three channels of every joint; keypoint tracks carry what keypoints determine: bend and splay of
+    /// each finger's first joint (MCP, thumb CMC) and the bend of the other two, plus their splay
+    /// estimate when `distal_splay` is set.
+    pub fn joint_channels(self) -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        for j in 0..JOINTS {
+            for c in 0..3 {
+                let keep = self.mano || c == 0 || (c == 1 && (j % 3 == 0 || self.distal_splay));
+                if keep {
+                    out.push((j, c));
+                }
+            }
+        }
+        out
+    }
+}
+
 /// A hand track as an episode; `poses` (camera -> world per frame index) move a MANO track into a world
 /// frame.
 pub(super) fn hand_episode(
@@ -40,16 +69,17 @@ pub(super) fn hand_episode(
     poses: Option<&[DMat4]>,
     mut meta: BTreeMap<String, String>,
     path: &Path,
+    distal_splay: bool,
 ) -> Result<Episode, SourceError> {
     let skeleton = HandSkeleton::builtin();
     let side = track.side();
-    let (samples, twist) = match track {
+    let (samples, channels) = match track {
         HandTrack::Mano(track) => {
             meta.extend(track.metadata);
             meta.insert("side".into(), side.as_str().into());
             meta.insert(
                 "wrist_translation".into(),
-                "MANO trans (the wrist joint is at trans + J_0(beta))".into(),
+                "the MANO wrist joint, trans + J_0 (mean-shape template J_0)".into(),
             );
             let mut samples = Vec::with_capacity(track.frames.len());
             for f in &track.frames {
@@ -61,7 +91,13 @@ pub(super) fn hand_episode(
                 };
                 samples.push(mano_sample(skeleton, f, side, pose));
             }
-            (samples, true)
+            (
+                samples,
+                Channels {
+                    mano: true,
+                    distal_splay: false,
+                },
+            )
         }
         HandTrack::Keypoints(track) => {
             meta.extend(track.metadata);
@@ -69,6 +105,14 @@ pub(super) fn hand_episode(
             meta.insert(
                 "twist".into(),
                 "not observable from keypoints: no twist channels".into(),
+            );
+            meta.insert(
+                "distal_splay".into(),
+                if distal_splay {
+                    hand_model::DISTAL_SPLAY_NOTE.into()
+                } else {
+                    "not determined by keypoints: PIP/DIP (thumb MCP/IP) carry bend only".into()
+                },
             );
             let mut samples = Vec::with_capacity(track.frames.len());
             for f in &track.frames {
@@ -79,10 +123,16 @@ pub(super) fn hand_episode(
                     )
                 })?);
             }
-            (samples, false)
+            (
+                samples,
+                Channels {
+                    mano: false,
+                    distal_splay,
+                },
+            )
         }
     };
-    build_episode(unit, side, samples, twist, clouds, meta, path)
+    build_episode(unit, side, samples, channels, clouds, meta, path)
 }
 
 /// The channels of one MANO frame; `camera_pose` (camera -> world) moves the wrist into a world frame.
@@ -102,7 +152,8 @@ pub fn mano_sample(
     });
     let angles = skeleton.angles_from_mano(&rotations, side);
     let mut frame = skeleton.wrist_frame_from_global(&global, side);
-    let mut position = f.trans;
+    // MANO rotates the hand about its rest wrist J_0 and then adds trans: the wrist is at trans + J_0.
+    let mut position = f.trans + skeleton.rest_wrist(side);
     if let Some(pose) = camera_pose {
         frame = DMat3::from_mat4(*pose) * frame;
         position = pose.transform_point3(position);
@@ -140,16 +191,14 @@ pub struct HandSample {
     pub angles: hand_model::HandAngles,
 }
 
-/// The joint names of a hand episode: the wrist channels, then bend, splay (and twist) per MANO joint.
-pub fn episode_joint_names(twist: bool) -> Vec<String> {
+/// The joint names of a hand episode: the wrist channels, then the joint channels of `channels`.
+pub fn episode_joint_names(channels: Channels) -> Vec<String> {
     let mut names: Vec<String> = FLOATING_WRIST_CHANNELS
         .iter()
         .map(|(name, _)| name.to_string())
         .collect();
-    for j in 0..JOINTS {
-        for c in 0..if twist { 3 } else { 2 } {
-            names.push(hand_model::joint_name(j, c));
-        }
+    for (j, c) in channels.joint_channels() {
+        names.push(hand_model::joint_name(j, c));
     }
     names
 }
@@ -158,7 +207,7 @@ fn build_episode(
     unit: &Unit,
     side: Side,
     samples: Vec<HandSample>,
-    twist: bool,
+    channels: Channels,
     clouds: Vec<CloudFrame>,
     metadata: BTreeMap<String, String>,
     path: &Path,
@@ -169,16 +218,14 @@ fn build_episode(
             format!("no frame with a visible {} hand", side.as_str()),
         ));
     }
-    let names = episode_joint_names(twist);
-    let channels = if twist { 3 } else { 2 };
+    let names = episode_joint_names(channels);
+    let selected = channels.joint_channels();
     let mut positions = JointMatrix::new(names.len());
     let mut row = Vec::with_capacity(names.len());
     for s in &samples {
         row.clear();
         row.extend_from_slice(&s.wrist);
-        for a in &s.angles {
-            row.extend_from_slice(&a[..channels]);
-        }
+        row.extend(selected.iter().map(|&(j, c)| s.angles[j][c]));
         positions.push_frame(&row);
     }
     let episode = Episode {
@@ -205,9 +252,32 @@ mod tests {
 
     #[test]
     fn joint_names_follow_the_codebook() {
-        assert_eq!(episode_joint_names(true).len(), 54);
-        assert_eq!(episode_joint_names(false).len(), 39);
-        assert_eq!(episode_joint_names(true)[9], "index1.bend");
-        assert_eq!(episode_joint_names(true)[53], "thumb3.twist");
+        let mano = Channels {
+            mano: true,
+            distal_splay: false,
+        };
+        let kp = Channels {
+            mano: false,
+            distal_splay: false,
+        };
+        let kp_all = Channels {
+            mano: false,
+            distal_splay: true,
+        };
+        assert_eq!(episode_joint_names(mano).len(), 54);
+        assert_eq!(episode_joint_names(kp).len(), 9 + 5 * 4);
+        assert_eq!(episode_joint_names(kp_all).len(), 39);
+        assert_eq!(episode_joint_names(mano)[9], "index1.bend");
+        assert_eq!(episode_joint_names(mano)[53], "thumb3.twist");
+        assert_eq!(
+            episode_joint_names(kp)[9..14],
+            [
+                "index1.bend",
+                "index1.splay",
+                "index2.bend",
+                "index3.bend",
+                "middle1.bend"
+            ]
+        );
     }
 }

@@ -20,6 +20,27 @@ struct Rate {
 struct DexcapFacts {
     rate: f64,
     intrinsics: Intrinsics,
+    registration: DexcapRegistrationFacts,
+}
+
+/// DexCap's registration constants (`[dexcap.registration]` of `human/datasets.toml`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DexcapRegistrationFacts {
+    /// Translation of `between_cam` (its rotation is diag(1, -1, -1)).
+    pub camera_translation: [f64; 3],
+    /// Translation of `between_cam_2` (left hand tracking camera).
+    pub left_translation: [f64; 3],
+    /// Translation of `between_cam_3` (right hand tracking camera).
+    pub right_translation: [f64; 3],
+    /// Default right-hand translation offset (m).
+    pub right_offset: [f64; 3],
+    /// Default right-hand rotation offset (transforms3d 'sxyz' Euler angles, rad).
+    pub right_ori_offset: [f64; 3],
+    /// Default left-hand translation offset (m).
+    pub left_offset: [f64; 3],
+    /// Default left-hand rotation offset (rad).
+    pub left_ori_offset: [f64; 3],
 }
 
 /// `human/datasets.toml`.
@@ -75,6 +96,11 @@ pub(super) fn default_rate(format: HumanFormat) -> f64 {
         HumanFormat::Dexcap => f.dexcap.rate,
         _ => 30.0,
     }
+}
+
+/// DexCap's registration constants.
+pub fn dexcap_registration() -> DexcapRegistrationFacts {
+    facts().dexcap.registration
 }
 
 /// DexCap's chest-camera depth intrinsics.

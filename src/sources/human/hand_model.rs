@@ -177,37 +177,70 @@ pub enum KeypointError {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SkeletonFile {
-    finger: Vec<FingerFile>,
+    joints: [[f64; 3]; MANO_JOINTS],
+    tips: [[f64; 3]; 5],
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FingerFile {
-    name: String,
-    keypoints: [usize; 4],
-    base: [f64; 3],
-    bones: [f64; 3],
-    directions: [[f64; 3]; 3],
-    flexion: [f64; 3],
+/// The number of MANO kinematic joints (the wrist and the 15 articulated joints).
+pub const MANO_JOINTS: usize = 16;
+
+/// The keypoints (MANO/MediaPipe order) of each finger in MANO finger order: its three joints, then the tip.
+pub const FINGER_KEYPOINTS: [[usize; 4]; 5] = [
+    [5, 6, 7, 8],
+    [9, 10, 11, 12],
+    [17, 18, 19, 20],
+    [13, 14, 15, 16],
+    [1, 2, 3, 4],
+];
+
+/// The index of the thumb in [`FINGERS`].
+pub const THUMB: usize = 4;
+
+/// Keypoint index (MANO/MediaPipe order) of MANO joint `j` (0 wrist, 1..=15 in MANO order).
+pub fn keypoint_of_joint(j: usize) -> usize {
+    if j == 0 {
+        WRIST
+    } else {
+        FINGER_KEYPOINTS[(j - 1) / 3][(j - 1) % 3]
+    }
 }
 
-#[derive(Debug, Clone)]
-struct Finger {
-    keypoints: [usize; 4],
-    /// Rest anatomical frame of each of the finger's three joints (columns x, y, z).
-    frames: [DMat3; 3],
+/// MANO's rest geometry of one right hand, in the canonical frame: the 16 joints and the 5 fingertips
+/// (MANO finger order).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestGeometry {
+    /// The 16 rest joints (MANO order), metres.
+    pub joints: [DVec3; MANO_JOINTS],
+    /// The fingertips (index, middle, pinky, ring, thumb), metres.
+    pub tips: [DVec3; 5],
 }
 
-/// The hand skeleton (right hand, canonical frame).
+impl RestGeometry {
+    /// The 21 rest keypoints in MANO/MediaPipe order.
+    pub fn keypoints(&self) -> Keypoints {
+        let mut k = [DVec3::ZERO; KEYPOINTS];
+        k[WRIST] = self.joints[0];
+        for (fi, kp) in FINGER_KEYPOINTS.iter().enumerate() {
+            for i in 0..3 {
+                k[kp[i]] = self.joints[1 + fi * 3 + i];
+            }
+            k[kp[3]] = self.tips[fi];
+        }
+        k
+    }
+}
+
+/// The hand skeleton (right hand, canonical frame): MANO's rest geometry and the joint frames built on it.
 #[derive(Debug, Clone)]
 pub struct HandSkeleton {
-    fingers: Vec<Finger>,
     rest: Keypoints,
+    /// Rest anatomical frame of each MANO joint (columns x, y, z).
+    frames: [DMat3; JOINTS],
     rest_wrist_frame: DMat3,
 }
 
 impl HandSkeleton {
-    /// The built-in skeleton (`human/hand_skeleton.toml`).
+    /// The built-in skeleton: MANO's mean-shape template (`human/hand_skeleton.toml`).
     pub fn builtin() -> &'static HandSkeleton {
         static SKELETON: OnceLock<HandSkeleton> = OnceLock::new();
         SKELETON.get_or_init(|| {
@@ -215,62 +248,62 @@ impl HandSkeleton {
         })
     }
 
-    /// Parses and checks a skeleton file.
+    /// The mean-shape rest geometry of the data file (`human/hand_skeleton.toml`).
+    pub fn template_geometry() -> RestGeometry {
+        static GEOMETRY: OnceLock<RestGeometry> = OnceLock::new();
+        *GEOMETRY.get_or_init(|| {
+            let file: SkeletonFile =
+                toml::from_str(SKELETON_TOML).expect("human/hand_skeleton.toml is valid");
+            RestGeometry {
+                joints: file.joints.map(DVec3::from),
+                tips: file.tips.map(DVec3::from),
+            }
+        })
+    }
+
+    /// Parses a skeleton data file (the format of `human/hand_skeleton.toml`) and builds its frames.
     pub fn from_toml(text: &str) -> Result<HandSkeleton, String> {
         let file: SkeletonFile = toml::from_str(text).map_err(|e| e.to_string())?;
-        let names: Vec<&str> = file.finger.iter().map(|f| f.name.as_str()).collect();
-        if names != FINGERS {
-            return Err(format!(
-                "fingers must be listed in MANO order {FINGERS:?}, found {names:?}"
-            ));
-        }
-        let mut rest = [DVec3::ZERO; KEYPOINTS];
-        let mut seen = [false; KEYPOINTS];
-        seen[WRIST] = true;
-        let mut fingers = Vec::new();
-        for f in &file.finger {
-            let mut frames = [DMat3::IDENTITY; 3];
-            for (k, &i) in f.keypoints.iter().enumerate() {
-                if i >= KEYPOINTS || seen[i] {
-                    return Err(format!(
-                        "finger {}: keypoint {i} is out of range or used twice",
-                        f.name
-                    ));
-                }
-                seen[i] = true;
-                if k == 0 {
-                    rest[i] = DVec3::from(f.base);
-                }
-            }
-            for k in 0..3 {
-                let x = DVec3::from(f.directions[k]).normalize_or_zero();
-                let flex = DVec3::from(f.flexion);
-                let f_perp = (flex - x * flex.dot(x)).normalize_or_zero();
-                if x == DVec3::ZERO
-                    || f_perp == DVec3::ZERO
-                    || f.bones[k].is_nan()
-                    || f.bones[k] <= 0.0
-                {
-                    return Err(format!(
-                        "finger {} bone {}: direction, flexion and length must be non-degenerate",
-                        f.name,
-                        k + 1
-                    ));
-                }
-                let z = -f_perp;
-                let y = z.cross(x);
-                frames[k] = DMat3::from_cols(x, y, z);
-                rest[f.keypoints[k + 1]] = rest[f.keypoints[k]] + x * f.bones[k];
-            }
-            fingers.push(Finger {
-                keypoints: f.keypoints,
-                frames,
-            });
+        HandSkeleton::from_rest(&RestGeometry {
+            joints: file.joints.map(DVec3::from),
+            tips: file.tips.map(DVec3::from),
+        })
+    }
+
+    /// Builds the joint frames of a right-hand rest geometry (the rules are in `human/hand_skeleton.toml`).
+    pub fn from_rest(geometry: &RestGeometry) -> Result<HandSkeleton, String> {
+        let rest = geometry.keypoints();
+        if let Some(i) = rest.iter().position(|p| !p.is_finite()) {
+            return Err(format!("rest keypoint {i} is not finite"));
         }
         let rest_wrist_frame = wrist_frame(&rest, Side::Right).map_err(|e| e.to_string())?;
+        let palm_normal = rest_wrist_frame.z_axis;
+        let long_axis = rest_wrist_frame.x_axis;
+        let mut frames = [DMat3::IDENTITY; JOINTS];
+        for (fi, kp) in FINGER_KEYPOINTS.iter().enumerate() {
+            for k in 0..3 {
+                let bone = rest[kp[k + 1]] - rest[kp[k]];
+                let x = bone.normalize_or_zero();
+                let reference = if fi == THUMB { -long_axis } else { palm_normal };
+                let z = (reference - x * reference.dot(x)).normalize_or_zero();
+                if x == DVec3::ZERO || z == DVec3::ZERO || bone.length() < 1e-4 {
+                    return Err(format!(
+                        "{} bone {}: a zero-length bone, or one along the {}",
+                        FINGERS[fi],
+                        k + 1,
+                        if fi == THUMB {
+                            "palm's long axis"
+                        } else {
+                            "palm normal"
+                        }
+                    ));
+                }
+                frames[fi * 3 + k] = DMat3::from_cols(x, z.cross(x), z);
+            }
+        }
         Ok(HandSkeleton {
-            fingers,
             rest,
+            frames,
             rest_wrist_frame,
         })
     }
@@ -281,6 +314,11 @@ impl HandSkeleton {
             Side::Right => self.rest,
             Side::Left => self.rest.map(|p| MIRROR * p),
         }
+    }
+
+    /// The rest wrist joint of one hand in its canonical frame (MANO's `J_0(beta)`).
+    pub fn rest_wrist(&self, side: Side) -> DVec3 {
+        self.rest_keypoints(side)[WRIST]
     }
 
     /// The rest wrist frame of one hand, in its canonical frame.
@@ -294,7 +332,7 @@ impl HandSkeleton {
 
     /// Rest anatomical frame of MANO joint `j` (right hand, canonical frame).
     pub fn joint_frame(&self, j: usize) -> DMat3 {
-        self.fingers[j / 3].frames[j % 3]
+        self.frames[j]
     }
 
     /// MANO-style rotations (relative to the parent, in the hand's canonical frame) of `angles`.
@@ -326,18 +364,18 @@ impl HandSkeleton {
         *global * self.rest_wrist_frame(side)
     }
 
-    /// Forward kinematics: the 21 keypoints of `pose` in the recording frame.
+    /// Forward kinematics (MANO's tree; a fingertip moves with its last joint): the 21 keypoints of `pose`
+    /// in the recording frame, the wrist keypoint at `pose.wrist`.
     pub fn forward(&self, pose: &HandPose, side: Side) -> Keypoints {
         // Pose the right hand in its canonical frame, mirror for the left hand, then place it.
-        let mut local = [DVec3::ZERO; KEYPOINTS];
-        for (fi, f) in self.fingers.iter().enumerate() {
+        let mut local = self.rest;
+        for (fi, kp) in FINGER_KEYPOINTS.iter().enumerate() {
             let mut g = DMat3::IDENTITY;
-            local[f.keypoints[0]] = self.rest[f.keypoints[0]];
             for k in 0..3 {
-                let a = f.frames[k];
+                let a = self.frames[fi * 3 + k];
                 g *= a * local_rotation(pose.angles[fi * 3 + k]) * a.transpose();
-                let bone = self.rest[f.keypoints[k + 1]] - self.rest[f.keypoints[k]];
-                local[f.keypoints[k + 1]] = local[f.keypoints[k]] + g * bone;
+                let bone = self.rest[kp[k + 1]] - self.rest[kp[k]];
+                local[kp[k + 1]] = local[kp[k]] + g * bone;
             }
         }
         let wrist_offset = local[WRIST];
@@ -346,7 +384,11 @@ impl HandSkeleton {
                 Side::Right => p,
                 Side::Left => MIRROR * p,
             };
-            pose.wrist + pose.global * (p - wrist_offset)
+            let o = match side {
+                Side::Right => wrist_offset,
+                Side::Left => MIRROR * wrist_offset,
+            };
+            pose.wrist + pose.global * (p - o)
         })
     }
 
@@ -366,8 +408,15 @@ impl HandSkeleton {
         Ok(keypoints[WRIST] + frame * offset * scale)
     }
 
-    /// Joint angles from 21 keypoints (any recording frame): bend and splay of every joint from the bone
-    /// directions. Twist is not observable from points and is taken as zero while walking down each finger.
+    /// Joint angles from 21 keypoints (any recording frame). What keypoints determine:
+    /// - the first joint of each finger (MCP, thumb CMC): bend and splay, exactly (the direction of its
+    ///   bone in the palm frame does not depend on the joint's own twist);
+    /// - the second and third joints (PIP, DIP; thumb MCP, IP): bend, from the angle between the joint's
+    ///   bone and its parent's, measured against the rest geometry. The parent's twist is solved on the
+    ///   way (taking the joint as a hinge), so a twisted finger does not turn bend into splay.
+    ///
+    /// Twist is never observed (it is zero in the result). Channel 1 of the second and third joints is a
+    /// twist-free splay estimate that absorbs the parent's twist: see [`DISTAL_SPLAY_NOTE`].
     pub fn angles_from_keypoints(
         &self,
         keypoints: &Keypoints,
@@ -383,26 +432,83 @@ impl HandSkeleton {
         };
         let root = wrist_frame(&p, Side::Right)? * self.rest_wrist_frame.transpose();
         let mut angles = [[0.0; 3]; JOINTS];
-        for (fi, f) in self.fingers.iter().enumerate() {
-            let mut g = root;
+        for (fi, kp) in FINGER_KEYPOINTS.iter().enumerate() {
+            let mut dirs = [DVec3::ZERO; 3];
             for k in 0..3 {
-                let (a, b) = (f.keypoints[k], f.keypoints[k + 1]);
+                let (a, b) = (kp[k], kp[k + 1]);
                 let d = p[b] - p[a];
                 let len = d.length();
                 if len.is_nan() || len <= 1e-9 {
                     return Err(KeypointError::ZeroBone(a, b));
                 }
-                let frame = f.frames[k];
-                let u = frame.transpose() * (g.transpose() * d) / len;
+                dirs[k] = d / len;
+            }
+            // g: the rotation canonical -> recording of the current joint's parent, twists as solved.
+            let a0 = self.frames[fi * 3];
+            let u = a0.transpose() * (root.transpose() * dirs[0]);
+            let bend0 = (-u.z).atan2(u.x);
+            let splay0 = u.y.clamp(-1.0, 1.0).asin();
+            angles[fi * 3] = [bend0, splay0, 0.0];
+            let mut g = root * a0 * local_rotation([bend0, splay0, 0.0]) * a0.transpose();
+            for k in 1..3 {
+                let parent = self.frames[fi * 3 + k - 1];
+                let frame = self.frames[fi * 3 + k];
+                // The bone in the parent's frame, up to the parent's unknown twist about its x axis.
+                let w = parent.transpose() * (g.transpose() * dirs[k]);
+                // The twist-free reading of the joint (also the channel-1 estimate).
+                let u = frame.transpose() * (g.transpose() * dirs[k]);
+                let guess = (-u.z).atan2(u.x);
                 let splay = u.y.clamp(-1.0, 1.0).asin();
-                let bend = (-u.z).atan2(u.x);
+                // A hinge bend b puts the bone at q(b) = P^T A R_y(b) e_x in the parent's frame; the
+                // parent's twist keeps q.x, so c . R_y(b) e_x = w.x with c = A^T P e_x.
+                let c = frame.transpose() * parent.x_axis;
+                let r = c.x.hypot(c.z);
+                let bend = if r < 1e-9 {
+                    guess
+                } else {
+                    let phi = c.z.atan2(c.x);
+                    let base = (w.x / r).clamp(-1.0, 1.0).acos();
+                    let candidates = [base - phi, -base - phi];
+                    let wrap = |x: f64| {
+                        (x + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                            - std::f64::consts::PI
+                    };
+                    let pick =
+                        if wrap(candidates[0] - guess).abs() <= wrap(candidates[1] - guess).abs() {
+                            candidates[0]
+                        } else {
+                            candidates[1]
+                        };
+                    wrap(pick)
+                };
+                // The parent's twist: the rotation about x that takes q(b) onto w.
+                let q = parent.transpose() * frame * local_rotation([bend, 0.0, 0.0]).x_axis;
+                let cross = q.y * w.z - q.z * w.y;
+                let dot = q.y * w.y + q.z * w.z;
+                // Near a straight joint the twist is ill-conditioned (a little splay turns it anywhere):
+                // it is only taken from a clearly bent joint, and never beyond a plausible 60 degrees.
+                let twist = if q.y.hypot(q.z).min(w.y.hypot(w.z)) < TWIST_MIN_SINE {
+                    0.0
+                } else {
+                    cross
+                        .atan2(dot)
+                        .clamp(-std::f64::consts::FRAC_PI_3, std::f64::consts::FRAC_PI_3)
+                };
+                g = g * parent * DMat3::from_rotation_x(twist) * parent.transpose();
                 angles[fi * 3 + k] = [bend, splay, 0.0];
-                g *= frame * local_rotation([bend, splay, 0.0]) * frame.transpose();
+                g = g * frame * DMat3::from_rotation_y(bend) * frame.transpose();
             }
         }
         Ok(angles)
     }
 }
+
+/// The keypoint path solves a parent's twist only where the child bone leaves the parent's axis by more
+/// than about 15 degrees (this sine).
+const TWIST_MIN_SINE: f64 = 0.25;
+
+/// What channel 1 (splay) of the PIP and DIP joints (thumb MCP and IP) means on the keypoint path.
+pub const DISTAL_SPLAY_NOTE: &str = "PIP/DIP (thumb MCP/IP) splay is not determined by keypoints: the estimate reads the parent's twist as splay";
 
 /// The wrist frame (columns x, y, z) of 21 keypoints; see the module docs.
 pub fn wrist_frame(keypoints: &Keypoints, side: Side) -> Result<DMat3, KeypointError> {
@@ -449,22 +555,26 @@ mod tests {
     }
 
     #[test]
-    fn rest_pose_is_documented_geometry() {
+    fn rest_pose_is_manos_template() {
         let s = HandSkeleton::builtin();
         let rest = s.rest_keypoints(Side::Right);
-        // Bone lengths of the data file.
-        assert!(((rest[6] - rest[5]).length() - 0.040).abs() < 1e-12);
-        assert!(((rest[4] - rest[3]).length() - 0.027).abs() < 1e-12);
+        // MANO's mean-shape wrist J_0 is 9.6 cm from the canonical origin; index MCP -> PIP is 3.3 cm.
+        assert!((rest[WRIST].length() - 0.09608).abs() < 1e-4);
+        assert!(((rest[6] - rest[5]).length() - 0.03300).abs() < 1e-4);
         // Fingers point along -x, the thumb sits at +z, the back of the hand is +y.
-        assert!(rest[12].x < -0.18 && rest[4].z > 0.05);
+        assert!(rest[12].x < -0.07 && rest[4].z > 0.05);
         let w = s.rest_wrist_frame(Side::Right);
-        assert!(w.x_axis.x < -0.99 && w.z_axis.y > 0.99 && w.y_axis.z > 0.99);
+        assert!(w.x_axis.x < -0.99 && w.z_axis.y > 0.98 && w.y_axis.z > 0.98);
         // Finger joint frames: bend axis toward the thumb, z dorsal.
         let a = s.joint_frame(3);
-        assert!(a.y_axis.z > 0.99 && a.z_axis.y > 0.99);
+        assert!(a.y_axis.z > 0.95 && a.z_axis.y > 0.95);
+        // Thumb CMC: the splay axis is the palm's long axis (back toward the wrist) made orthogonal to the
+        // metacarpal, so the bend axis is about the palm normal (palmar).
+        let t = s.joint_frame(12);
+        assert!(t.z_axis.x > 0.6 && t.y_axis.y < -0.95, "{t}");
         // The left hand is mirrored: fingers along +x, its y axis points away from the thumb.
         let wl = s.rest_wrist_frame(Side::Left);
-        assert!(wl.x_axis.x > 0.99 && wl.z_axis.y > 0.99 && wl.y_axis.z < -0.99);
+        assert!(wl.x_axis.x > 0.99 && wl.z_axis.y > 0.98 && wl.y_axis.z < -0.98);
         assert!((wl.determinant() - 1.0).abs() < 1e-12);
     }
 
@@ -480,7 +590,12 @@ mod tests {
                 angles,
             };
             let k = s.forward(&pose, side);
-            assert!(k[10].y < -0.015, "{side:?}: the middle PIP moves palmar");
+            let rest = s.rest_keypoints(side);
+            let rest_pip = rest[10] - rest[WRIST];
+            assert!(
+                k[10].y < rest_pip.y - 0.012,
+                "{side:?}: the middle PIP moves palmar"
+            );
             angles[4] = [0.0, 0.3, 0.0]; // middle2 splay toward the thumb
         }
     }
@@ -504,15 +619,18 @@ mod tests {
                         assert!((back[j][c] - angles[j][c]).abs() < 1e-10);
                     }
                 }
-                // Keypoint path: exact without twist.
-                for a in angles.iter_mut() {
-                    a[2] = 0.0;
+                // Keypoint path: exact for MCP / CMC bend and splay and for hinge PIP / DIP bends, whatever
+                // the twist.
+                for (j, a) in angles.iter_mut().enumerate() {
+                    if j % 3 != 0 {
+                        a[1] = 0.0;
+                    }
                 }
                 let pose = HandPose { angles, ..pose };
                 let k = s.forward(&pose, side);
                 let rec = s.angles_from_keypoints(&k, side).unwrap();
                 for j in 0..JOINTS {
-                    for c in 0..2 {
+                    for c in 0..if j % 3 == 0 { 2 } else { 1 } {
                         assert!(
                             (rec[j][c] - angles[j][c]).abs() < 1e-9,
                             "{side:?} joint {j} channel {c}: {} vs {}",

@@ -8,6 +8,7 @@ use glam::DMat4;
 
 use super::assemble::{HandTrack, hand_episode};
 use super::depth::{self, Intrinsics};
+use super::dexcap;
 use super::facts::{default_rate, dexcap_intrinsics, hoi4d_instruction};
 use super::hand_model::{HandSkeleton, Side};
 use super::keypoints::{self, KeypointTrack};
@@ -48,7 +49,13 @@ impl HumanSource {
                 episodes.push(self.load_hoi4d(&root, &unit.id, side, path)?);
             }
             HumanFormat::Arctic => {
-                for t in mano::read_arctic(path, self.rate(unit.format), &self.models)? {
+                for t in mano::read_arctic(
+                    path,
+                    self.rate(unit.format),
+                    &self.models,
+                    self.options.arctic_without_mean,
+                    &self.options.hands,
+                )? {
                     let mut meta = base.clone();
                     meta.insert("frame".into(), "ARCTIC world frame (m)".into());
                     episodes.push(hand_episode(
@@ -58,6 +65,7 @@ impl HumanSource {
                         None,
                         meta,
                         path,
+                        self.options.distal_splay,
                     )?);
                 }
             }
@@ -72,6 +80,7 @@ impl HumanSource {
                         None,
                         meta,
                         path,
+                        self.options.distal_splay,
                     )?);
                 }
             }
@@ -96,6 +105,7 @@ impl HumanSource {
                     None,
                     meta,
                     path,
+                    self.options.distal_splay,
                 )?);
             }
             HumanFormat::Aria => {
@@ -107,6 +117,7 @@ impl HumanSource {
                         None,
                         base.clone(),
                         path,
+                        self.options.distal_splay,
                     )?);
                 }
             }
@@ -119,6 +130,7 @@ impl HumanSource {
                         None,
                         base.clone(),
                         path,
+                        self.options.distal_splay,
                     )?);
                 }
             }
@@ -138,6 +150,7 @@ impl HumanSource {
                     None,
                     base.clone(),
                     path,
+                    self.options.distal_splay,
                 )?);
             }
             HumanFormat::Dexcap => {
@@ -279,6 +292,7 @@ impl HumanSource {
             poses.as_deref(),
             meta,
             dir,
+            self.options.distal_splay,
         )?;
         e.instruction = instruction;
         Ok(e)
@@ -311,31 +325,58 @@ impl HumanSource {
             .filter_map(|p| frame_number(&p, "frame_").map(|n| (n, p)))
             .collect();
         dirs.sort();
-        let mut tracks = KeypointTrack::both("DexCap world frame as recorded (m)");
+        let calibration = dexcap::Calibration::for_recording(&unit.path)?;
+        let mut tracks =
+            KeypointTrack::both("DexCap T265 world, registered as DexCap's visualizer does (m)");
         let mut clouds = Vec::new();
         for (n, dir) in &dirs {
             let time = *n as f64 / rate;
             for t in tracks.iter_mut() {
-                let p = dir.join(format!("{}_hand_joint.txt", t.side.as_str()));
-                if p.is_file() {
-                    t.frames.push(keypoints::KeypointFrame {
-                        index: *n,
-                        time,
-                        points: keypoints::read_dexcap_joints(&p, *n)?,
-                    });
+                let side = t.side.as_str();
+                let p = dir.join(format!("{side}_hand_joint.txt"));
+                if !p.is_file() {
+                    continue;
                 }
+                let raw = keypoints::read_dexcap_joints(&p, *n)?;
+                let ori = dir.join(format!("{side}_hand_joint_ori.txt"));
+                let camera = dir.join(match t.side {
+                    Side::Left => "pose_2.txt",
+                    Side::Right => "pose_3.txt",
+                });
+                for f in [&ori, &camera] {
+                    if !f.is_file() {
+                        return Err(SourceError::format(
+                            f,
+                            format!(
+                                "frame {n}: missing: the {side} hand is registered with its wrist orientation ({side}_hand_joint_ori.txt) and its tracking camera (pose_2.txt left, pose_3.txt right)"
+                            ),
+                        ));
+                    }
+                }
+                let q = dexcap::read_wrist_quaternion(&ori, *n)?;
+                let hand_pose = depth::read_pose_txt(&camera)?;
+                let map = dexcap::glove_to_world(t.side, q, &hand_pose, &calibration);
+                t.frames.push(keypoints::KeypointFrame {
+                    index: *n,
+                    time,
+                    points: dexcap::register(&raw, &map),
+                });
             }
             let png = dir.join("depth_image.png");
             if self.options.clouds && png.is_file() {
                 let pose_path = dir.join("pose.txt");
-                let pose = if pose_path.is_file() {
-                    Some(depth::read_pose_txt(&pose_path)?)
-                } else {
-                    None
-                };
+                if !pose_path.is_file() {
+                    return Err(SourceError::format(
+                        &pose_path,
+                        format!(
+                            "frame {n}: missing: the chest camera pose that places depth_image.png in the T265 world"
+                        ),
+                    ));
+                }
+                let pose = dexcap::camera_to_world(&depth::read_pose_txt(&pose_path)?);
                 clouds.push(CloudFrame {
                     timestamp: time,
-                    cloud: self.depth_cloud(&png, &k, pose.as_ref())?,
+                    cloud: self.depth_cloud(&png, &k, Some(&pose))?,
                 });
             }
         }
@@ -344,8 +385,9 @@ impl HumanSource {
             let mut meta = base.clone();
             meta.insert(
                 "clouds".into(),
-                "depth_image.png back-projected, moved by pose.txt (camera to world)".into(),
+                "depth_image.png back-projected, moved by pose.txt @ between_cam".into(),
             );
+            meta.insert("dexcap_calibration".into(), calibration.source.into());
             out.push(hand_episode(
                 unit,
                 HandTrack::Keypoints(t),
@@ -353,6 +395,7 @@ impl HumanSource {
                 None,
                 meta,
                 &unit.path,
+                self.options.distal_splay,
             )?);
         }
         if out.is_empty() {

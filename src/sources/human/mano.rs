@@ -304,11 +304,15 @@ pub fn read_hoi4d_frame(
 
 /// Reads an ARCTIC `*.mano.npy` (a pickled dict `{right, left: {rot (T,3), pose (T,45), trans (T,3),
 /// shape (10,), fitting_err (T,)}}`, world frame, metres). ARCTIC fits MANO with `flat_hand_mean=False`:
-/// its `pose` is relative to MANO's mean pose, which is added when the hand's model is given.
+/// its `pose` is relative to MANO's mean pose, which is added from the hand's model. Without the model the
+/// input is refused, unless `without_mean` reads the poses as they are (relative to the mean pose). Only
+/// the hands in `wanted` are read.
 pub fn read_arctic(
     path: &Path,
     rate: f64,
     models: &ManoModels,
+    without_mean: bool,
+    wanted: &[Side],
 ) -> Result<Vec<ManoTrack>, SourceError> {
     let bytes = std::fs::read(path).map_err(SourceError::io(path))?;
     let payload = pickle::npy_object_payload(&bytes).map_err(|e| SourceError::format(path, e))?;
@@ -373,7 +377,19 @@ pub fn read_arctic(
                 ),
             ));
         }
+        if !wanted.contains(&side) {
+            continue;
+        }
         let model = models.get(side);
+        if model.is_none() && !without_mean {
+            return Err(SourceError::format(
+                path,
+                format!(
+                    "`{name}`: ARCTIC poses are relative to MANO's mean pose (flat_hand_mean=False), and that pose is in the MANO model, which satdata does not ship: pass your model with --mano-model (MANO_{}.pkl), or --arctic-without-mean to read the poses relative to the mean pose",
+                    side.as_str().to_uppercase()
+                ),
+            ));
+        }
         let mut frames = Vec::with_capacity(t);
         for f in 0..t {
             let r = &rot.values[f * 3..f * 3 + 3];

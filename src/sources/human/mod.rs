@@ -27,6 +27,7 @@
 
 pub mod assemble;
 pub mod depth;
+pub mod dexcap;
 pub mod facts;
 pub mod hand_model;
 pub mod keypoints;
@@ -41,7 +42,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 pub use self::assemble::{
-    HandSample, HandTrack, episode_joint_names, keypoint_sample, mano_sample,
+    Channels, HandSample, HandTrack, episode_joint_names, keypoint_sample, mano_sample,
 };
 use self::depth::{DepthOptions, Intrinsics};
 pub use self::facts::hoi4d_instruction;
@@ -152,6 +153,10 @@ pub struct HumanOptions {
     pub depth: DepthOptions,
     /// Intrinsics that override the layout's.
     pub intrinsics: Option<Intrinsics>,
+    /// Keypoint formats: also write the PIP / DIP splay estimate, which keypoints do not determine.
+    pub distal_splay: bool,
+    /// ARCTIC without a MANO model: read the poses relative to MANO's mean pose instead of refusing them.
+    pub arctic_without_mean: bool,
 }
 
 impl Default for HumanOptions {
@@ -170,6 +175,8 @@ impl Default for HumanOptions {
                 ..DepthOptions::default()
             },
             intrinsics: None,
+            distal_splay: false,
+            arctic_without_mean: false,
         }
     }
 }

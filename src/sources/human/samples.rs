@@ -76,7 +76,8 @@ pub fn motion(
         .collect()
 }
 
-/// MANO parameters of a pose: (global axis-angle, 45 articulation axis-angle values, trans).
+/// MANO parameters of a pose: (global axis-angle, 45 articulation axis-angle values, trans); MANO's wrist
+/// is at `trans + J_0`, so `trans` is the wrist less the template's rest wrist.
 pub fn mano_parameters(pose: &HandPose, side: Side) -> ([f64; 3], [f64; 45], [f64; 3]) {
     let skeleton = HandSkeleton::builtin();
     let rotations = skeleton.mano_rotations(&pose.angles, side);
@@ -86,7 +87,8 @@ pub fn mano_parameters(pose: &HandPose, side: Side) -> ([f64; 3], [f64; 45], [f6
         articulation[3 * j..3 * j + 3].copy_from_slice(&[v.x, v.y, v.z]);
     }
     let g = hand_model::axis_angle_from_rotation(&pose.global);
-    (g.to_array(), articulation, pose.wrist.to_array())
+    let trans = pose.wrist - skeleton.rest_wrist(side);
+    (g.to_array(), articulation, trans.to_array())
 }
 
 /// The 21 keypoints of a pose.
@@ -472,12 +474,34 @@ pub fn write_dexcap(dir: &Path, frames: usize) -> Result<(), SourceError> {
         let d = dir.join(format!("frame_{f}"));
         std::fs::create_dir_all(&d).map_err(SourceError::io(&d))?;
         for (side, poses) in [(Side::Right, &right), (Side::Left, &left)] {
+            // The glove frame that DexCap's registration maps onto these world keypoints: an identity
+            // wrist quaternion, and a tracking-camera pose that puts the wrist where it belongs.
+            let world = keypoints(&poses[f], side);
+            let identity = super::dexcap::glove_to_world(
+                side,
+                DQuat::IDENTITY,
+                &DMat4::IDENTITY,
+                &super::dexcap::Calibration::defaults(),
+            );
+            let camera = DMat4::from_translation(world[0] - identity.1);
+            let inverse = identity.0.inverse();
             let mut text = String::new();
-            for p in keypoints(&poses[f], side) {
-                writeln!(text, "{:.9e} {:.9e} {:.9e}", p.x, p.y, p.z).ok();
+            for p in world {
+                let raw = inverse * (p - world[0]) + DVec3::new(0.5, 0.5, 0.5);
+                writeln!(text, "{:.9e} {:.9e} {:.9e}", raw.x, raw.y, raw.z).ok();
             }
-            let path = d.join(format!("{}_hand_joint.txt", side.as_str()));
+            let s = side.as_str();
+            let path = d.join(format!("{s}_hand_joint.txt"));
             std::fs::write(&path, text).map_err(SourceError::io(&path))?;
+            let path = d.join(format!("{s}_hand_joint_ori.txt"));
+            std::fs::write(&path, "0 0 0 1\n".repeat(21)).map_err(SourceError::io(&path))?;
+            let name = if side == Side::Left {
+                "pose_2.txt"
+            } else {
+                "pose_3.txt"
+            };
+            let path = d.join(name);
+            std::fs::write(&path, format_matrix_rows(&camera)).map_err(SourceError::io(&path))?;
         }
         // Depth only in a band of the image (the rest has no return), so the PNG stays small.
         let mut image = DepthImage {
