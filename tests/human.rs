@@ -1144,6 +1144,30 @@ fn real_dexcap_frame() {
             .collect();
         let mut sorted = d.clone();
         sorted.sort_by(f64::total_cmp);
+        // This frame is DexCap's table scan: its colour image shows only the table, no hand. The
+        // registered hands are worn below the chest camera (a wrist within 0.35 m of it) and out of its
+        // view: no keypoint projects into the 1280 x 720 image, and none lies on the cloud.
+        let origin = camera.inverse().w_axis.truncate();
+        let to_camera = (kp[0] - origin).length();
+        assert!(
+            to_camera < 0.35,
+            "{}: wrist {to_camera} m from the camera",
+            e.embodiment
+        );
+        assert!(
+            pix.iter()
+                .zip(&kp)
+                .all(|(&(u, v), p)| camera.transform_point3(*p).z <= 0.0
+                    || !(0..1280).contains(&u)
+                    || !(0..720).contains(&v)),
+            "{}: {pix:?}",
+            e.embodiment
+        );
+        assert!(sorted[0] > 0.1, "{}: {sorted:?}", e.embodiment);
+        eprintln!(
+            "{}: wrist {to_camera:.3} m from the chest camera;",
+            e.embodiment
+        );
         eprintln!(
             "{}: keypoint to nearest cloud point median {:.3} m, max {:.3} m; wrist {:.3} m; wrist pixel {:?}, tips {:?}",
             e.embodiment,
