@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use glam::{DMat3, DQuat, DVec3};
+use glam::{DMat3, DMat4, DQuat, DVec3};
 use satdata::codebook::Codebook;
 use satdata::shard::{Dataset, SampleView};
 use satdata::sources::Source;
@@ -372,6 +372,180 @@ fn mano_tree_poses_come_back_on_both_paths() {
     assert!(
         wrist_mm <= 1.0 && wrist_deg <= 1.0,
         "wrist: {wrist_mm} mm, {wrist_deg} deg"
+    );
+}
+
+/// ADT: a sequence in projectaria_tools' documented layout (Skeleton_T.json with the 51 labelled joints,
+/// aria_trajectory.csv), its hands posed by MANO's kinematic tree (fingertips dropped, as the Optitrack
+/// skeleton has none): MCP bend / splay and PIP bend come back, DIP is not written, the wrist is in the
+/// device frame, frames before the trajectory starts are left out.
+#[test]
+fn adt_sequence_gives_both_hands_in_the_device_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir
+        .path()
+        .join("Apartment_release_seq")
+        .join("1WM103600M1292");
+    std::fs::create_dir_all(&seq).unwrap();
+    let labels = satdata::sources::human::adt::JOINT_LABELS;
+    let joint = |name: &str| labels.iter().position(|l| *l == name).unwrap();
+    let mut rng = Rng(0x1234_5678_9abc_def1);
+    let n = 60;
+    let t0: i64 = 87_551_175_181_659;
+    let dt_ns: i64 = 8_333_333;
+    // Device: fixed orientation, moving along x; T_world_device rows at 30 Hz from frame 6 on.
+    let device_q = DQuat::from_euler(glam::EulerRot::XYZ, 0.4, -1.1, 0.3);
+    let device_at = |t: f64| DVec3::new(0.1 + 0.2 * t, 1.5, 2.4);
+    let mut traj = String::from(
+        "graph_uid,tracking_timestamp_us,utc_timestamp_ns,tx_world_device,ty_world_device,tz_world_device,qx_world_device,qy_world_device,qz_world_device,qw_world_device,quality_score\n",
+    );
+    let start = t0 + 6 * dt_ns;
+    for k in 0..30 {
+        let t_ns = start + k * 33_333_333;
+        let p = device_at((t_ns - t0) as f64 * 1e-9);
+        traj.push_str(&format!(
+            "g,{},-1,{},{},{},{},{},{},{},0.9\n",
+            t_ns as f64 / 1000.0,
+            p.x,
+            p.y,
+            p.z,
+            device_q.x,
+            device_q.y,
+            device_q.z,
+            device_q.w
+        ));
+    }
+    std::fs::write(seq.join("aria_trajectory.csv"), traj).unwrap();
+    let mut frames = Vec::new();
+    let mut truth = Vec::new();
+    for f in 0..n {
+        let t_ns = t0 + f as i64 * dt_ns;
+        let mut joints = vec![[0.0, 1.0, 2.0]; 51];
+        let mut per_side = Vec::new();
+        for (side, prefix) in [(Side::Right, 'R'), (Side::Left, 'L')] {
+            let left = side == Side::Left;
+            let angles = plausible_angles(&mut rng, f % 3 == 0);
+            let theta: [DVec3; 15] = std::array::from_fn(|j| {
+                let a = anatomical_frame(j + 1);
+                let [b, sp, tw] = angles[j];
+                let r = a
+                    * (DMat3::from_rotation_y(b)
+                        * DMat3::from_rotation_z(sp)
+                        * DMat3::from_rotation_x(tw))
+                    * a.transpose();
+                log_rotation(&if left { MIRROR_X * r * MIRROR_X } else { r })
+            });
+            let global = DVec3::new(
+                rng.uniform(-2.0, 2.0),
+                rng.uniform(-2.0, 2.0),
+                rng.uniform(-2.0, 2.0),
+            );
+            let trans = DVec3::new(rng.uniform(-0.3, 0.3), 1.0, 2.2);
+            let kp = mano_keypoints(&theta, global, trans, left);
+            // The left hand is lost in frame 20 (Optitrack writes zeros).
+            let lost = left && f == 20;
+            let set = |j: &mut Vec<[f64; 3]>, name: String, k: usize| {
+                j[joint(&name)] = if lost { [0.0; 3] } else { kp[k].to_array() };
+            };
+            set(&mut joints, format!("{prefix}Hand"), 0);
+            let fingers = [
+                ("Thumb", [1, 2, 3]),
+                ("Index", [5, 6, 7]),
+                ("Middle", [9, 10, 11]),
+                ("Ring", [13, 14, 15]),
+                ("Pinky", [17, 18, 19]),
+            ];
+            for (finger, ks) in fingers {
+                for (i, k) in ks.iter().enumerate() {
+                    set(&mut joints, format!("{prefix}{finger}{}", i + 1), *k);
+                }
+            }
+            per_side.push((side, angles, kp[0], lost));
+        }
+        frames.push(serde_json::json!({"markers": vec![[0.0, 0.0, 0.0]; 57], "joints": joints, "timestamp_ns": t_ns}));
+        truth.push((t_ns, per_side));
+    }
+    let file = serde_json::json!({"dt_optitrack_minus_device_ns": {"1WM103600M1292": 2138633358000000i64}, "frames": frames});
+    std::fs::write(seq.join("Skeleton_T.json"), file.to_string()).unwrap();
+    // ADT's other files sit beside it and are not inputs.
+    std::fs::write(seq.join("instances.json"), "{}").unwrap();
+    std::fs::write(seq.join("metadata.json"), "{}").unwrap();
+
+    let src = HumanSource::new(vec![dir.path().to_path_buf()], HumanOptions::default()).unwrap();
+    let keys = src.list().unwrap();
+    assert_eq!(keys.len(), 1, "{keys:?}");
+    assert_eq!(
+        keys[0].id,
+        "Apartment_release_seq/1WM103600M1292/Skeleton_T"
+    );
+    let eps = src.load(&keys[0]).unwrap();
+    assert_eq!(eps.len(), 2);
+    let (mut bend, mut splay) = (Errors::default(), Errors::default());
+    let mut wrist_mm: f64 = 0.0;
+    for e in &eps {
+        assert_eq!(e.joint_names.len(), 9 + 5 * 3, "{:?}", e.joint_names);
+        assert!(!e.joint_names.iter().any(|n| n.ends_with("3.bend")));
+        assert!(e.clouds.is_empty() && e.metadata["clouds"].contains("VRS"));
+        assert!(e.metadata["frame"].contains("Aria device frame"));
+        assert!(e.metadata["dt_optitrack_minus_device_ns"].starts_with("2138633358000000"));
+        let side = if e.embodiment == "mano_right" {
+            Side::Right
+        } else {
+            Side::Left
+        };
+        // Frames 0-5 precede the trajectory; the left hand is lost in frame 20.
+        let expected = (6..n).filter(|&f| !(side == Side::Left && f == 20)).count();
+        assert_eq!(e.positions.frames(), expected, "{}", e.embodiment);
+        for (row_i, &time) in e.timestamps.iter().enumerate() {
+            let (t_ns, per_side) = truth
+                .iter()
+                .find(|(t, _)| (*t as f64 * 1e-9 - time).abs() < 1e-6)
+                .unwrap();
+            let (_, angles, wrist_world, lost) = per_side.iter().find(|p| p.0 == side).unwrap();
+            assert!(!lost);
+            let row = e.positions.frame(row_i);
+            let device =
+                DMat4::from_rotation_translation(device_q, device_at((*t_ns - t0) as f64 * 1e-9));
+            let want = device.inverse().transform_point3(*wrist_world);
+            wrist_mm = wrist_mm.max((DVec3::new(row[0], row[1], row[2]) - want).length() * 1000.0);
+            for (i, name) in e.joint_names.iter().enumerate().skip(9) {
+                let j = (0..JOINTS)
+                    .find(|&j| {
+                        name.starts_with(&hand_model::joint_name(j, 0)[..name.find('.').unwrap()])
+                    })
+                    .unwrap();
+                let c = if name.ends_with(".bend") { 0 } else { 1 };
+                let err = (row[i] - angles[j][c]).abs().to_degrees();
+                if c == 0 {
+                    bend.0.push(err)
+                } else {
+                    splay.0.push(err)
+                }
+            }
+        }
+    }
+    eprintln!(
+        "ADT fixture: bend mean {:.2} / p99 {:.2} deg, MCP splay mean {:.2} deg, wrist max {:.4} mm",
+        bend.mean(),
+        bend.quantile(0.99),
+        splay.mean(),
+        wrist_mm
+    );
+    assert!(bend.mean() <= 2.0 && bend.quantile(0.99) <= 6.0);
+    assert!(splay.mean() <= 3.0);
+    assert!(wrist_mm < 1e-3);
+    // A skeleton frame with the wrong joint count names the file and frame.
+    let bad = seq.join("Skeleton_B.json");
+    std::fs::write(
+        &bad,
+        r#"{"frames": [{"markers": [], "joints": [[0, 0, 0]], "timestamp_ns": 5}]}"#,
+    )
+    .unwrap();
+    let src = HumanSource::new(vec![bad.clone()], HumanOptions::default()).unwrap();
+    let err = src.load(&src.list().unwrap()[0]).unwrap_err().to_string();
+    assert!(
+        err.contains("Skeleton_B.json") && err.contains("frame 0: 1 joints, expected 51"),
+        "{err}"
     );
 }
 

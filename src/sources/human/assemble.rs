@@ -39,6 +39,8 @@ pub struct Channels {
     /// Keypoints: also write the PIP / DIP (thumb MCP / IP) splay estimate, which keypoints do not
     /// determine (see [`hand_model::DISTAL_SPLAY_NOTE`]).
     pub distal_splay: bool,
+    /// Keypoints with fingertips: the DIP (thumb IP) bend is observed.
+    pub dip: bool,
 }
 
 impl Channels {
@@ -50,7 +52,9 @@ impl Channels {
         let mut out = Vec::new();
         for j in 0..JOINTS {
             for c in 0..3 {
-                let keep = self.mano || c == 0 || (c == 1 && (j % 3 == 0 || self.distal_splay));
+                let observed = self.mano || j % 3 != 2 || self.dip;
+                let keep = self.mano
+                    || (observed && (c == 0 || (c == 1 && (j % 3 == 0 || self.distal_splay))));
                 if keep {
                     out.push((j, c));
                 }
@@ -96,10 +100,12 @@ pub(super) fn hand_episode(
                 Channels {
                     mano: true,
                     distal_splay: false,
+                    dip: true,
                 },
             )
         }
         HandTrack::Keypoints(track) => {
+            let dip = track.tips;
             meta.extend(track.metadata);
             meta.insert("side".into(), side.as_str().into());
             meta.insert(
@@ -128,6 +134,7 @@ pub(super) fn hand_episode(
                 Channels {
                     mano: false,
                     distal_splay,
+                    dip,
                 },
             )
         }
@@ -255,15 +262,25 @@ mod tests {
         let mano = Channels {
             mano: true,
             distal_splay: false,
+            dip: true,
         };
         let kp = Channels {
             mano: false,
             distal_splay: false,
+            dip: true,
         };
         let kp_all = Channels {
             mano: false,
             distal_splay: true,
+            dip: true,
         };
+        let no_tips = Channels {
+            mano: false,
+            distal_splay: false,
+            dip: false,
+        };
+        assert_eq!(episode_joint_names(no_tips).len(), 9 + 5 * 3);
+        assert!(!episode_joint_names(no_tips).contains(&"index3.bend".to_string()));
         assert_eq!(episode_joint_names(mano).len(), 54);
         assert_eq!(episode_joint_names(kp).len(), 9 + 5 * 4);
         assert_eq!(episode_joint_names(kp_all).len(), 39);

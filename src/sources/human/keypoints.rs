@@ -47,6 +47,8 @@ pub struct KeypointTrack {
     pub frames: Vec<KeypointFrame>,
     /// Facts for the episode metadata.
     pub metadata: BTreeMap<String, String>,
+    /// Whether the fingertips are observed (false: the DIP / thumb IP bend is not written).
+    pub tips: bool,
 }
 
 impl KeypointTrack {
@@ -56,6 +58,7 @@ impl KeypointTrack {
             side,
             frames: Vec::new(),
             metadata: BTreeMap::from([("frame".to_string(), frame.to_string())]),
+            tips: true,
         }
     }
 

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use glam::DMat4;
 
+use super::adt;
 use super::assemble::{HandTrack, hand_episode};
 use super::depth::{self, Intrinsics};
 use super::dexcap;
@@ -152,6 +153,28 @@ impl HumanSource {
                     path,
                     self.options.distal_splay,
                 )?);
+            }
+            HumanFormat::Adt => {
+                for t in adt::read_adt_skeleton(path)? {
+                    if t.frames.is_empty() {
+                        continue; // this hand never appears (a one-handed capture)
+                    }
+                    episodes.push(hand_episode(
+                        unit,
+                        HandTrack::Keypoints(t),
+                        Vec::new(),
+                        None,
+                        base.clone(),
+                        path,
+                        self.options.distal_splay,
+                    )?);
+                }
+                if episodes.is_empty() {
+                    return Err(SourceError::format(
+                        path,
+                        "no frame with a hand (both hands' joints are zero or outside the trajectory's time range)",
+                    ));
+                }
             }
             HumanFormat::Dexcap => {
                 episodes.extend(self.load_dexcap(unit, base)?);

@@ -12,7 +12,8 @@
 //! | `aria` | MPS `hand_tracking_results*.csv` (v1, v2) | 21 landmarks | Aria device |
 //! | `egoexo4d` | Ego-Exo4D hand annotation `*.json` | 21 keypoints | take world |
 //! | `keypoints-npy` | `*.npy` (T, 21, 3) | 21 keypoints | as recorded |
-//! | `dexcap` | a recording of `frame_<N>/` directories | 21 joints + depth | as recorded; clouds by `pose.txt` |
+//! | `dexcap` | a recording of `frame_<N>/` directories | 21 joints + depth | T265 world (DexCap's registration, [`dexcap`]) |
+//! | `adt` | an ADT sequence (`Skeleton_<name>.json`, `aria_trajectory.csv`) | wrist + 15 joints per hand, no tips | Aria device ([`adt`]); no clouds |
 //!
 //! Every hand becomes its own episode (`<input>/right`, `<input>/left`) with the channels of the codebook
 //! hand: the 9 floating-wrist channels (wrist position, then the first two columns of the wrist frame's
@@ -25,6 +26,7 @@
 //! The module's parts: [`scan`] finds the units of an input (format detection), `load` reads each
 //! format's units, [`assemble`] turns hand tracks into episodes, [`facts`] holds the layouts' facts.
 
+pub mod adt;
 pub mod assemble;
 pub mod depth;
 pub mod dexcap;
@@ -74,11 +76,13 @@ pub enum HumanFormat {
     KeypointsNpy,
     /// DexCap raw frames.
     Dexcap,
+    /// Aria Digital Twin `Skeleton_<name>.json` (+ `aria_trajectory.csv`).
+    Adt,
 }
 
 impl HumanFormat {
     /// All formats.
-    pub const ALL: [HumanFormat; 8] = [
+    pub const ALL: [HumanFormat; 9] = [
         HumanFormat::Hoi4d,
         HumanFormat::Arctic,
         HumanFormat::ManoNpz,
@@ -87,6 +91,7 @@ impl HumanFormat {
         HumanFormat::Egoexo4d,
         HumanFormat::KeypointsNpy,
         HumanFormat::Dexcap,
+        HumanFormat::Adt,
     ];
     /// The name used on the command line.
     pub fn as_str(self) -> &'static str {
@@ -99,6 +104,7 @@ impl HumanFormat {
             HumanFormat::Egoexo4d => "egoexo4d",
             HumanFormat::KeypointsNpy => "keypoints-npy",
             HumanFormat::Dexcap => "dexcap",
+            HumanFormat::Adt => "adt",
         }
     }
     /// True for formats that carry MANO rotations (and so twist).

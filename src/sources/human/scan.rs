@@ -24,6 +24,9 @@ pub(super) fn file_name(p: &Path) -> String {
 
 /// Detects the format of a file from its name.
 pub fn detect_file(path: &Path) -> Option<HumanFormat> {
+    if super::adt::is_skeleton_file(&file_name(path)) {
+        return Some(HumanFormat::Adt);
+    }
     let name = file_name(path).to_lowercase();
     if name.ends_with(".mano.npy") {
         Some(HumanFormat::Arctic)
@@ -61,6 +64,12 @@ pub fn detect_dir(dir: &Path) -> Option<HumanFormat> {
         return Some(HumanFormat::Hoi4d);
     }
     let entries = sorted_entries(dir).ok()?;
+    if entries
+        .iter()
+        .any(|p| p.is_file() && super::adt::is_skeleton_file(&file_name(p)))
+    {
+        return Some(HumanFormat::Adt);
+    }
     if entries.iter().any(|p| {
         p.is_file() && file_name(p).starts_with("labels_") && file_name(p).ends_with(".npz")
     }) {
@@ -171,6 +180,25 @@ pub(super) fn scan(
                 },
                 hoi4d: None,
             });
+            return Ok(());
+        }
+        Some(HumanFormat::Adt) => {
+            let dir_id = if path == input {
+                file_name(path)
+            } else {
+                rel_id(path)
+            };
+            for f in sorted_entries(path)? {
+                let name = file_name(&f);
+                if f.is_file() && super::adt::is_skeleton_file(&name) {
+                    units.push(Unit {
+                        format: HumanFormat::Adt,
+                        id: format!("{dir_id}/{}", name.trim_end_matches(".json")),
+                        path: f,
+                        hoi4d: None,
+                    });
+                }
+            }
             return Ok(());
         }
         _ => {}
