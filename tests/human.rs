@@ -549,6 +549,35 @@ fn adt_sequence_gives_both_hands_in_the_device_frame() {
     );
 }
 
+/// HOI4D's 15 Hz clouds resampled to 30 fps: the summary says half the anchors hold a cloud twice in their
+/// T_o = 2 history, and --fps 15 makes the note go away.
+#[test]
+fn hoi4d_at_30_fps_reports_repeated_cloud_history() {
+    let out = tempfile::tempdir().unwrap();
+    let hoi4d = samples_dir().join("hoi4d");
+    let run = |fps: &str| {
+        let o = common::satdata(&[
+            "ingest",
+            "human",
+            hoi4d.to_str().unwrap(),
+            "--out",
+            out.path().join(fps).to_str().unwrap(),
+            "--fps",
+            fps,
+        ]);
+        common::ok(&o);
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    let at_30 = run("30");
+    assert!(
+        at_30.contains(
+            "hoi4d clouds are 15 Hz: at 30 fps, 50% of anchors hold the same cloud twice"
+        ),
+        "{at_30}"
+    );
+    assert!(!run("15").contains("same cloud twice"));
+}
+
 fn satdata_json(args: &[&str]) -> serde_json::Value {
     let text = common::ok(&common::satdata(args));
     serde_json::from_str(&text).unwrap()

@@ -106,14 +106,14 @@ enum SourceCommand {
     },
     /// Human demonstrations as mano_right / mano_left episodes: MANO sequences (HOI4D root, ARCTIC
     /// *.mano.npy, the generic MANO *.npz, DexYCB labels_*.npz) and 21 hand keypoints (Aria MPS
-    /// hand_tracking_results*.csv, Ego-Exo4D hand *.json, *.npy (T, 21, 3), DexCap frame_<N>/ recordings),
+    /// hand_tracking_results*.csv, Ego-Exo4D hand *.json, *.npy (T, 21, 3), DexCap frame_<N>/ recordings, Aria Digital Twin Skeleton_*.json),
     /// with point clouds from depth images where the layout has them (HOI4D, DexCap). The format is
     /// detected from each input (directories are searched) unless --format is given.
     Human {
         /// Files or directories.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
-        /// Force the format: hoi4d, arctic, mano-npz, dexycb, aria, egoexo4d, keypoints-npy, dexcap.
+        /// Force the format: hoi4d, arctic, mano-npz, dexycb, aria, egoexo4d, keypoints-npy, dexcap, adt.
         #[arg(long)]
         format: Option<HumanFormat>,
         /// Frame rate of numbered frames (Hz) [default: per format, see human/datasets.toml; npy 30].
@@ -276,6 +276,7 @@ impl CommonArgs {
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
     let codebook = cli.codebook()?;
     let mut robot: Option<Arc<RobotSource>> = None;
+    let mut human: Option<Arc<HumanSource>> = None;
     let mut filter: Option<FilterCounts> = None;
     let (source, common): (Arc<dyn Source>, &CommonArgs) = match &cmd.source {
         SourceCommand::Synthetic {
@@ -389,7 +390,9 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                 distal_splay: *keypoint_distal_splay,
                 arctic_without_mean: *arctic_without_mean,
             };
-            (Arc::new(HumanSource::new(inputs.clone(), opts)?), common)
+            let s = Arc::new(HumanSource::new(inputs.clone(), opts)?);
+            human = Some(s.clone());
+            (s, common)
         }
     };
     let options = common.options()?;
@@ -409,6 +412,13 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     {
         for note in r.notes() {
             eprintln!("satdata: robot: {note}");
+        }
+    }
+    if let Some(h) = &human
+        && !out.quiet
+    {
+        for note in h.cloud_notes(options.resample.fps, options.chunk.obs_horizon) {
+            eprintln!("satdata: human: {note}");
         }
     }
     Ok(

@@ -31,7 +31,7 @@ pub fn auto_stride(width: usize, height: usize) -> usize {
 }
 
 impl HumanSource {
-    fn rate(&self, format: HumanFormat) -> f64 {
+    pub(super) fn rate(&self, format: HumanFormat) -> f64 {
         self.options.rate.unwrap_or_else(|| default_rate(format))
     }
 

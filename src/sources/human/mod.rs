@@ -234,6 +234,61 @@ impl HumanSource {
     }
 }
 
+/// The fraction of anchors whose `history` consecutive frames at `fps` (the observation history T_o) hold
+/// the same point cloud more than once, when clouds arrive at `cloud_rate` (Hz) and each frame takes the
+/// latest cloud at or before it. HOI4D's 15 Hz clouds at 30 fps with T_o = 2 give one half.
+pub fn repeated_cloud_fraction(cloud_rate: f64, fps: f64, history: usize) -> f64 {
+    if history < 2 || !(cloud_rate > 0.0 && fps > 0.0) {
+        return 0.0;
+    }
+    let anchors = 6000;
+    let mut repeated = 0;
+    for k in history - 1..history - 1 + anchors {
+        let clouds: Vec<i64> = (0..history)
+            .map(|i| ((k - i) as f64 / fps * cloud_rate + 1e-9).floor() as i64)
+            .collect();
+        if clouds.windows(2).any(|w| w[0] == w[1]) {
+            repeated += 1;
+        }
+    }
+    repeated as f64 / anchors as f64
+}
+
+impl HumanSource {
+    /// The rate (Hz) of each format's point clouds among this source's inputs (formats with clouds only).
+    pub fn cloud_rates(&self) -> Vec<(HumanFormat, f64)> {
+        let mut out: Vec<(HumanFormat, f64)> = Vec::new();
+        if !self.options.clouds {
+            return out;
+        }
+        for u in &self.units {
+            if matches!(u.format, HumanFormat::Hoi4d | HumanFormat::Dexcap)
+                && !out.iter().any(|(f, _)| *f == u.format)
+            {
+                out.push((u.format, self.rate(u.format)));
+            }
+        }
+        out
+    }
+
+    /// Notes for the ingest summary: formats whose clouds are slower than the output rate repeat clouds in
+    /// the observation history.
+    pub fn cloud_notes(&self, fps: f64, history: usize) -> Vec<String> {
+        self.cloud_rates()
+            .into_iter()
+            .filter_map(|(format, rate)| {
+                let share = repeated_cloud_fraction(rate, fps, history);
+                (share > 0.0).then(|| {
+                    format!(
+                        "{format} clouds are {rate} Hz: at {fps} fps, {:.0}% of anchors hold the same cloud twice in their {history}-frame cloud history (ingest {format} with --fps {rate} to avoid it)",
+                        share * 100.0
+                    )
+                })
+            })
+            .collect()
+    }
+}
+
 impl Source for HumanSource {
     fn name(&self) -> &str {
         "human"
@@ -271,6 +326,15 @@ impl Source for HumanSource {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn slow_clouds_repeat_in_the_history() {
+        assert!((repeated_cloud_fraction(15.0, 30.0, 2) - 0.5).abs() < 1e-9);
+        assert_eq!(repeated_cloud_fraction(30.0, 30.0, 2), 0.0);
+        assert_eq!(repeated_cloud_fraction(15.0, 15.0, 3), 0.0);
+        // Three 30 fps frames always span two 15 Hz clouds at most.
+        assert_eq!(repeated_cloud_fraction(15.0, 30.0, 3), 1.0);
+    }
 
     #[test]
     fn formats_parse() {
