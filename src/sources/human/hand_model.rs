@@ -1,13 +1,15 @@
-//! The project's own hand skeleton (`human/hand_skeleton.toml`): rest pose, per-joint anatomical frames,
-//! the bend / splay / twist decomposition of joint rotations, forward kinematics to 21 keypoints, and the
-//! inverse: joint angles and the wrist frame from 21 keypoints.
+//! The hand skeleton on MANO's rest geometry (the mean-shape template of `human/hand_skeleton.toml`):
+//! per-joint anatomical frames, the bend / splay / twist decomposition of joint rotations, forward
+//! kinematics (MANO's tree) to 21 keypoints, and the inverse: joint angles and the wrist frame from 21
+//! keypoints.
 //!
 //! Conventions (also in the data file):
 //! - **Canonical hand frame** (MANO's): for the right hand +x points from the fingers to the wrist, +y out of
 //!   the back of the hand, +z toward the thumb; the left hand is mirrored in x. A MANO global orientation
 //!   maps this frame into the recording frame.
 //! - **Joint angles**: the rotation of MANO joint j relative to its parent, written in the joint's rest
-//!   anatomical frame `A_j` (x along the bone, y the bend axis, z minus the flexion direction), is
+//!   anatomical frame `A_j` (x along the bone, y the bend axis, z the splay axis: the palm normal for
+//!   fingers, the palm's long axis for the thumb, see the data file), is
 //!   `R_y(bend) * R_z(splay) * R_x(twist)`. Left-hand rotations are mirrored into the right hand first
 //!   (`M R M`, `M = diag(-1, 1, 1)`), so both hands share signs: bend > 0 flexes.
 //! - **Keypoints**: 21 points in MANO/MediaPipe order: 0 wrist; 1-4 thumb CMC, MCP, IP, tip; 5-8 index MCP,
