@@ -323,13 +323,13 @@ fn mano_tree_poses_come_back_on_both_paths() {
         };
         for (f, want) in angles.iter().enumerate() {
             let (mrow, krow) = (m.positions.frame(f), k.positions.frame(f));
-            for j in 0..JOINTS {
-                for c in 0..3 {
+            for (j, want_j) in want.iter().enumerate() {
+                for (c, &truth) in want_j.iter().enumerate() {
                     let name = hand_model::joint_name(j, c);
                     let i = col(m, &name).unwrap();
-                    mano_err.0.push((mrow[i] - want[j][c]).abs().to_degrees());
+                    mano_err.0.push((mrow[i] - truth).abs().to_degrees());
                     if let Some(i) = col(k, &name) {
-                        let e = (krow[i] - want[j][c]).abs().to_degrees();
+                        let e = (krow[i] - truth).abs().to_degrees();
                         if c == 0 {
                             bend.0.push(e)
                         } else {

@@ -192,7 +192,7 @@ fn read_trajectory(path: &Path) -> Result<Vec<Pose>, SourceError> {
             ));
         }
         let q = DQuat::from_xyzw(v[4], v[5], v[6], v[7]);
-        if !(q.length() > 1e-6) {
+        if q.length().is_nan() || q.length() <= 1e-6 {
             return Err(SourceError::format(
                 path,
                 format!("row {row}: the device quaternion has zero length"),

@@ -98,7 +98,7 @@ pub fn read_wrist_quaternion(path: &Path, frame: usize) -> Result<DQuat, SourceE
     }
     let q = DQuat::from_xyzw(v[0], v[1], v[2], v[3]);
     let n = q.length();
-    if !(n > 1e-6) {
+    if n.is_nan() || n <= 1e-6 {
         return Err(SourceError::format(
             path,
             format!("frame {frame}: the wrist quaternion (row 0) has zero length"),
