@@ -107,14 +107,14 @@ enum SourceCommand {
     },
     /// Human demonstrations as mano_right / mano_left episodes: MANO sequences (HOI4D root, ARCTIC
     /// *.mano.npy, the generic MANO *.npz, DexYCB labels_*.npz) and 21 hand keypoints (Aria MPS
-    /// hand_tracking_results*.csv, Ego-Exo4D hand *.json, *.npy (T, 21, 3), DexCap frame_<N>/ recordings),
+    /// hand_tracking_results*.csv, Ego-Exo4D hand *.json, *.npy (T, 21, 3), DexCap frame_<N>/ recordings, Aria Digital Twin Skeleton_*.json),
     /// with point clouds from depth images where the layout has them (HOI4D, DexCap). The format is
     /// detected from each input (directories are searched) unless --format is given.
     Human {
         /// Files or directories.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
-        /// Force the format: hoi4d, arctic, mano-npz, dexycb, aria, egoexo4d, keypoints-npy, dexcap.
+        /// Force the format: hoi4d, arctic, mano-npz, dexycb, aria, egoexo4d, keypoints-npy, dexcap, adt.
         #[arg(long)]
         format: Option<HumanFormat>,
         /// Frame rate of numbered frames (Hz) [default: per format, see human/datasets.toml; npy 30].
@@ -152,6 +152,14 @@ enum SourceCommand {
         /// Depth camera intrinsics fx,fy,cx,cy (pixels), overriding the layout's.
         #[arg(long, value_delimiter = ',', num_args = 4)]
         intrinsics: Option<Vec<f64>>,
+        /// Keypoint formats: also write PIP / DIP (thumb MCP / IP) splay, an estimate keypoints do not
+        /// determine (it reads the parent joint's twist as splay).
+        #[arg(long)]
+        keypoint_distal_splay: bool,
+        /// ARCTIC without --mano-model: read the poses anyway, relative to MANO's mean pose (wrong by that
+        /// pose); without this flag such input is refused.
+        #[arg(long)]
+        arctic_without_mean: bool,
         #[command(flatten)]
         common: CommonArgs,
     },
@@ -219,6 +227,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     satdata::limits::set_memory_budget(cmd.source.common().memory_budget.saturating_mul(1 << 20));
     let codebook = cli.codebook()?;
     let mut robot: Option<Arc<RobotSource>> = None;
+    let mut human: Option<Arc<HumanSource>> = None;
     let mut filter: Option<FilterCounts> = None;
     let (source, common): (Arc<dyn Source>, &CommonArgs) = match &cmd.source {
         SourceCommand::Synthetic {
@@ -295,6 +304,8 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             depth_range,
             depth_stride,
             intrinsics,
+            keypoint_distal_splay,
+            arctic_without_mean,
             common,
         } => {
             let intrinsics = match intrinsics.as_deref() {
@@ -329,8 +340,12 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                     stride: *depth_stride,
                 },
                 intrinsics,
+                distal_splay: *keypoint_distal_splay,
+                arctic_without_mean: *arctic_without_mean,
             };
-            (Arc::new(HumanSource::new(inputs.clone(), opts)?), common)
+            let s = Arc::new(HumanSource::new(inputs.clone(), opts)?);
+            human = Some(s.clone());
+            (s, common)
         }
     };
     let options = common.options()?;
@@ -350,6 +365,13 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     {
         for note in r.notes() {
             eprintln!("satdata: robot: {note}");
+        }
+    }
+    if let Some(h) = &human
+        && !out.quiet
+    {
+        for note in h.cloud_notes(options.resample.fps, options.chunk.obs_horizon) {
+            eprintln!("satdata: human: {note}");
         }
     }
     Ok(

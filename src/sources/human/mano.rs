@@ -30,8 +30,8 @@ use glam::DVec3;
 
 use super::hand_model::Side;
 use super::pickle;
+use crate::npy::NpyArray;
 use crate::sources::SourceError;
-use crate::sources::npy::NpyArray;
 
 /// One frame of MANO parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -304,11 +304,15 @@ pub fn read_hoi4d_frame(
 
 /// Reads an ARCTIC `*.mano.npy` (a pickled dict `{right, left: {rot (T,3), pose (T,45), trans (T,3),
 /// shape (10,), fitting_err (T,)}}`, world frame, metres). ARCTIC fits MANO with `flat_hand_mean=False`:
-/// its `pose` is relative to MANO's mean pose, which is added when the hand's model is given.
+/// its `pose` is relative to MANO's mean pose, which is added from the hand's model. Without the model the
+/// input is refused, unless `without_mean` reads the poses as they are (relative to the mean pose). Only
+/// the hands in `wanted` are read.
 pub fn read_arctic(
     path: &Path,
     rate: f64,
     models: &ManoModels,
+    without_mean: bool,
+    wanted: &[Side],
 ) -> Result<Vec<ManoTrack>, SourceError> {
     let bytes = crate::limits::read_file(path).map_err(SourceError::io(path))?;
     let payload = pickle::npy_object_payload(&bytes).map_err(|e| SourceError::format(path, e))?;
@@ -373,7 +377,19 @@ pub fn read_arctic(
                 ),
             ));
         }
+        if !wanted.contains(&side) {
+            continue;
+        }
         let model = models.get(side);
+        if model.is_none() && !without_mean {
+            return Err(SourceError::format(
+                path,
+                format!(
+                    "`{name}`: ARCTIC poses are relative to MANO's mean pose (flat_hand_mean=False), and that pose is in the MANO model, which satdata does not ship: pass your model with --mano-model (MANO_{}.pkl), or --arctic-without-mean to read the poses relative to the mean pose",
+                    side.as_str().to_uppercase()
+                ),
+            ));
+        }
         let mut frames = Vec::with_capacity(t);
         for f in 0..t {
             let r = &rot.values[f * 3..f * 3 + 3];
@@ -452,52 +468,11 @@ pub fn read_npz(path: &Path) -> Result<Vec<(String, NpyArray)>, SourceError> {
             .map_err(|e| SourceError::format(path, format!("`{name}`: {e}")))?;
         crate::npy::check_header(path, &bytes)
             .map_err(|e| SourceError::format(path, format!("`{stem}`: {e}")))?;
-        let array = npy_from_bytes(&bytes)
+        let array = crate::npy::parse(&bytes, crate::npy::Accept::Numbers)
             .map_err(|e| SourceError::format(path, format!("`{stem}`: {e}")))?;
         out.push((stem.to_string(), array));
     }
     Ok(out)
-}
-
-/// Parses `.npy` bytes of float, integer or bool dtype into f64 values.
-pub fn npy_from_bytes(bytes: &[u8]) -> Result<NpyArray, String> {
-    let npy = npyz::NpyFile::new(bytes).map_err(|e| format!("not a .npy array: {e}"))?;
-    if npy.order() != npyz::Order::C {
-        return Err("Fortran-order arrays are not supported".into());
-    }
-    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
-    let descr = npy.dtype().descr();
-    macro_rules! try_as {
-        ($npy:expr, $($t:ty),*) => {{
-            let npy = $npy;
-            $(
-                let npy = match npy.try_data::<$t>() {
-                    Ok(data) => {
-                        return data
-                            .into_iter()
-                            .map(|v| v.map(|x| x as f64))
-                            .collect::<Result<Vec<f64>, _>>()
-                            .map(|values| NpyArray { shape, values })
-                            .map_err(|e| format!("truncated data: {e}"));
-                    }
-                    Err(npy) => npy,
-                };
-            )*
-            npy
-        }};
-    }
-    let npy = try_as!(npy, f64, f32, i64, i32, u8, i8);
-    match npy.try_data::<bool>() {
-        Ok(data) => data
-            .into_iter()
-            .map(|v| v.map(|b| if b { 1.0 } else { 0.0 }))
-            .collect::<Result<Vec<f64>, _>>()
-            .map(|values| NpyArray { shape, values })
-            .map_err(|e| format!("truncated data: {e}")),
-        Err(_) => Err(format!(
-            "dtype {descr}: expected a float, integer or bool array"
-        )),
-    }
 }
 
 /// Reads the project's generic MANO npz (see the module docs).
