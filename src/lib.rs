@@ -13,6 +13,7 @@
 pub mod chunk;
 pub mod codebook;
 pub mod episode;
+pub mod export;
 pub mod npy;
 pub mod pipeline;
 pub mod pointcloud;

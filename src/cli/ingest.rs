@@ -168,6 +168,15 @@ enum SourceCommand {
         #[command(flatten)]
         common: CommonArgs,
     },
+    /// LeRobot datasets (v2.1 and v3.0: meta/info.json, the episodes and tasks files, data Parquet files)
+    /// through a mapping file (feature elements -> codebook joints, scale, sign, offset). Videos are not
+    /// decoded: episodes have no point clouds. Pass --fps equal to info.json's fps to keep every frame.
+    Lerobot {
+        #[command(flatten)]
+        args: super::interop::LerobotArgs,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
 }
 
 /// Dataset-shaping flags shared by all sources.
@@ -266,7 +275,8 @@ impl CommonArgs {
 }
 
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
-    let codebook = cli.codebook()?;
+    let mut codebook = cli.codebook()?;
+    let mut interop: Option<super::interop::Built> = None;
     let mut robot: Option<Arc<RobotSource>> = None;
     let mut filter: Option<FilterCounts> = None;
     let (source, common): (Arc<dyn Source>, &CommonArgs) = match &cmd.source {
@@ -379,6 +389,13 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             };
             (Arc::new(HumanSource::new(inputs.clone(), opts)?), common)
         }
+        SourceCommand::Lerobot { args, common } => {
+            let built = args.build(cli)?;
+            codebook = built.codebook.clone();
+            let source = built.source.clone();
+            interop = Some(built);
+            (source, common)
+        }
     };
     let options = common.options()?;
     let progress = progress_bar(out);
@@ -397,6 +414,13 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     {
         for note in r.notes() {
             eprintln!("satdata: robot: {note}");
+        }
+    }
+    if let Some(i) = &interop
+        && !out.quiet
+    {
+        for note in i.notes() {
+            eprintln!("satdata: {}: {note}", source.name());
         }
     }
     Ok(

@@ -3,6 +3,7 @@
 mod codebook;
 mod ingest;
 mod inspect;
+mod interop;
 mod retarget;
 mod samples;
 mod stats;

@@ -4,6 +4,7 @@
 //! ([`Source::load`]), so one bad episode fails alone.
 
 pub mod human;
+pub mod lerobot;
 pub mod npy;
 pub mod robot;
 pub mod sim;

@@ -111,3 +111,17 @@ pub fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
     out.sort();
     out
 }
+
+/// `../shared/<rel>` for a test that needs it: `None` (with a printed skip) where it is absent, but a
+/// failure when the `CI` environment variable is set, since CI always has it.
+pub fn shared_path(rel: &str, what: &str) -> Option<PathBuf> {
+    let p = root().join("..").join("shared").join(rel);
+    if p.exists() {
+        return Some(p);
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("{what}: ../shared/{rel} is absent, and CI must have it");
+    }
+    eprintln!("SKIPPED {what}: ../shared/{rel} is absent (it holds the public reference data)");
+    None
+}
