@@ -363,3 +363,232 @@ fn v21_layout_from_the_spec() {
         "{e}"
     );
 }
+
+/// LeRobot's schema rules, checked with pyarrow, pandas and numpy on an export, and against the real v3.0
+/// sample's own files where it is present (same column types for the columns both have).
+const CHECK_EXPORT_PY: &str = r#"
+import json, sys, glob
+import numpy as np, pyarrow as pa, pyarrow.parquet as pq, pandas as pd
+out, real = sys.argv[1], (sys.argv[2] if len(sys.argv) > 2 else None)
+info = json.load(open(out + "/meta/info.json"))
+assert info["codebase_version"] == "v3.0", info
+files = sorted(glob.glob(out + "/data/chunk-*/file-*.parquet"))
+t = pa.concat_tables([pq.read_table(f) for f in files])
+schema = pq.read_schema(files[0])
+hf = json.loads(schema.metadata[b"huggingface"])["info"]["features"]
+assert set(info["features"]) == set(t.column_names), (info["features"].keys(), t.column_names)
+dtypes = {"float32": pa.float32(), "int64": pa.int64(), "uint8": pa.uint8()}
+for k, f in info["features"].items():
+    typ = schema.field(k).type
+    if f["shape"] == [1]:
+        assert typ == dtypes[f["dtype"]], (k, typ)
+        assert hf[k] == {"dtype": f["dtype"], "_type": "Value"}, (k, hf[k])
+    else:
+        assert pa.types.is_fixed_size_list(typ) and typ.list_size == f["shape"][0], (k, typ)
+        assert typ.value_type == dtypes[f["dtype"]], (k, typ)
+        assert hf[k] == {"feature": {"dtype": f["dtype"], "_type": "Value"}, "length": f["shape"][0], "_type": "List"}, (k, hf[k])
+n = t.num_rows
+assert n == info["total_frames"], (n, info["total_frames"])
+assert t["index"].to_pylist() == list(range(n))
+fi = np.array(t["frame_index"].to_pylist()); ts = np.array(t["timestamp"].to_pylist())
+assert np.allclose(ts, (fi / info["fps"]).astype(np.float32), atol=1e-6)
+ep = pq.read_table(out + "/meta/episodes/chunk-000/file-000.parquet")
+assert ep.num_rows == info["total_episodes"]
+lo, hi, ln = ep["dataset_from_index"].to_pylist(), ep["dataset_to_index"].to_pylist(), ep["length"].to_pylist()
+assert lo[0] == 0 and hi[-1] == n and all(a == b for a, b in zip(hi[:-1], lo[1:])) and [b - a for a, b in zip(lo, hi)] == ln
+epi = np.array(t["episode_index"].to_pylist())
+for e in range(ep.num_rows):
+    assert (epi[lo[e]:hi[e]] == e).all()
+tasks = pd.read_parquet(out + "/meta/tasks.parquet")
+names = list(tasks.index)
+ti = t["task_index"].to_pylist()
+for e in range(ep.num_rows):
+    assert ep["tasks"][e].as_py() == [names[tasks["task_index"].tolist().index(ti[lo[e]])]]
+stats = json.load(open(out + "/meta/stats.json"))
+for k in ["observation.state", "action", "timestamp", "frame_index", "index"]:
+    col = t[k].to_pylist()
+    a = np.array(col, dtype=np.float64).reshape(n, -1)
+    s = stats[k]
+    assert np.allclose(s["min"], a.min(0)) and np.allclose(s["max"], a.max(0)), k
+    assert np.allclose(s["mean"], a.mean(0), rtol=1e-9, atol=1e-9) and np.allclose(s["std"], a.std(0), rtol=1e-6, atol=1e-9), k
+    assert s["count"] == [n], k
+    for q in [1, 10, 50, 90, 99]:
+        assert np.allclose(s["q%02d" % q], np.quantile(a, q / 100.0, axis=0), rtol=1e-9, atol=1e-9), (k, q)
+names_state = info["features"]["observation.state"]["names"]
+res = {"rows": n, "episodes": ep.num_rows, "names": names_state,
+       "has_cloud": "observation.pointcloud" in t.column_names}
+if real:
+    rs = pq.read_schema(glob.glob(real + "/data/chunk-000/*.parquet")[0])
+    for c in ["timestamp", "frame_index", "episode_index", "index", "task_index"]:
+        assert rs.field(c).type == schema.field(c).type, c
+    assert str(rs.field("action").type).split("[")[0] == str(schema.field("action").type).split("[")[0]
+    re_ = pq.read_schema(real + "/meta/episodes/chunk-000/file-000.parquet")
+    es = pq.read_schema(out + "/meta/episodes/chunk-000/file-000.parquet")
+    common = [c for c in re_.names if not c.startswith("videos/") and "images" not in c and c in es.names]
+    assert len(common) >= 27, common
+    for c in common:
+        assert re_.field(c).type == es.field(c).type, (c, re_.field(c).type, es.field(c).type)
+    rt = pq.read_schema(real + "/meta/tasks.parquet"); ot = pq.read_schema(out + "/meta/tasks.parquet")
+    assert rt.names == ot.names and rt.types == ot.types
+    rp = json.loads(rt.metadata[b"pandas"]); op = json.loads(ot.metadata[b"pandas"])
+    assert rp["index_columns"] == op["index_columns"] and rp["columns"] == op["columns"]
+    res["real_columns_compared"] = len(common)
+print(json.dumps(res))
+"#;
+
+/// Anchor frame -> (state, first action) per episode, for every episode in dataset order.
+fn episodes_in_order(dir: &Path) -> Vec<(String, BTreeMap<u32, (Vec<f32>, Vec<f32>)>)> {
+    let ds = Dataset::open(dir).expect("open dataset");
+    let t = ds.manifest.params.horizon;
+    let mut out: Vec<(String, BTreeMap<u32, (Vec<f32>, Vec<f32>)>)> = Vec::new();
+    for r in ds.readers().expect("readers") {
+        for b in r.batches(None, 1024).expect("batches") {
+            let b = b.expect("batch");
+            for s in SampleView::new(&b, r.path()).samples().expect("samples") {
+                let d = s.state.len();
+                let first: Vec<f32> = (0..d).map(|j| s.actions[j * t]).collect();
+                if out.last().is_none_or(|(id, _)| **id != *s.episode_id) {
+                    out.push((s.episode_id.to_string(), BTreeMap::new()));
+                }
+                if let Some(last) = out.last_mut() {
+                    last.1.insert(s.start_frame, (s.state.clone(), first));
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn export_follows_lerobot_rules_and_round_trips() {
+    let Some(py) = common::python_with(&["pyarrow", "pandas", "numpy"], "export_lerobot") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a");
+    common::ok(&common::satdata(&[
+        "ingest",
+        "synthetic",
+        "-e",
+        "xhand_right",
+        "--episodes",
+        "3",
+        "--seconds",
+        "2",
+        "--out",
+        a.to_str().unwrap(),
+        "-T",
+        "4",
+        "-N",
+        "32",
+        "--quiet",
+    ]));
+    let l = tmp.path().join("lerobot_export");
+    let o = common::satdata(&[
+        "export",
+        "lerobot",
+        a.to_str().unwrap(),
+        "--out",
+        l.to_str().unwrap(),
+        "--json",
+    ]);
+    let summary: serde_json::Value = serde_json::from_str(&common::ok(&o)).unwrap();
+    assert_eq!(summary["episodes"], 3, "{summary}");
+    assert_eq!(summary["points"], 32, "{summary}");
+    let mut args = vec![
+        tmp.path().join("check.py").display().to_string(),
+        l.display().to_string(),
+    ];
+    std::fs::write(&args[0], CHECK_EXPORT_PY).unwrap();
+    if let Some(real) = common::shared_path(
+        "conformance/lerobot_v3_record-test",
+        "export schema vs the real sample",
+    ) {
+        args.push(real.display().to_string());
+    }
+    let c = Command::new(&py).args(&args).output().unwrap();
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    let res: serde_json::Value = serde_json::from_slice(&c.stdout).unwrap();
+    assert_eq!(res["episodes"], 3, "{res}");
+    assert_eq!(res["has_cloud"], true, "{res}");
+
+    // Joint names in codebook order.
+    let cb = satdata::codebook::Codebook::builtin().unwrap();
+    let emb = cb.embodiment("xhand_right").unwrap();
+    let names: Vec<&str> = res["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    let order: Vec<usize> = names.iter().map(|n| emb.joint_index(n).unwrap()).collect();
+    assert!(order.windows(2).all(|w| w[0] < w[1]), "{names:?}");
+
+    // Round trip: ingest lerobot of the export (with the mapping it writes) gives the same joint values.
+    let b = tmp.path().join("b");
+    common::ok(&common::satdata(&[
+        "ingest",
+        "lerobot",
+        l.to_str().unwrap(),
+        "-m",
+        l.join("meta/satdata_mapping.toml").to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "-T",
+        "4",
+        "-N",
+        "32",
+        "--quiet",
+    ]));
+    let (ea, eb) = (episodes_in_order(&a), episodes_in_order(&b));
+    assert_eq!(ea.len(), eb.len());
+    let mut compared = 0;
+    for ((ida, fa), (idb, fb)) in ea.iter().zip(&eb) {
+        assert_eq!(fa.len(), fb.len(), "{ida} vs {idb}");
+        for ((ka, va), (kb, vb)) in fa.iter().zip(fb) {
+            assert_eq!(ka, kb);
+            assert_eq!(va, vb, "{ida} frame {ka}");
+            compared += 1;
+        }
+    }
+    assert!(compared > 100, "{compared}");
+
+    // Several embodiments cannot share one LeRobot state vector.
+    let m = tmp.path().join("mixed");
+    common::ok(&common::satdata(&[
+        "ingest",
+        "synthetic",
+        "-e",
+        "xhand_right,allegro_right",
+        "--episodes",
+        "1",
+        "--seconds",
+        "1",
+        "--out",
+        m.to_str().unwrap(),
+        "-T",
+        "4",
+        "-N",
+        "32",
+        "--quiet",
+    ]));
+    let o = common::satdata(&[
+        "export",
+        "lerobot",
+        m.to_str().unwrap(),
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("several embodiments"));
+    common::ok(&common::satdata(&[
+        "export",
+        "lerobot",
+        m.to_str().unwrap(),
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+        "--embodiment",
+        "allegro_right",
+        "--quiet",
+    ]));
+}

@@ -1,6 +1,7 @@
 //! Command-line interface: one module per subcommand.
 
 mod codebook;
+mod export;
 mod ingest;
 mod inspect;
 mod interop;
@@ -54,6 +55,8 @@ enum Command {
     Validate(validate::ValidateCommand),
     /// Topics, types, counts and time range of robot logs (MCAP, ROS1 .bag, ROS2 .db3, rosbag2 directories).
     Inspect(inspect::InspectCommand),
+    /// Write a dataset as LeRobot v3.0 or as an MCAP recording for Foxglove.
+    Export(export::ExportCommand),
     /// Regenerate the committed sample inputs in samples/.
     #[command(subcommand)]
     Samples(samples::SamplesCommand),
@@ -101,6 +104,7 @@ pub fn main() -> ExitCode {
         Command::Inspect(c) => inspect::run(c, &out),
         Command::Retarget(c) => retarget::run(&cli, c, &out),
         Command::Samples(c) => samples::run(&cli, c, &out),
+        Command::Export(c) => export::run(c, &out),
     };
     match result {
         Ok(code) => code,

@@ -7,6 +7,7 @@
 //! OUT/meta/tasks.parquet                     task_index + the task text as the pandas index
 //! OUT/meta/episodes/chunk-000/file-000.parquet   per episode: tasks, length, data file, index range, stats
 //! OUT/meta/satdata.json                      where the export came from, and the point-cloud layout
+//! OUT/meta/satdata_mapping.toml              the `ingest lerobot` mapping that reads the export back
 //! OUT/data/chunk-000/file-NNN.parquet        per-frame rows (SNAPPY, HF feature metadata)
 //! ```
 //!
@@ -90,6 +91,9 @@ pub const POINTCLOUD: &str = "observation.pointcloud";
 pub const POINTCLOUD_COUNT: &str = "observation.pointcloud_count";
 /// Name of the point-colour feature.
 pub const POINTCLOUD_RGB: &str = "observation.pointcloud_rgb";
+
+/// The mapping file an export writes for `ingest lerobot` (in `meta/`).
+pub const MAPPING_FILE: &str = "satdata_mapping.toml";
 
 const DATA_PATH: &str = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
 const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
@@ -193,10 +197,17 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 impl Stats {
-    fn to_json(&self) -> Value {
+    /// As stats.json holds it; integer features have integer min and max (as LeRobot writes them).
+    fn to_json(&self, integer: bool) -> Value {
         let mut m = serde_json::Map::new();
-        m.insert("min".into(), json!(self.min));
-        m.insert("max".into(), json!(self.max));
+        if integer {
+            let ints = |v: &[f64]| v.iter().map(|x| *x as i64).collect::<Vec<_>>();
+            m.insert("min".into(), json!(ints(&self.min)));
+            m.insert("max".into(), json!(ints(&self.max)));
+        } else {
+            m.insert("min".into(), json!(self.min));
+            m.insert("max".into(), json!(self.max));
+        }
         m.insert("mean".into(), json!(self.mean));
         m.insert("std".into(), json!(self.std));
         m.insert("count".into(), json!([self.count]));
@@ -569,10 +580,10 @@ pub fn export(
         [("observation.state", &all.state), ("action", &all.action)];
     let mut stats_json = serde_json::Map::new();
     for (name, v) in vector_features {
-        stats_json.insert(name.into(), stats(v, d).to_json());
+        stats_json.insert(name.into(), stats(v, d).to_json(false));
     }
     for (name, v) in &scalar_features {
-        stats_json.insert((*name).into(), stats(v, 1).to_json());
+        stats_json.insert((*name).into(), stats(v, 1).to_json(*name != "timestamp"));
     }
     write_atomic(
         &out.join("meta").join("stats.json"),
@@ -668,11 +679,11 @@ pub fn export(
             )),
         ];
         // Per-episode statistics columns: stats/<feature>/<stat> as lists of doubles (count: int64).
-        let mut per_feature: Vec<(String, usize, Vec<Stats>)> = Vec::new();
+        let mut per_feature: Vec<(String, bool, Vec<Stats>)> = Vec::new();
         for (name, v) in vector_features {
             per_feature.push((
                 name.to_string(),
-                d,
+                false,
                 episode_rows
                     .iter()
                     .zip(&lens)
@@ -683,7 +694,7 @@ pub fn export(
         for (name, v) in &scalar_features {
             per_feature.push((
                 name.to_string(),
-                1,
+                *name != "timestamp",
                 episode_rows
                     .iter()
                     .zip(&lens)
@@ -692,21 +703,35 @@ pub fn export(
             ));
         }
         let dlist = || DataType::List(Arc::new(Field::new("element", DataType::Float64, true)));
-        for (name, _, sts) in &per_feature {
-            let mut push = |stat: &str, get: &dyn Fn(&Stats) -> Vec<f64>| {
-                fields.push(Field::new(format!("stats/{name}/{stat}"), dlist(), true));
-                let mut b = ListBuilder::new(Float64Builder::new())
-                    .with_field(Arc::new(Field::new("element", DataType::Float64, true)));
-                for s in sts {
-                    b.values().append_slice(&get(s));
-                    b.append(true);
+        let ilist = || DataType::List(Arc::new(Field::new("element", DataType::Int64, true)));
+        for (name, integer, sts) in &per_feature {
+            let mut push = |stat: &str, int: bool, get: &dyn Fn(&Stats) -> Vec<f64>| {
+                if int {
+                    fields.push(Field::new(format!("stats/{name}/{stat}"), ilist(), true));
+                    let mut b = ListBuilder::new(Int64Builder::new())
+                        .with_field(Arc::new(Field::new("element", DataType::Int64, true)));
+                    for s in sts {
+                        for v in get(s) {
+                            b.values().append_value(v as i64);
+                        }
+                        b.append(true);
+                    }
+                    cols.push(Arc::new(b.finish()));
+                } else {
+                    fields.push(Field::new(format!("stats/{name}/{stat}"), dlist(), true));
+                    let mut b = ListBuilder::new(Float64Builder::new())
+                        .with_field(Arc::new(Field::new("element", DataType::Float64, true)));
+                    for s in sts {
+                        b.values().append_slice(&get(s));
+                        b.append(true);
+                    }
+                    cols.push(Arc::new(b.finish()));
                 }
-                cols.push(Arc::new(b.finish()));
             };
-            push("min", &|s| s.min.clone());
-            push("max", &|s| s.max.clone());
-            push("mean", &|s| s.mean.clone());
-            push("std", &|s| s.std.clone());
+            push("min", *integer, &|s| s.min.clone());
+            push("max", *integer, &|s| s.max.clone());
+            push("mean", false, &|s| s.mean.clone());
+            push("std", false, &|s| s.std.clone());
             fields.push(Field::new(
                 format!("stats/{name}/count"),
                 DataType::List(Arc::new(Field::new("element", DataType::Int64, true))),
@@ -766,6 +791,17 @@ pub fn export(
             .unwrap_or_default()
             .as_bytes(),
     )?;
+
+    // meta/satdata_mapping.toml: the `ingest lerobot` mapping that reads the export back.
+    let mut mapping = format!(
+        "# `satdata ingest lerobot` mapping of this export: every state element is its codebook joint.\nembodiment = \"{}\"\nmap = [\n",
+        first.embodiment.name
+    );
+    for n in &joint_names {
+        mapping.push_str(&format!("  {{ name = \"{n}\", joint = \"{n}\" }},\n"));
+    }
+    mapping.push_str("]\n");
+    write_atomic(&out.join("meta").join(MAPPING_FILE), mapping.as_bytes())?;
 
     // meta/info.json last: its presence marks a finished export.
     let info = json!({
