@@ -177,6 +177,14 @@ enum SourceCommand {
         #[command(flatten)]
         common: CommonArgs,
     },
+    /// DexCap processed HDF5 (data/demo_N: obs/robot0_eef_pos, _quat, _hand, obs/pointcloud, actions) onto
+    /// the `dexcap` embodiment (two floating wrists + two LEAP hands). Needs the `hdf5` feature.
+    Dexcap {
+        #[command(flatten)]
+        args: super::interop::DexcapArgs,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
 }
 
 /// Dataset-shaping flags shared by all sources.
@@ -388,6 +396,12 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                 intrinsics,
             };
             (Arc::new(HumanSource::new(inputs.clone(), opts)?), common)
+        }
+        SourceCommand::Dexcap { args, common } => {
+            let built = args.build(cli)?;
+            let source = built.source.clone();
+            interop = Some(built);
+            (source, common)
         }
         SourceCommand::Lerobot { args, common } => {
             let built = args.build(cli)?;

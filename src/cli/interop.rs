@@ -58,3 +58,41 @@ impl LerobotArgs {
         })
     }
 }
+
+/// `ingest dexcap` arguments.
+#[derive(Debug, Args)]
+pub struct DexcapArgs {
+    /// DexCap processed HDF5 files (data/demo_N/...), or directories of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Frame rate of the demos (Hz): the HDF5 has no times (30 Hz capture / action_gap 5 by default).
+    #[arg(long, default_value_t = satdata::sources::dexcap::DEFAULT_RATE)]
+    rate: f64,
+    /// Instruction for every episode.
+    #[arg(long)]
+    instruction: Option<String>,
+    /// Do not read obs/pointcloud.
+    #[arg(long)]
+    no_clouds: bool,
+}
+
+impl DexcapArgs {
+    /// Builds the source.
+    pub fn build(&self, cli: &Cli) -> anyhow::Result<Built> {
+        let codebook = cli.codebook()?;
+        let source = Arc::new(satdata::sources::dexcap::DexcapSource::new(
+            self.inputs.clone(),
+            satdata::sources::dexcap::DexcapOptions {
+                rate: self.rate,
+                instruction: self.instruction.clone(),
+                clouds: !self.no_clouds,
+            },
+            &codebook,
+        )?);
+        Ok(Built {
+            source,
+            codebook,
+            notes: Box::new(Vec::new),
+        })
+    }
+}
