@@ -311,5 +311,5 @@ fn repository_codebook_directory_validates_from_disk() {
         "validate",
         dir.to_str().unwrap(),
     ]));
-    assert!(out.contains("valid (35 embodiments"), "{out}");
+    assert!(out.contains("valid (36 embodiments"), "{out}");
 }

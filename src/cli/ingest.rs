@@ -185,6 +185,15 @@ enum SourceCommand {
         #[command(flatten)]
         common: CommonArgs,
     },
+    /// Fourier ActionNet <ULID>.hdf5 episodes (/state/robot, /action/robot, /state/hand, /action/hand,
+    /// /timestamp; metadata.json prompts) onto fourier_gr1 (32 joints) or fourier_gr2 (29); legs, waist and
+    /// head are left out. depth.mkv is not decoded: no clouds. Needs the `hdf5` feature.
+    Actionnet {
+        #[command(flatten)]
+        args: super::interop::ActionnetArgs,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
 }
 
 /// Dataset-shaping flags shared by all sources.
@@ -396,6 +405,12 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                 intrinsics,
             };
             (Arc::new(HumanSource::new(inputs.clone(), opts)?), common)
+        }
+        SourceCommand::Actionnet { args, common } => {
+            let built = args.build(cli)?;
+            let source = built.source.clone();
+            interop = Some(built);
+            (source, common)
         }
         SourceCommand::Dexcap { args, common } => {
             let built = args.build(cli)?;

@@ -96,3 +96,34 @@ impl DexcapArgs {
         })
     }
 }
+
+/// `ingest actionnet` arguments.
+#[derive(Debug, Args)]
+pub struct ActionnetArgs {
+    /// Fourier ActionNet <ULID>.hdf5 files, or directories of them (with metadata.json).
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Instruction for every episode (overrides metadata.json's prompts).
+    #[arg(long)]
+    instruction: Option<String>,
+}
+
+impl ActionnetArgs {
+    /// Builds the source.
+    pub fn build(&self, cli: &Cli) -> anyhow::Result<Built> {
+        let codebook = cli.codebook()?;
+        let source = Arc::new(satdata::sources::actionnet::ActionnetSource::new(
+            self.inputs.clone(),
+            satdata::sources::actionnet::ActionnetOptions {
+                instruction: self.instruction.clone(),
+            },
+            &codebook,
+        )?);
+        let s = source.clone();
+        Ok(Built {
+            source,
+            codebook,
+            notes: Box::new(move || s.notes()),
+        })
+    }
+}

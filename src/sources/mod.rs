@@ -3,6 +3,7 @@
 //! A source first lists its episodes cheaply ([`Source::list`]); the pipeline then loads them in parallel
 //! ([`Source::load`]), so one bad episode fails alone.
 
+pub mod actionnet;
 pub mod dexcap;
 pub mod human;
 pub mod lerobot;
