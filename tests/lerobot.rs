@@ -436,11 +436,13 @@ if real:
 print(json.dumps(res))
 "#;
 
-/// Anchor frame -> (state, first action) per episode, for every episode in dataset order.
-fn episodes_in_order(dir: &Path) -> Vec<(String, BTreeMap<u32, (Vec<f32>, Vec<f32>)>)> {
+/// Anchor frame -> (state, first action, the anchor frame's cloud) per episode, in dataset order.
+type Frames = BTreeMap<u32, (Vec<f32>, Vec<f32>, Option<Vec<[f32; 3]>>)>;
+
+fn episodes_in_order(dir: &Path) -> Vec<(String, Frames)> {
     let ds = Dataset::open(dir).expect("open dataset");
     let t = ds.manifest.params.horizon;
-    let mut out: Vec<(String, BTreeMap<u32, (Vec<f32>, Vec<f32>)>)> = Vec::new();
+    let mut out: Vec<(String, Frames)> = Vec::new();
     for r in ds.readers().expect("readers") {
         for b in r.batches(None, 1024).expect("batches") {
             let b = b.expect("batch");
@@ -450,8 +452,14 @@ fn episodes_in_order(dir: &Path) -> Vec<(String, BTreeMap<u32, (Vec<f32>, Vec<f3
                 if out.last().is_none_or(|(id, _)| **id != *s.episode_id) {
                     out.push((s.episode_id.to_string(), BTreeMap::new()));
                 }
+                let cloud = s
+                    .clouds
+                    .as_ref()
+                    .and_then(|c| c.last().cloned().flatten())
+                    .map(|c| c.xyz[..c.count].to_vec());
                 if let Some(last) = out.last_mut() {
-                    last.1.insert(s.start_frame, (s.state.clone(), first));
+                    last.1
+                        .insert(s.start_frame, (s.state.clone(), first, cloud));
                 }
             }
         }
@@ -547,7 +555,11 @@ fn export_follows_lerobot_rules_and_round_trips() {
         assert_eq!(fa.len(), fb.len(), "{ida} vs {idb}");
         for ((ka, va), (kb, vb)) in fa.iter().zip(fb) {
             assert_eq!(ka, kb);
-            assert_eq!(va, vb, "{ida} frame {ka}");
+            assert_eq!(va.0, vb.0, "{ida} frame {ka}: state");
+            assert_eq!(va.1, vb.1, "{ida} frame {ka}: action");
+            // The clouds come back through observation.pointcloud (the same points; FPS of an FPS-ordered
+            // cloud keeps its order).
+            assert_eq!(va.2, vb.2, "{ida} frame {ka}: cloud");
             compared += 1;
         }
     }

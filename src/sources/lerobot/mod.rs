@@ -3,7 +3,10 @@
 //! data Parquet files hold the per-frame `observation.state` / `action` vectors, which a mapping file
 //! ([`mapping`]) turns into codebook joints.
 //!
-//! Videos are not decoded, so episodes have no point clouds; the source notes which video features it left.
+//! Videos are not decoded, so episodes have no point clouds from them (the source notes which video features
+//! it left); a float32 `observation.pointcloud` feature of N x 3 values per frame (satdata's export,
+//! Fourier's converter) gives a cloud per frame: its first `observation.pointcloud_count` points when that
+//! feature exists (else the points that are not all zero), coloured by `observation.pointcloud_rgb`.
 //! Frame times are `frame_index / fps` when the `timestamp` column agrees with that grid within 0.1 ms
 //! (LeRobot writes float32 times of that grid), else the `timestamp` column itself.
 
@@ -21,6 +24,13 @@ use crate::sources::{EpisodeKey, Source, SourceError};
 
 pub use mapping::{LerobotMapping, ResolvedLerobotMapping};
 pub use meta::{EpisodeEntry, Info, Version};
+
+/// The point-cloud feature read (and written by `export lerobot`).
+pub const POINTCLOUD: &str = "observation.pointcloud";
+/// Real points per frame of [`POINTCLOUD`].
+pub const POINTCLOUD_COUNT: &str = "observation.pointcloud_count";
+/// Colours of [`POINTCLOUD`].
+pub const POINTCLOUD_RGB: &str = "observation.pointcloud_rgb";
 
 /// How far (s) the `timestamp` column may lie from `frame_index / fps` for the exact grid to be used.
 pub const GRID_TOLERANCE: f64 = 1e-4;
@@ -86,10 +96,15 @@ impl LerobotSource {
                 notes.insert(
                     format!("{}: videos", root.display()),
                     format!(
-                        "{}: {} video/image feature(s) not decoded ({}): episodes have no point clouds",
+                        "{}: {} video/image feature(s) not decoded ({}){}",
                         root.display(),
                         videos.len(),
-                        videos.join(", ")
+                        videos.join(", "),
+                        if info.features.contains_key(POINTCLOUD) {
+                            format!("; point clouds come from {POINTCLOUD}")
+                        } else {
+                            ": episodes have no point clouds".to_string()
+                        }
                     ),
                 );
             }
@@ -149,7 +164,25 @@ impl LerobotSource {
         if ds.action_columns.is_some() {
             columns.push(action);
         }
-        let t = table::Table::read(&path, &columns, &["timestamp", "task_index"])?;
+        let cloud_width = ds
+            .info
+            .features
+            .get(POINTCLOUD)
+            .filter(|f| {
+                f.dtype == "float32" && f.shape.len() == 1 && f.width() % 3 == 0 && f.width() > 0
+            })
+            .map(|f| f.width());
+        let t = table::Table::read(
+            &path,
+            &columns,
+            &[
+                "timestamp",
+                "task_index",
+                POINTCLOUD,
+                POINTCLOUD_COUNT,
+                POINTCLOUD_RGB,
+            ],
+        )?;
         let episode_index = t.ints("episode_index")?;
         let frame_index = t.ints("frame_index")?;
         let mut rows: Vec<usize> = (0..t.rows())
@@ -211,6 +244,51 @@ impl LerobotSource {
             Some(c) => Some(convert(action, c)?),
             None => None,
         };
+        let mut clouds = Vec::new();
+        if let Some(w) = cloud_width.filter(|_| t.has(POINTCLOUD)) {
+            let pts = t.vectors(POINTCLOUD, w)?;
+            let counts = if t.has(POINTCLOUD_COUNT) {
+                Some(t.ints(POINTCLOUD_COUNT)?)
+            } else {
+                None
+            };
+            let rgb = if t.has(POINTCLOUD_RGB) {
+                Some(t.byte_vectors(POINTCLOUD_RGB, w)?)
+            } else {
+                None
+            };
+            let n = w / 3;
+            for (i, &r) in rows.iter().enumerate() {
+                let keep: Vec<usize> = match &counts {
+                    Some(c) => (0..(c[r].clamp(0, n as i64) as usize)).collect(),
+                    None => (0..n)
+                        .filter(|&k| (0..3).any(|a| pts[r * w + k * 3 + a] != 0.0))
+                        .collect(),
+                };
+                if keep.is_empty() {
+                    continue;
+                }
+                let xyz = keep
+                    .iter()
+                    .map(|&k| {
+                        let b = r * w + k * 3;
+                        [pts[b] as f32, pts[b + 1] as f32, pts[b + 2] as f32]
+                    })
+                    .collect();
+                let colours = rgb.as_ref().map(|c| {
+                    keep.iter()
+                        .map(|&k| {
+                            let b = r * w + k * 3;
+                            [c[b], c[b + 1], c[b + 2]]
+                        })
+                        .collect()
+                });
+                clouds.push(crate::episode::CloudFrame {
+                    timestamp: timestamps[i],
+                    cloud: crate::episode::PointCloud { xyz, rgb: colours },
+                });
+            }
+        }
         let first_task = if t.has("task_index") {
             t.ints("task_index")?.get(rows[0]).copied()
         } else {
@@ -239,7 +317,7 @@ impl LerobotSource {
             timestamps,
             positions,
             actions,
-            clouds: Vec::new(),
+            clouds,
             instruction,
             metadata,
         })

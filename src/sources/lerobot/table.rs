@@ -224,6 +224,33 @@ impl Table {
         Ok(out)
     }
 
+    /// A vector column of `width` uint8 values per row (fixed-size list), row-major.
+    pub fn byte_vectors(&self, name: &str, width: usize) -> Result<Vec<u8>, SourceError> {
+        let mut out = Vec::with_capacity(self.rows.saturating_mul(width));
+        for a in self.chunks(name)? {
+            let DataType::FixedSizeList(_, n) = a.data_type() else {
+                return Err(self.col_err(
+                    name,
+                    format!("is {}, expected a fixed-size list", a.data_type()),
+                ));
+            };
+            if *n as usize != width || a.null_count() > 0 {
+                return Err(
+                    self.col_err(name, format!("expected {width} values per row, no nulls"))
+                );
+            }
+            let values = a.as_fixed_size_list().values().clone();
+            let Some(v) = values.as_primitive_opt::<arrow_array::types::UInt8Type>() else {
+                return Err(self.col_err(
+                    name,
+                    format!("holds {}, expected uint8", values.data_type()),
+                ));
+            };
+            out.extend_from_slice(v.values());
+        }
+        Ok(out)
+    }
+
     /// A string column.
     pub fn strings(&self, name: &str) -> Result<Vec<String>, SourceError> {
         let mut out = Vec::with_capacity(self.rows);
