@@ -125,6 +125,22 @@ fn mcap_export_reads_back_with_matching_counts_and_times() {
         1,
         "{summary}"
     );
+    // Deterministic: the same export again is byte-identical.
+    let again = tmp.path().join("again.mcap");
+    common::ok(&common::satdata(&[
+        "export",
+        "mcap",
+        ds.to_str().unwrap(),
+        "--episodes",
+        &id,
+        "--out",
+        again.to_str().unwrap(),
+        "--quiet",
+    ]));
+    assert_eq!(
+        std::fs::read(&file).unwrap(),
+        std::fs::read(&again).unwrap()
+    );
 
     // satdata inspect.
     let o = common::satdata(&["inspect", file.to_str().unwrap(), "--json"]);

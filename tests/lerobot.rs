@@ -503,6 +503,36 @@ fn export_follows_lerobot_rules_and_round_trips() {
     let summary: serde_json::Value = serde_json::from_str(&common::ok(&o)).unwrap();
     assert_eq!(summary["episodes"], 3, "{summary}");
     assert_eq!(summary["points"], 32, "{summary}");
+    // Deterministic: a second export is byte-identical.
+    let l2 = tmp.path().join("lerobot_export2");
+    common::ok(&common::satdata(&[
+        "export",
+        "lerobot",
+        a.to_str().unwrap(),
+        "--out",
+        l2.to_str().unwrap(),
+        "--quiet",
+    ]));
+    assert_eq!(common::tree(&l), common::tree(&l2));
+    // An existing export is not replaced without --overwrite; with it, it is.
+    let o = common::satdata(&[
+        "export",
+        "lerobot",
+        a.to_str().unwrap(),
+        "--out",
+        l2.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("already exists"));
+    common::ok(&common::satdata(&[
+        "export",
+        "lerobot",
+        a.to_str().unwrap(),
+        "--out",
+        l2.to_str().unwrap(),
+        "--overwrite",
+        "--quiet",
+    ]));
+    assert_eq!(common::tree(&l), common::tree(&l2));
     let mut args = vec![
         tmp.path().join("check.py").display().to_string(),
         l.display().to_string(),
