@@ -54,6 +54,7 @@
 pub mod chunk;
 pub mod codebook;
 pub mod episode;
+pub mod export;
 pub mod fsio;
 pub mod joint_limits;
 pub mod limits;

@@ -177,6 +177,32 @@ enum SourceCommand {
         #[command(flatten)]
         common: CommonArgs,
     },
+    /// LeRobot datasets (v2.1 and v3.0: meta/info.json, the episodes and tasks files, data Parquet files)
+    /// through a mapping file (feature elements -> codebook joints, scale, sign, offset). Videos are not
+    /// decoded: episodes have no point clouds. Pass --fps equal to info.json's fps to keep every frame.
+    Lerobot {
+        #[command(flatten)]
+        args: super::interop::LerobotArgs,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+    /// DexCap processed HDF5 (data/demo_N: obs/robot0_eef_pos, _quat, _hand, obs/pointcloud, actions) onto
+    /// the `dexcap` embodiment (two floating wrists + two LEAP hands). Needs the `hdf5` feature.
+    Dexcap {
+        #[command(flatten)]
+        args: super::interop::DexcapArgs,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+    /// Fourier ActionNet <ULID>.hdf5 episodes (/state/robot, /action/robot, /state/hand, /action/hand,
+    /// /timestamp; metadata.json prompts) onto fourier_gr1 (32 joints) or fourier_gr2 (29); legs, waist and
+    /// head are left out. depth.mkv is not decoded: no clouds. Needs the `hdf5` feature.
+    Actionnet {
+        #[command(flatten)]
+        args: super::interop::ActionnetArgs,
+        #[command(flatten)]
+        common: CommonArgs,
+    },
 }
 
 /// Dataset-shaping flags shared by all sources.
@@ -218,14 +244,18 @@ impl SourceCommand {
             | SourceCommand::Npy { common, .. }
             | SourceCommand::Sim { common, .. }
             | SourceCommand::Human { common, .. }
-            | SourceCommand::Robot { common, .. } => common,
+            | SourceCommand::Robot { common, .. }
+            | SourceCommand::Actionnet { common, .. }
+            | SourceCommand::Dexcap { common, .. }
+            | SourceCommand::Lerobot { common, .. } => common,
         }
     }
 }
 
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
     satdata::limits::set_memory_budget(cmd.source.common().memory_budget.saturating_mul(1 << 20));
-    let codebook = cli.codebook()?;
+    let mut codebook = cli.codebook()?;
+    let mut interop: Option<super::interop::Built> = None;
     let mut robot: Option<Arc<RobotSource>> = None;
     let mut human: Option<Arc<HumanSource>> = None;
     let mut filter: Option<FilterCounts> = None;
@@ -347,6 +377,25 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             human = Some(s.clone());
             (s, common)
         }
+        SourceCommand::Actionnet { args, common } => {
+            let built = args.build(cli)?;
+            let source = built.source.clone();
+            interop = Some(built);
+            (source, common)
+        }
+        SourceCommand::Dexcap { args, common } => {
+            let built = args.build(cli)?;
+            let source = built.source.clone();
+            interop = Some(built);
+            (source, common)
+        }
+        SourceCommand::Lerobot { args, common } => {
+            let built = args.build(cli)?;
+            codebook = built.codebook.clone();
+            let source = built.source.clone();
+            interop = Some(built);
+            (source, common)
+        }
     };
     let options = common.options()?;
     let progress = progress_bar(out);
@@ -372,6 +421,13 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
     {
         for note in h.cloud_notes(options.resample.fps, options.chunk.obs_horizon) {
             eprintln!("satdata: human: {note}");
+        }
+    }
+    if let Some(i) = &interop
+        && !out.quiet
+    {
+        for note in i.notes() {
+            eprintln!("satdata: {}: {note}", source.name());
         }
     }
     Ok(

@@ -3,7 +3,10 @@
 //! A source first lists its episodes cheaply ([`Source::list`]); the pipeline then loads them in parallel
 //! ([`Source::load`]), so one bad episode fails alone.
 
+pub mod actionnet;
+pub mod dexcap;
 pub mod human;
+pub mod lerobot;
 pub mod npy;
 pub mod robot;
 pub mod sim;

@@ -133,3 +133,17 @@ pub fn assert_valid(dataset: &Path) {
     let text = ok(&out);
     assert_eq!(text, format!("{}: valid\n", dataset.display()));
 }
+
+/// `../shared/<rel>` for a test that needs it: `None` (with a printed skip) where it is absent, but a
+/// failure when the `CI` environment variable is set, since CI always has it.
+pub fn shared_path(rel: &str, what: &str) -> Option<PathBuf> {
+    let p = root().join("..").join("shared").join(rel);
+    if p.exists() {
+        return Some(p);
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("{what}: ../shared/{rel} is absent, and CI must have it");
+    }
+    eprintln!("SKIPPED {what}: ../shared/{rel} is absent (it holds the public reference data)");
+    None
+}
