@@ -13,8 +13,10 @@
 pub mod chunk;
 pub mod codebook;
 pub mod episode;
+pub mod merge;
 pub mod npy;
 pub mod pipeline;
+pub mod plan;
 pub mod pointcloud;
 pub mod resample;
 pub mod retarget;

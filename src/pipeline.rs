@@ -17,6 +17,7 @@ use serde::Serialize;
 use crate::chunk::{self, ChunkOptions};
 use crate::codebook::Codebook;
 use crate::episode::{Episode, JointMatrix};
+use crate::plan::{EpisodeLog, UnitLog, UnitOutcome};
 use crate::pointcloud::{self, CloudOptions, PreparedCloud};
 use crate::resample::{self, Interp, ResampleOptions};
 use crate::shard::manifest::{self, DatasetParams, Manifest, SkippedEpisode, SourceEntry, Totals};
@@ -117,6 +118,17 @@ struct PreparedEpisode {
 
 type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
 
+/// The reason given for an episode whose id an earlier episode of the same source has.
+pub const DUPLICATE_REASON: &str = "duplicate episode id: an earlier episode of this source has it";
+
+/// Some of the units of work of a run (one part of a split run, see [`crate::plan`]).
+pub struct UnitSelection<'a> {
+    /// Units to convert, by position in the concatenated [`Source::list`]s of all sources.
+    pub units: &'a BTreeSet<usize>,
+    /// Called with what each converted unit gave, after the shards and before the manifest.
+    pub record: &'a (dyn Fn(&[UnitLog]) -> Result<(), ShardError> + Sync),
+}
+
 /// Builds a dataset in `out` from `sources`.
 pub fn ingest(
     sources: &[&dyn Source],
@@ -125,12 +137,29 @@ pub fn ingest(
     options: &IngestOptions,
     progress: &ProgressBar,
 ) -> Result<RunSummary, PipelineError> {
+    ingest_units(sources, codebook, out, options, progress, None)
+}
+
+/// [`ingest`] of only the units in `selection` (all units when `None`).
+pub fn ingest_units(
+    sources: &[&dyn Source],
+    codebook: &Codebook,
+    out: &Path,
+    options: &IngestOptions,
+    progress: &ProgressBar,
+    selection: Option<&UnitSelection>,
+) -> Result<RunSummary, PipelineError> {
     let started = Instant::now();
     check_options(options)?;
     let mut items: Vec<(usize, EpisodeKey)> = Vec::new();
     for (s, source) in sources.iter().enumerate() {
         items.extend(source.list()?.into_iter().map(|k| (s, k)));
     }
+    let (units, items): (Vec<usize>, Vec<(usize, EpisodeKey)>) = items
+        .into_iter()
+        .enumerate()
+        .filter(|(u, _)| selection.is_none_or(|sel| sel.units.contains(u)))
+        .unzip();
     manifest::prepare_dataset_dir(out, options.overwrite)?;
     progress.set_length(items.len() as u64);
 
@@ -149,6 +178,7 @@ pub fn ingest(
         per_source: Vec<(usize, usize)>,
         embodiments: BTreeSet<u16>,
         shards: Vec<crate::shard::ShardEntry>,
+        log: Vec<UnitLog>,
     }
 
     let collected: Result<Collected, ShardError> = std::thread::scope(|scope| {
@@ -160,21 +190,43 @@ pub fn ingest(
                 per_source: vec![(0, 0); names.len()],
                 embodiments: BTreeSet::new(),
                 shards: Vec::new(),
+                log: Vec::new(),
             };
             let mut seen: HashSet<(usize, String)> = HashSet::new();
+            let mut units = units.into_iter();
             for batch in rx {
                 for (s, results) in batch {
+                    let mut unit_log = UnitLog {
+                        unit: units.next().unwrap_or_default(),
+                        source: s,
+                        outcomes: Vec::new(),
+                    };
                     for r in results {
                         match r {
                             Ok(ep) if !seen.insert((s, ep.id.clone())) => {
                                 c.per_source[s].1 += 1;
-                                c.skipped.push(SkippedEpisode {
+                                let skip = SkippedEpisode {
                                     source: names[s].clone(),
                                     episode: ep.id,
-                                    reason: "duplicate episode id: an earlier episode of this source has it".into(),
-                                });
+                                    reason: DUPLICATE_REASON.into(),
+                                };
+                                if selection.is_some() {
+                                    unit_log.outcomes.push(UnitOutcome::Skipped(skip.clone()));
+                                }
+                                c.skipped.push(skip);
                             }
                             Ok(ep) => {
+                                if selection.is_some() {
+                                    unit_log.outcomes.push(UnitOutcome::Episode(EpisodeLog {
+                                        id: ep.id.clone(),
+                                        embodiment_id: ep.embodiment_id,
+                                        samples: ep.samples.len() as u64,
+                                        segments: ep.segments,
+                                        frames: ep.frames,
+                                        gaps: ep.gaps,
+                                        frames_without_cloud: ep.frames_without_cloud,
+                                    }));
+                                }
                                 c.per_source[s].0 += 1;
                                 c.totals.episodes += 1;
                                 c.totals.segments += ep.segments;
@@ -189,9 +241,15 @@ pub fn ingest(
                             }
                             Err(skip) => {
                                 c.per_source[s].1 += 1;
+                                if selection.is_some() {
+                                    unit_log.outcomes.push(UnitOutcome::Skipped(skip.clone()));
+                                }
                                 c.skipped.push(skip);
                             }
                         }
+                    }
+                    if selection.is_some() {
+                        c.log.push(unit_log);
                     }
                     progress.inc(1);
                     progress.set_message(format!("{} samples", c.totals.samples));
@@ -245,6 +303,9 @@ pub fn ingest(
     manifest.totals = c.totals.clone();
     manifest.shards = c.shards.clone();
     manifest.skipped = c.skipped.clone();
+    if let Some(sel) = selection {
+        (sel.record)(&c.log)?;
+    }
     manifest.write(out)?;
 
     Ok(RunSummary {

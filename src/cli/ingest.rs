@@ -28,11 +28,11 @@ use super::{Cli, Output};
 #[derive(Debug, Args)]
 pub struct IngestCommand {
     #[command(subcommand)]
-    source: SourceCommand,
+    pub(super) source: SourceCommand,
 }
 
 #[derive(Debug, Subcommand)]
-enum SourceCommand {
+pub(super) enum SourceCommand {
     /// Deterministic generated episodes for any codebook embodiment (smooth joint motion within limits,
     /// a simple table scene as point clouds).
     Synthetic {
@@ -172,7 +172,7 @@ enum SourceCommand {
 
 /// Dataset-shaping flags shared by all sources.
 #[derive(Debug, Args)]
-struct CommonArgs {
+pub(super) struct CommonArgs {
     /// Output dataset directory.
     #[arg(long, short)]
     out: PathBuf,
@@ -226,6 +226,10 @@ struct CommonArgs {
     /// Exit with an error if any episode is skipped.
     #[arg(long)]
     strict: bool,
+    /// Convert only part I of N (0-based) of the units of work, into a partial dataset for `satdata
+    /// merge` (see `satdata plan`).
+    #[arg(long, value_name = "I/N")]
+    part: Option<satdata::plan::PartSpec>,
 }
 
 impl CommonArgs {
@@ -265,8 +269,70 @@ impl CommonArgs {
     }
 }
 
+/// A source built from the command line, with the flags shared by all sources.
+pub(super) struct OpenedSource<'a> {
+    pub source: Arc<dyn Source>,
+    pub common: &'a CommonArgs,
+    robot: Option<Arc<RobotSource>>,
+    filter: Option<FilterCounts>,
+}
+
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
     let codebook = cli.codebook()?;
+    let OpenedSource {
+        source,
+        common,
+        robot,
+        filter,
+    } = open_source(cmd, &codebook)?;
+    let options = common.options()?;
+    let progress = progress_bar(out);
+    let summary = match common.part {
+        None => pipeline::ingest(
+            &[source.as_ref()],
+            &codebook,
+            &common.out,
+            &options,
+            &progress,
+        )
+        .with_context(|| format!("ingest into {}", common.out.display()))?,
+        Some(part) => {
+            satdata::plan::ingest_part(
+                &[source.as_ref()],
+                &codebook,
+                &common.out,
+                &options,
+                part,
+                &progress,
+            )
+            .with_context(|| format!("ingest part {part} into {}", common.out.display()))?
+            .0
+        }
+    };
+    progress.finish_and_clear();
+    report(&summary, filter.as_ref(), out)?;
+    if let Some(r) = &robot
+        && !out.quiet
+    {
+        for note in r.notes() {
+            eprintln!("satdata: robot: {note}");
+        }
+    }
+    // A part may hold no episode (more parts than units, or all of its episodes failed); the merge
+    // judges the whole run.
+    let empty = summary.episodes == 0 && common.part.is_none();
+    Ok(if empty || (common.strict && !summary.skipped.is_empty()) {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// Builds the source that `cmd` names.
+pub(super) fn open_source<'a>(
+    cmd: &'a IngestCommand,
+    codebook: &satdata::codebook::Codebook,
+) -> anyhow::Result<OpenedSource<'a>> {
     let mut robot: Option<Arc<RobotSource>> = None;
     let mut filter: Option<FilterCounts> = None;
     let (source, common): (Arc<dyn Source>, &CommonArgs) = match &cmd.source {
@@ -293,7 +359,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                 include_mimic: *include_mimic,
                 domain: *domain,
             };
-            (Arc::new(SyntheticSource::new(opts, &codebook)?), common)
+            (Arc::new(SyntheticSource::new(opts, codebook)?), common)
         }
         SourceCommand::Npy { inputs, common } => (Arc::new(NpySource::new(inputs.clone())), common),
         SourceCommand::Robot {
@@ -301,7 +367,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             mapping,
             common,
         } => {
-            let s = Arc::new(RobotSource::new(inputs.clone(), mapping, &codebook)?);
+            let s = Arc::new(RobotSource::new(inputs.clone(), mapping, codebook)?);
             robot = Some(s.clone());
             (s, common)
         }
@@ -323,7 +389,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
                         min_return: *min_return,
                     },
                 },
-                &codebook,
+                codebook,
             )?;
             filter = Some(source.filter_counts());
             (Arc::new(source), common)
@@ -380,32 +446,12 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             (Arc::new(HumanSource::new(inputs.clone(), opts)?), common)
         }
     };
-    let options = common.options()?;
-    let progress = progress_bar(out);
-    let summary = pipeline::ingest(
-        &[source.as_ref()],
-        &codebook,
-        &common.out,
-        &options,
-        &progress,
-    )
-    .with_context(|| format!("ingest into {}", common.out.display()))?;
-    progress.finish_and_clear();
-    report(&summary, filter.as_ref(), out)?;
-    if let Some(r) = &robot
-        && !out.quiet
-    {
-        for note in r.notes() {
-            eprintln!("satdata: robot: {note}");
-        }
-    }
-    Ok(
-        if summary.episodes == 0 || (common.strict && !summary.skipped.is_empty()) {
-            ExitCode::FAILURE
-        } else {
-            ExitCode::SUCCESS
-        },
-    )
+    Ok(OpenedSource {
+        source,
+        common,
+        robot,
+        filter,
+    })
 }
 
 fn progress_bar(out: &Output) -> ProgressBar {

@@ -3,6 +3,8 @@
 mod codebook;
 mod ingest;
 mod inspect;
+mod merge;
+mod plan;
 mod retarget;
 mod samples;
 mod stats;
@@ -53,6 +55,10 @@ enum Command {
     Validate(validate::ValidateCommand),
     /// Topics, types, counts and time range of robot logs (MCAP, ROS1 .bag, ROS2 .db3, rosbag2 directories).
     Inspect(inspect::InspectCommand),
+    /// Split an ingest's units of work into N balanced parts (for `ingest --part I/N` and `merge`).
+    Plan(plan::PlanCommand),
+    /// Join the partial datasets of `ingest --part I/N` into the dataset one ingest writes.
+    Merge(merge::MergeCommand),
     /// Regenerate the committed sample inputs in samples/.
     #[command(subcommand)]
     Samples(samples::SamplesCommand),
@@ -100,6 +106,8 @@ pub fn main() -> ExitCode {
         Command::Inspect(c) => inspect::run(c, &out),
         Command::Retarget(c) => retarget::run(&cli, c, &out),
         Command::Samples(c) => samples::run(&cli, c, &out),
+        Command::Plan(c) => plan::run(&cli, c, &out),
+        Command::Merge(c) => merge::run(c, &out),
     };
     match result {
         Ok(code) => code,

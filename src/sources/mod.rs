@@ -92,4 +92,10 @@ pub trait Source: Send + Sync {
     fn list(&self) -> Result<Vec<EpisodeKey>, SourceError>;
     /// Loads one unit (which may hold several episodes).
     fn load(&self, key: &EpisodeKey) -> Result<Vec<Episode>, SourceError>;
+    /// A cheap estimate of the frames one unit of [`Source::list`] holds, for splitting a run into
+    /// balanced parts ([`crate::plan`]); `None` when unknown (the planner then weighs units by the size
+    /// of their input files). Must not depend on anything but the inputs.
+    fn estimate_frames(&self, _key: &EpisodeKey) -> Option<u64> {
+        None
+    }
 }

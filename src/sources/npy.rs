@@ -111,6 +111,12 @@ impl Source for NpySource {
         })?;
         Ok(vec![read_episode(dir, &key.id)?])
     }
+    fn estimate_frames(&self, key: &EpisodeKey) -> Option<u64> {
+        // Only the header of timestamps.npy is read: its shape is (F,).
+        let file = std::fs::File::open(key.path.as_ref()?.join("timestamps.npy")).ok()?;
+        let npy = npyz::NpyFile::new(std::io::BufReader::new(file)).ok()?;
+        npy.shape().first().copied()
+    }
 }
 
 pub use crate::npy::NpyArray;

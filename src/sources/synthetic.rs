@@ -190,6 +190,10 @@ impl Source for SyntheticSource {
             .ok_or_else(|| SourceError::Config(format!("synthetic: no episode {}", key.id)))?;
         Ok(vec![self.episode(emb, key.index % per)])
     }
+    fn estimate_frames(&self, _key: &EpisodeKey) -> Option<u64> {
+        let frames = self.options.seconds * self.options.fps;
+        (frames.is_finite() && frames >= 0.0).then(|| frames.round() as u64 + 1)
+    }
 }
 
 /// Trajectories of every joint of `e` (mimic joints derived), indexed `[joint][frame]`.

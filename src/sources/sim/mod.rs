@@ -679,4 +679,9 @@ impl Source for SimSource {
             Format::Hdf5 => Err(SourceError::Config("built without the hdf5 feature".into())),
         }
     }
+    fn estimate_frames(&self, key: &EpisodeKey) -> Option<u64> {
+        let &(s, k) = self.keys.get(key.index)?;
+        let rows = self.stores.get(s)?.episodes.get(k)?.1.as_ref().ok()?;
+        Some(rows.len() as u64)
+    }
 }
