@@ -332,3 +332,53 @@ fn merge_refuses_mismatched_missing_and_repeated_parts() {
     run(&[p1, p0], "ok").unwrap();
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[cfg(feature = "stats")]
+#[test]
+fn partial_statistics_of_three_parts_merge_to_the_single_pass_statistics() {
+    use satdata::stats::dataset::{
+        GroupBy, StatsOptions, compute, compute_from_partials, compute_partial,
+    };
+    use satdata::stats::partial::PartialStats;
+    let dir = tmp("stats");
+    let s = synthetic(3, 2.0);
+    let mut o = common::small_options();
+    o.writer.row_group_rows = 16; // many row groups, cut unevenly into parts
+    let ds = dir.join("ds");
+    common::build(&[&s], &ds, &o);
+    let datasets = vec![ds.clone()];
+    let options = StatsOptions {
+        by: GroupBy::Embodiment,
+        allow_missing: false,
+    };
+    let whole = compute(&datasets, &options).unwrap();
+    let mut parts = Vec::new();
+    for i in [2, 0, 1] {
+        let path = dir.join(format!("part{i}.bin"));
+        compute_partial(&datasets, &options, i, 3)
+            .unwrap()
+            .write(&path)
+            .unwrap();
+        parts.push(PartialStats::read(&path).unwrap());
+    }
+    assert_eq!(
+        parts.iter().map(PartialStats::samples).sum::<u64>(),
+        whole.rows
+    );
+    let merged = compute_from_partials(&datasets, &options, parts).unwrap();
+    assert_eq!(merged, whole, "bit-identical statistics");
+    // Two of three parts are refused.
+    let two: Vec<PartialStats> = (0..2)
+        .map(|i| PartialStats::read(&dir.join(format!("part{i}.bin"))).unwrap())
+        .collect();
+    assert!(compute_from_partials(&datasets, &options, two).is_err());
+    // A truncated file is refused, naming it.
+    let bytes = std::fs::read(dir.join("part1.bin")).unwrap();
+    std::fs::write(dir.join("cut.bin"), &bytes[..bytes.len() - 3]).unwrap();
+    let e = PartialStats::read(&dir.join("cut.bin"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("cut.bin"), "{e}");
+    std::fs::remove_dir_all(dir).ok();
+}

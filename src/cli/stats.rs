@@ -51,6 +51,16 @@ pub struct StatsCommand {
     /// dataset; not written for a mixture unless given].
     #[arg(long)]
     normalization: Option<PathBuf>,
+    /// Split run: compute only the value pass of part I of N of the row groups, into --partial-out.
+    #[arg(long, value_name = "I/N", requires = "partial_out")]
+    part: Option<satdata::plan::PartSpec>,
+    /// Where --part writes its partial statistics.
+    #[arg(long, value_name = "FILE")]
+    partial_out: Option<PathBuf>,
+    /// Split run: take the value pass from these partial statistics files (all N parts) instead of
+    /// reading the values here; the result is the same.
+    #[arg(long, value_name = "FILE", num_args = 1.., conflicts_with = "part")]
+    from_partials: Vec<PathBuf>,
 }
 
 pub fn run(cli: &Cli, cmd: &StatsCommand, out: &Output) -> anyhow::Result<ExitCode> {
@@ -119,7 +129,8 @@ fn codebook_stats(
 }
 
 #[cfg(not(feature = "stats"))]
-fn dataset_stats(_cmd: &StatsCommand, _format: Format, _out: &Output) -> anyhow::Result<ExitCode> {
+fn dataset_stats(cmd: &StatsCommand, _format: Format, _out: &Output) -> anyhow::Result<ExitCode> {
+    let _ = (&cmd.part, &cmd.partial_out, &cmd.from_partials);
     anyhow::bail!(
         "statistics over datasets need the `stats` feature (polars): build with `cargo build --features stats` \
          (or `cargo install satdata --features stats`)"
@@ -133,13 +144,47 @@ fn dataset_stats(cmd: &StatsCommand, format: Format, out: &Output) -> anyhow::Re
 
     let by = cmd.by.parse().map_err(anyhow::Error::msg)?;
     let started = std::time::Instant::now();
-    let stats: DatasetStats = compute(
-        &cmd.datasets,
-        &StatsOptions {
-            by,
-            allow_missing: cmd.allow_missing,
-        },
-    )?;
+    let options = StatsOptions {
+        by,
+        allow_missing: cmd.allow_missing,
+    };
+    if let (Some(part), Some(path)) = (cmd.part, &cmd.partial_out) {
+        let partial = satdata::stats::dataset::compute_partial(
+            &cmd.datasets,
+            &options,
+            part.index,
+            part.count,
+        )?;
+        partial.write(path)?;
+        if out.json {
+            out.json(&serde_json::json!({
+                "part": part.to_string(),
+                "file": path,
+                "row_groups": partial.row_groups(),
+                "samples": partial.samples(),
+                "seconds": started.elapsed().as_secs_f64(),
+            }))?;
+        } else {
+            out.say(format!(
+                "part {part}: {} row groups, {} samples -> {} ({:.2} s)",
+                partial.row_groups(),
+                partial.samples(),
+                path.display(),
+                started.elapsed().as_secs_f64()
+            ));
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let stats: DatasetStats = if cmd.from_partials.is_empty() {
+        compute(&cmd.datasets, &options)?
+    } else {
+        let parts = cmd
+            .from_partials
+            .iter()
+            .map(|p| satdata::stats::partial::PartialStats::read(p))
+            .collect::<Result<Vec<_>, _>>()?;
+        satdata::stats::dataset::compute_from_partials(&cmd.datasets, &options, parts)?
+    };
     let seconds = started.elapsed().as_secs_f64();
     for m in &stats.missing_shards {
         eprintln!("satdata: missing shard skipped: {m}");

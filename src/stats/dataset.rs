@@ -13,7 +13,7 @@ use polars::prelude::*;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::values::{JointValues, ShardFile, summarize, tally};
+use super::values::{JointValues, ShardFile, Tally, summarize, tally};
 
 use crate::codebook::{CodebookSnapshot, Vocabulary};
 use crate::shard::{Dataset, ShardError, ShardReader};
@@ -358,6 +358,55 @@ fn names(cols: &[&str]) -> Selector {
 
 /// Computes the statistics of `datasets` (one dataset or a mixture).
 pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetStats, StatsError> {
+    compute_with(datasets, options, |files| tally(files))
+}
+
+/// The value pass of part `index` of `count` of the row groups of `datasets`, for a split run (merge the
+/// parts with [`compute_from_partials`]).
+pub fn compute_partial(
+    datasets: &[PathBuf],
+    options: &StatsOptions,
+    index: usize,
+    count: usize,
+) -> Result<super::partial::PartialStats, StatsError> {
+    let mut missing = Vec::new();
+    let opened: Vec<Opened> = datasets
+        .iter()
+        .map(|d| self::opened(d, options, &mut missing))
+        .collect::<Result<_, _>>()?;
+    let files = shard_files(&opened);
+    super::partial::tally_part(&files, datasets, index, count)
+}
+
+/// [`compute`], with the value pass taken from the parts of a split run instead of read here: the same
+/// statistics, exactly.
+pub fn compute_from_partials(
+    datasets: &[PathBuf],
+    options: &StatsOptions,
+    parts: Vec<super::partial::PartialStats>,
+) -> Result<DatasetStats, StatsError> {
+    compute_with(datasets, options, |files| {
+        super::partial::merge_parts(files, datasets, parts)
+    })
+}
+
+fn shard_files(opened: &[Opened]) -> Vec<ShardFile<'_>> {
+    opened
+        .iter()
+        .flat_map(|o| {
+            o.readers.iter().map(|reader| ShardFile {
+                reader,
+                points: o.points,
+            })
+        })
+        .collect()
+}
+
+fn compute_with(
+    datasets: &[PathBuf],
+    options: &StatsOptions,
+    pass: impl FnOnce(&[ShardFile<'_>]) -> Result<Tally, StatsError>,
+) -> Result<DatasetStats, StatsError> {
     let mut missing = Vec::new();
     let opened: Vec<Opened> = datasets
         .iter()
@@ -376,16 +425,8 @@ pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetSt
     let composition = composition(&opened, options.by)?;
     let rows: u64 = composition.iter().map(|r| r.samples).sum();
     let frequency = frequency(&opened)?;
-    let files: Vec<ShardFile> = opened
-        .iter()
-        .flat_map(|o| {
-            o.readers.iter().map(|reader| ShardFile {
-                reader,
-                points: o.points,
-            })
-        })
-        .collect();
-    let tally = tally(&files)?;
+    let files = shard_files(&opened);
+    let tally = pass(&files)?;
     let health = tally.health();
     let normalization = normalization(&opened, datasets, tally.joints);
     Ok(DatasetStats {

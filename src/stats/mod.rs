@@ -4,6 +4,8 @@
 #[cfg(feature = "stats")]
 pub mod dataset;
 pub mod frequency;
+#[cfg(feature = "stats")]
+pub mod partial;
 pub mod plot;
 #[cfg(feature = "stats")]
 mod values;

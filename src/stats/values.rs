@@ -37,23 +37,23 @@ pub(super) struct JointValues {
 #[derive(Default)]
 pub(super) struct Tally {
     pub joints: BTreeMap<(u16, u16), JointValues>,
-    samples: u64,
-    steps: u64,
-    valid_steps: u64,
-    histogram: BTreeMap<u16, u64>,
-    with_clouds: u64,
-    frames: u64,
-    empty_frames: u64,
+    pub samples: u64,
+    pub steps: u64,
+    pub valid_steps: u64,
+    pub histogram: BTreeMap<u16, u64>,
+    pub with_clouds: u64,
+    pub frames: u64,
+    pub empty_frames: u64,
     /// Sum over non-empty frames of real points / N.
-    fill: f64,
-    with_instruction: u64,
-    instructions: BTreeSet<String>,
-    non_finite: u64,
+    pub fill: f64,
+    pub with_instruction: u64,
+    pub instructions: BTreeSet<String>,
+    pub non_finite: u64,
 }
 
 impl Tally {
     /// Appends `other` (the row groups after this one's).
-    fn merge(&mut self, other: Tally) {
+    pub(super) fn merge(&mut self, other: Tally) {
         for (key, v) in other.joints {
             let mine = self.joints.entry(key).or_default();
             mine.position.extend_from_slice(&v.position);
@@ -129,7 +129,11 @@ pub(super) fn tally(files: &[ShardFile<'_>]) -> Result<Tally, StatsError> {
     Ok(total)
 }
 
-fn row_group(reader: &ShardReader, index: usize, points: usize) -> Result<Tally, StatsError> {
+pub(super) fn row_group(
+    reader: &ShardReader,
+    index: usize,
+    points: usize,
+) -> Result<Tally, StatsError> {
     let batch = reader.read_row_group(index, Some(&COLUMNS))?;
     let view = SampleView::new(&batch, reader.path());
     let embodiment = view.primitive::<UInt16Type>("embodiment_id")?;
