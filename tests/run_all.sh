@@ -5,7 +5,7 @@
 #   - the HDF5 C library (Debian package libhdf5-dev) for the `hdf5` feature (`ingest sim` on Minari / D4RL);
 #   - a Python virtual environment in .venv with tests/requirements.txt (pyarrow, polars, numpy; rosbags for
 #     the robot-log tests; zarr, numcodecs, h5py for the simulation stores) for the tests that read shards,
-#     recordings and sample stores with other tools.
+#     recordings and sample stores with other tools; ray and pytest for the Ray driver's tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,7 +22,7 @@ if ! pkg-config --exists hdf5 2>/dev/null && [ ! -f /usr/include/hdf5/serial/hdf
 fi
 
 PY="${PYTHON:-python3}"
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, rosbags, zarr, numcodecs, h5py" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, rosbags, zarr, numcodecs, h5py, ray, pytest" 2>/dev/null; then
   echo "== creating .venv with tests/requirements.txt"
   "$PY" -m venv .venv
   .venv/bin/python -m pip install -q --upgrade pip
@@ -36,3 +36,9 @@ echo "== cargo clippy --workspace --all-targets --all-features -- -D warnings"
 cargo clippy --workspace --all-targets --all-features --quiet -- -D warnings
 echo "== cargo test --workspace --all-features"
 cargo test --workspace --all-features
+echo "== pytest python/tests (the Ray driver on a local Ray cluster)"
+# The satdata binary that `cargo test --all-features` just built (with the stats feature).
+TARGET_DIR="$(cargo metadata --format-version 1 --no-deps | .venv/bin/python -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')"
+# pytest exits 5 when it collects no test, which fails this script like any other failure.
+SATDATA_BIN="$TARGET_DIR/debug/satdata" PYTHONPATH="$PWD/python" \
+  .venv/bin/python -m pytest -q -rs -p no:cacheprovider python/tests
