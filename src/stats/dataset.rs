@@ -358,7 +358,7 @@ fn names(cols: &[&str]) -> Selector {
 
 /// Computes the statistics of `datasets` (one dataset or a mixture).
 pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetStats, StatsError> {
-    compute_with(datasets, options, |files| tally(files))
+    compute_with(datasets, options, tally)
 }
 
 /// The value pass of part `index` of `count` of the row groups of `datasets`, for a split run (merge the
