@@ -199,6 +199,20 @@ pub fn merge(
     let count = reference.record.part.count;
     let units_total = reference.record.units_total;
 
+    // Every unit is in exactly one part: the parts' unit lists add up to the plan's count (checked before
+    // anything of that size is allocated).
+    let listed: usize = parts.iter().map(|p| p.record.units.len()).sum();
+    if listed != units_total {
+        return Err(MergeError::Parts(format!(
+            "the parts list {listed} units, their plan has {units_total}"
+        )));
+    }
+    if let Some(p) = parts.iter().find(|p| same_dir(&p.dir, out)) {
+        return Err(MergeError::Parts(format!(
+            "{} is both a partial dataset and the output: merge into another directory",
+            p.dir.display()
+        )));
+    }
     // The part converting each unit, and each part's records in order.
     let mut owner: Vec<Option<usize>> = vec![None; units_total];
     for (k, p) in parts.iter().enumerate() {
@@ -392,6 +406,14 @@ pub fn merge(
         bytes: shards.iter().map(|s| s.bytes).sum(),
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// True when `a` and `b` name the same existing directory.
+fn same_dir(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
 }
 
 /// Reads every partial and checks that they belong to one run, ordered by part index.

@@ -328,6 +328,18 @@ fn merge_refuses_mismatched_missing_and_repeated_parts() {
     }
     let e = run(&[p0.clone(), bad], "m5").unwrap_err().to_string();
     assert!(e.contains("p1-truncated") && e.contains("bytes"), "{e}");
+    // The output may not be one of the parts.
+    match merge(
+        &[p0.clone(), p1.clone()],
+        &p1,
+        &MergeOptions { overwrite: true },
+        &hidden,
+    ) {
+        Err(MergeError::Parts(m)) => {
+            assert!(m.contains("both a partial dataset and the output"), "{m}")
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
     // And the right two parts merge.
     run(&[p1, p0], "ok").unwrap();
     std::fs::remove_dir_all(dir).ok();
