@@ -339,16 +339,11 @@ mod tests {
         let mut all: Vec<usize> = parts.iter().flat_map(|p| p.units.clone()).collect();
         all.sort_unstable();
         assert_eq!(all, (0..u.len()).collect::<Vec<_>>());
-        // 610 frames: the 300 unit alone, the rest about 155 each.
+        // Heaviest first onto the lightest part, by hand: 300 -> p0; 100 -> p1; 90 -> p2; 80 -> p2 (90 <
+        // 100); then 10, 10, 10, 5, 5 all onto p1 (110, 120, 130, 135, 140 stay below p2's 170).
         let loads: Vec<u64> = parts.iter().map(|p| p.estimate).collect();
-        assert_eq!(loads.iter().sum::<u64>(), 610);
-        assert_eq!(*loads.iter().max().unwrap(), 300);
-        assert!(
-            loads
-                .iter()
-                .filter(|&&l| l != 300)
-                .all(|&l| (150..=160).contains(&l))
-        );
+        assert_eq!(loads, vec![300, 140, 170]);
+        assert_eq!(parts[2].units, vec![1, 2]);
         for p in &parts {
             assert!(p.units.windows(2).all(|w| w[0] < w[1]));
         }
