@@ -141,8 +141,8 @@ class SatdataFailed(RuntimeError):
     """A satdata command exited with an error (Ray retries the task that raised it)."""
 
 
-def _run(cmd: List[str], env: Optional[Dict[str, str]] = None) -> str:
-    done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+def _run(cmd: List[str], env: Optional[Dict[str, str]] = None, cwd: Optional[str] = None) -> str:
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
     if done.returncode != 0:
         raise SatdataFailed(
             f"{' '.join(cmd)} exited {done.returncode}:\n{done.stderr.strip()[-4000:]}"
@@ -156,22 +156,26 @@ def _task_env(cpus: float) -> Dict[str, str]:
     return env
 
 
-def _ingest_part(binary: str, args: List[str], index: int, count: int, out: str, cpus: float) -> dict:
+def _ingest_part(binary: str, args: List[str], index: int, count: int, out: str, cpus: float, cwd: str) -> dict:
     """One Ray task: converts part ``index`` of ``count`` into the partial dataset ``out``."""
     # --overwrite: a retried task finds what the failed try left (shards without a manifest).
     cmd = [binary, "--json", "ingest", *args, "--out", out, "--part", f"{index}/{count}", "--overwrite"]
     started = time.perf_counter()
-    summary = json.loads(_run(cmd, _task_env(cpus)))
+    # In the driver's directory, so that inputs given as relative paths (which the manifest records as
+    # given) name the same files.
+    summary = json.loads(_run(cmd, _task_env(cpus), cwd))
     summary["part"] = index
     summary["task_seconds"] = time.perf_counter() - started
     return summary
 
 
-def _stats_part(binary: str, datasets: List[str], rest: List[str], index: int, count: int, out: str, cpus: float) -> dict:
+def _stats_part(
+    binary: str, datasets: List[str], rest: List[str], index: int, count: int, out: str, cpus: float, cwd: str
+) -> dict:
     """One Ray task: the value pass of part ``index`` of ``count`` into the file ``out``."""
     cmd = [binary, "--json", "stats", *datasets, *rest, "--part", f"{index}/{count}", "--partial-out", out]
     started = time.perf_counter()
-    summary = json.loads(_run(cmd, _task_env(cpus)))
+    summary = json.loads(_run(cmd, _task_env(cpus), cwd))
     summary["part"] = index
     summary["task_seconds"] = time.perf_counter() - started
     return summary
@@ -242,7 +246,7 @@ def ingest(opts: DriverOptions) -> dict:
     results = _run_tasks(
         opts,
         _ingest_part,
-        [(binary, args, i, opts.parts, outs[i], opts.cpus_per_task) for i in range(opts.parts)],
+        [(binary, args, i, opts.parts, outs[i], opts.cpus_per_task, os.getcwd()) for i in range(opts.parts)],
         lambda r: f"{r['episodes']} episodes, {r['samples']} samples, {r['frames']} frames in {r['task_seconds']:.1f} s",
     )
     tasks_seconds = time.perf_counter() - started
@@ -284,7 +288,10 @@ def stats(opts: DriverOptions) -> str:
     _run_tasks(
         opts,
         _stats_part,
-        [(binary, datasets, _pass_options(rest), i, opts.parts, files[i], opts.cpus_per_task) for i in range(opts.parts)],
+        [
+            (binary, datasets, _pass_options(rest), i, opts.parts, files[i], opts.cpus_per_task, os.getcwd())
+            for i in range(opts.parts)
+        ],
         lambda r: f"{r['row_groups']} row groups, {r['samples']} samples in {r['task_seconds']:.1f} s",
     )
     cmd = [binary, *(["--json"] if opts.json else []), "stats", *datasets, *rest, "--from-partials", *files]

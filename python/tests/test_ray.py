@@ -96,6 +96,16 @@ def test_ingest_in_four_ray_tasks_with_one_killed_equals_the_single_machine_inge
     assert ids == list(range(manifest["totals"]["samples"]))
 
 
+def test_npy_inputs_given_relative_to_the_driver_merge_to_the_single_machine_ingest(cluster, tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)  # the manifest records inputs as given: "samples/npy"
+    args = ["npy", "samples/npy", "-N", "64", "--row-group-rows", "16"]
+    whole, merged = tmp_path / "whole", tmp_path / "merged"
+    _satdata("--quiet", "ingest", *args, "--out", str(whole))
+    driver.ingest(driver.parse_args(["ingest", *args, "--parts", "3", "--out", str(merged), "--satdata", _binary()]))
+    assert _tree(whole) == _tree(merged)
+    assert json.loads((merged / "manifest.json").read_text())["sources"][0]["inputs"] == ["samples/npy"]
+
+
 def test_a_task_that_always_fails_fails_the_run_after_the_retries(cluster, tmp_path):
     bad = tmp_path / "satdata-always-fails"
     bad.write_text(
