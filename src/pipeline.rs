@@ -18,6 +18,7 @@ use serde::Serialize;
 use crate::chunk::{self, ChunkOptions};
 use crate::codebook::Codebook;
 use crate::episode::{Episode, JointMatrix};
+use crate::plan::{EpisodeLog, UnitLog, UnitOutcome};
 use crate::pointcloud::{self, CloudOptions, PreparedCloud};
 use crate::resample::{self, Interp, ResampleOptions};
 use crate::shard::build::{BuildDir, ItemRecord, Outcome};
@@ -129,6 +130,18 @@ struct PreparedEpisode {
 
 type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
 
+/// The reason given for an episode whose id an earlier episode of the same source has.
+pub const DUPLICATE_REASON: &str = "duplicate episode id: an earlier episode of this source has it";
+
+/// Some of the units of work of a run (one part of a split run, see [`crate::plan`]).
+pub struct UnitSelection<'a> {
+    /// Units to convert, by position in the concatenated [`Source::list`]s of all sources.
+    pub units: &'a BTreeSet<usize>,
+    /// Called with the directory being built and what each converted unit gave, after the shards and
+    /// before the manifest.
+    pub record: &'a (dyn Fn(&Path, &[UnitLog]) -> Result<(), ShardError> + Sync),
+}
+
 /// Builds a dataset in `out` from `sources`.
 ///
 /// The dataset is built beside `out` and swapped in only when complete ([`crate::shard::build`]), under a
@@ -142,12 +155,29 @@ pub fn ingest(
     options: &IngestOptions,
     progress: &ProgressBar,
 ) -> Result<RunSummary, PipelineError> {
+    ingest_units(sources, codebook, out, options, progress, None)
+}
+
+/// [`ingest`] of only the units in `selection` (all units when `None`).
+pub fn ingest_units(
+    sources: &[&dyn Source],
+    codebook: &Codebook,
+    out: &Path,
+    options: &IngestOptions,
+    progress: &ProgressBar,
+    selection: Option<&UnitSelection>,
+) -> Result<RunSummary, PipelineError> {
     let started = Instant::now();
     check_options(options)?;
     let mut items: Vec<(usize, EpisodeKey)> = Vec::new();
     for (s, source) in sources.iter().enumerate() {
         items.extend(source.list()?.into_iter().map(|k| (s, k)));
     }
+    let (units, items): (Vec<usize>, Vec<(usize, EpisodeKey)>) = items
+        .into_iter()
+        .enumerate()
+        .filter(|(u, _)| selection.is_none_or(|sel| sel.units.contains(u)))
+        .unzip();
     let run = run_description(sources, options, items.len());
     let (mut build, resume) = BuildDir::begin(out, options.overwrite, options.resume, &run)?;
     let resume = resume.unwrap_or_default();
@@ -176,6 +206,7 @@ pub fn ingest(
         embodiments: BTreeSet::new(),
         shards: Vec::new(),
         seen: HashSet::new(),
+        log: Vec::new(),
         limits: crate::joint_limits::LimitReport {
             policy: options.limits,
             ..Default::default()
@@ -185,6 +216,9 @@ pub fn ingest(
     for record in &resume.items {
         for outcome in &record.outcomes {
             c.apply(record.source, outcome.clone());
+        }
+        if selection.is_some() {
+            c.log.push(unit_log(units[record.item], record.source, &record.outcomes));
         }
     }
     let first = resume.items.len();
@@ -216,7 +250,7 @@ pub fn ingest(
                                 Outcome::Skipped(SkippedEpisode {
                                     source: names[s].clone(),
                                     episode: ep.id,
-                                    reason: "duplicate episode id: an earlier episode of this source has it".into(),
+                                    reason: DUPLICATE_REASON.into(),
                                 })
                             }
                             Ok(ep) => {
@@ -238,6 +272,9 @@ pub fn ingest(
                         };
                         c.apply(s, outcome.clone());
                         outcomes.push(outcome);
+                    }
+                    if selection.is_some() {
+                        c.log.push(unit_log(units[item], s, &outcomes));
                     }
                     build_ref.record_item(&ItemRecord {
                         item,
@@ -313,6 +350,9 @@ pub fn ingest(
     manifest.shards = c.shards.clone();
     manifest.skipped = c.skipped.clone();
     manifest.limits = c.limits.clone();
+    if let Some(sel) = selection {
+        (sel.record)(build.dir(), &c.log)?;
+    }
     manifest.write(build.dir())?;
     build.commit()?;
 
@@ -341,6 +381,43 @@ struct Collected {
     shards: Vec<crate::shard::ShardEntry>,
     seen: HashSet<(usize, String)>,
     limits: crate::joint_limits::LimitReport,
+    /// Per converted unit, what it gave (kept only for a part of a split run).
+    log: Vec<UnitLog>,
+}
+
+/// What one unit of work gave, for the part record of a split run.
+fn unit_log(unit: usize, source: usize, outcomes: &[Outcome]) -> UnitLog {
+    UnitLog {
+        unit,
+        source,
+        outcomes: outcomes
+            .iter()
+            .map(|o| match o {
+                Outcome::Written {
+                    id,
+                    embodiment_id,
+                    samples,
+                    segments,
+                    frames,
+                    gaps,
+                    frames_without_cloud,
+                    embodiment,
+                    beyond_limits,
+                } => UnitOutcome::Episode(EpisodeLog {
+                    id: id.clone(),
+                    embodiment_id: *embodiment_id,
+                    samples: *samples,
+                    segments: *segments,
+                    frames: *frames,
+                    gaps: *gaps,
+                    frames_without_cloud: *frames_without_cloud,
+                    embodiment: embodiment.clone(),
+                    beyond_limits: beyond_limits.clone(),
+                }),
+                Outcome::Skipped(skip) => UnitOutcome::Skipped(skip.clone()),
+            })
+            .collect(),
+    }
 }
 
 impl Collected {

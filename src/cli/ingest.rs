@@ -26,11 +26,11 @@ use super::{Cli, Output};
 #[derive(Debug, Args)]
 pub struct IngestCommand {
     #[command(subcommand)]
-    source: SourceCommand,
+    pub(super) source: SourceCommand,
 }
 
 #[derive(Debug, Subcommand)]
-enum SourceCommand {
+pub(super) enum SourceCommand {
     /// Deterministic generated episodes for any codebook embodiment (smooth joint motion within limits,
     /// a simple table scene as point clouds).
     Synthetic {
@@ -227,6 +227,10 @@ struct CommonArgs {
     /// refused with an error naming the file and field.
     #[arg(long, default_value_t = satdata::limits::DEFAULT_MEMORY_BUDGET >> 20)]
     memory_budget: u64,
+    /// Convert only part I of N (0-based) of the units of work, into a partial dataset for `satdata
+    /// merge` (see `satdata plan`).
+    #[arg(long, value_name = "I/N")]
+    part: Option<satdata::plan::PartSpec>,
 }
 
 impl CommonArgs {
@@ -254,6 +258,86 @@ impl SourceCommand {
 
 pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitCode> {
     satdata::limits::set_memory_budget(cmd.source.common().memory_budget.saturating_mul(1 << 20));
+    let OpenedSource {
+        source,
+        common,
+        codebook,
+        robot,
+        human,
+        interop,
+        filter,
+    } = open_source(cli, cmd)?;
+    let options = common.options()?;
+    let progress = progress_bar(out);
+    let summary = match common.part {
+        None => pipeline::ingest(
+            &[source.as_ref()],
+            &codebook,
+            &common.out,
+            &options,
+            &progress,
+        )
+        .with_context(|| format!("ingest into {}", common.out.display()))?,
+        Some(part) => {
+            satdata::plan::ingest_part(
+                &[source.as_ref()],
+                &codebook,
+                &common.out,
+                &options,
+                part,
+                &progress,
+            )
+            .with_context(|| format!("ingest part {part} into {}", common.out.display()))?
+            .0
+        }
+    };
+    progress.finish_and_clear();
+    report(&summary, filter.as_ref(), out)?;
+    if let Some(r) = &robot
+        && !out.quiet
+    {
+        for note in r.notes() {
+            eprintln!("satdata: robot: {note}");
+        }
+    }
+    if let Some(h) = &human
+        && !out.quiet
+    {
+        for note in h.cloud_notes(options.resample.fps, options.chunk.obs_horizon) {
+            eprintln!("satdata: human: {note}");
+        }
+    }
+    if let Some(i) = &interop
+        && !out.quiet
+    {
+        for note in i.notes() {
+            eprintln!("satdata: {}: {note}", source.name());
+        }
+    }
+    // A part may hold no episode (more parts than units, or all of its episodes failed); the merge
+    // judges the whole run.
+    let empty = summary.episodes == 0 && common.part.is_none();
+    Ok(if empty || (common.strict && !summary.skipped.is_empty()) {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// A source built from the command line, with the flags shared by all sources and the codebook it
+/// tags with (a LeRobot mapping may add user embodiments).
+pub(super) struct OpenedSource<'a> {
+    pub source: Arc<dyn Source>,
+    pub common: &'a CommonArgs,
+    pub codebook: satdata::codebook::Codebook,
+    robot: Option<Arc<RobotSource>>,
+    human: Option<Arc<HumanSource>>,
+    interop: Option<super::interop::Built>,
+    filter: Option<FilterCounts>,
+}
+
+/// Builds the source that `cmd` names.
+pub(super) fn open_source<'a>(cli: &Cli, cmd: &'a IngestCommand) -> anyhow::Result<OpenedSource<'a>> {
     let mut codebook = cli.codebook()?;
     let mut interop: Option<super::interop::Built> = None;
     let mut robot: Option<Arc<RobotSource>> = None;
@@ -397,46 +481,15 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
             (source, common)
         }
     };
-    let options = common.options()?;
-    let progress = progress_bar(out);
-    let summary = pipeline::ingest(
-        &[source.as_ref()],
-        &codebook,
-        &common.out,
-        &options,
-        &progress,
-    )
-    .with_context(|| format!("ingest into {}", common.out.display()))?;
-    progress.finish_and_clear();
-    report(&summary, filter.as_ref(), out)?;
-    if let Some(r) = &robot
-        && !out.quiet
-    {
-        for note in r.notes() {
-            eprintln!("satdata: robot: {note}");
-        }
-    }
-    if let Some(h) = &human
-        && !out.quiet
-    {
-        for note in h.cloud_notes(options.resample.fps, options.chunk.obs_horizon) {
-            eprintln!("satdata: human: {note}");
-        }
-    }
-    if let Some(i) = &interop
-        && !out.quiet
-    {
-        for note in i.notes() {
-            eprintln!("satdata: {}: {note}", source.name());
-        }
-    }
-    Ok(
-        if summary.episodes == 0 || (common.strict && !summary.skipped.is_empty()) {
-            ExitCode::FAILURE
-        } else {
-            ExitCode::SUCCESS
-        },
-    )
+    Ok(OpenedSource {
+        source,
+        common,
+        codebook,
+        robot,
+        human,
+        interop,
+        filter,
+    })
 }
 
 fn progress_bar(out: &Output) -> ProgressBar {

@@ -6,6 +6,8 @@ mod ingest;
 mod inspect;
 mod interop;
 mod pipeline_args;
+mod merge;
+mod plan;
 mod retarget;
 mod samples;
 mod stats;
@@ -58,6 +60,10 @@ enum Command {
     Inspect(inspect::InspectCommand),
     /// Write a dataset as LeRobot v3.0 or as an MCAP recording for Foxglove.
     Export(export::ExportCommand),
+    /// Split an ingest's units of work into N balanced parts (for `ingest --part I/N` and `merge`).
+    Plan(plan::PlanCommand),
+    /// Join the partial datasets of `ingest --part I/N` into the dataset one ingest writes.
+    Merge(merge::MergeCommand),
     /// Regenerate the committed sample inputs in samples/.
     #[command(subcommand)]
     Samples(samples::SamplesCommand),
@@ -106,6 +112,8 @@ pub fn main() -> ExitCode {
         Command::Retarget(c) => retarget::run(&cli, c, &out),
         Command::Samples(c) => samples::run(&cli, c, &out),
         Command::Export(c) => export::run(c, &out),
+        Command::Plan(c) => plan::run(&cli, c, &out),
+        Command::Merge(c) => merge::run(c, &out),
     };
     match result {
         Ok(code) => code,
