@@ -3,6 +3,10 @@
 //! For now it opens datasets through the library's shard reader and summarises what they hold; the model
 //! and training loop build on [`DatasetInfo`]'s streaming pass.
 
+pub mod loader;
+
+pub use loader::{Batch, Loader, LoaderError, LoaderOptions, LoaderState, Mixture};
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,402 @@
+//! Decoding one row group into typed, validated columns. Every row is checked against the dataset's shape
+//! (T, T_o, N) and its own D_a before any of it reaches a batch, so a corrupt or inconsistent row group is an
+//! error naming the file and row group, never silently wrong data.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float32Type, Int32Type, UInt16Type, UInt32Type, UInt64Type};
+use arrow_array::{Array, FixedSizeBinaryArray};
+use arrow_buffer::{BooleanBuffer, NullBuffer, ScalarBuffer};
+use arrow_schema::DataType;
+use satdata::shard::{SampleView, ShardReader};
+
+use super::error::LoaderError;
+
+/// The columns the loader reads.
+pub const COLUMNS: [&str; 15] = [
+    "sample_id",
+    "domain",
+    "embodiment_id",
+    "num_joints",
+    "actions",
+    "action_mask",
+    "state",
+    "joint_index",
+    "joint_embodiment",
+    "joint_function",
+    "joint_rotation",
+    "point_counts",
+    "points",
+    "colors",
+    "instruction",
+];
+
+/// The shape every row must have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shape {
+    /// Action horizon T.
+    pub horizon: usize,
+    /// Observation history T_o.
+    pub obs_horizon: usize,
+    /// Points per cloud N.
+    pub points: usize,
+}
+
+/// A `list<primitive>` column: offsets (in tokens) and flat values.
+pub(crate) struct Lists<T: arrow_buffer::ArrowNativeType> {
+    offsets: ScalarBuffer<i32>,
+    values: ScalarBuffer<T>,
+    width: usize,
+}
+
+impl<T: arrow_buffer::ArrowNativeType> Lists<T> {
+    /// Tokens in row `i`.
+    pub(crate) fn count(&self, i: usize) -> usize {
+        (self.offsets[i + 1] - self.offsets[i]).max(0) as usize
+    }
+    /// Row `i`'s values (validated at decode, so in bounds).
+    pub(crate) fn row(&self, i: usize) -> &[T] {
+        let a = self.offsets[i] as usize * self.width;
+        let b = self.offsets[i + 1] as usize * self.width;
+        &self.values[a..b]
+    }
+}
+
+/// One decoded row group (or the rows of it a stream uses).
+pub struct DecodedBlock {
+    pub(crate) rows: usize,
+    pub(crate) sample_id: ScalarBuffer<u64>,
+    /// 0 human, 1 robot, 2 sim.
+    pub(crate) domain: Vec<u8>,
+    pub(crate) embodiment: ScalarBuffer<u16>,
+    pub(crate) joints: ScalarBuffer<u16>,
+    pub(crate) actions: Lists<f32>,
+    pub(crate) action_mask: BooleanBuffer,
+    pub(crate) state: Lists<f32>,
+    pub(crate) joint_index: Lists<u16>,
+    pub(crate) function: Lists<u16>,
+    pub(crate) rotation: Lists<u16>,
+    pub(crate) point_counts: Option<(ScalarBuffer<u32>, Option<NullBuffer>)>,
+    pub(crate) points: Option<FixedSizeBinaryArray>,
+    pub(crate) colors: Option<FixedSizeBinaryArray>,
+    /// Per row: index into `instructions`.
+    pub(crate) instruction: Vec<Option<u32>>,
+    /// Distinct instructions of the block with their stable ids.
+    pub(crate) instructions: Vec<(Arc<str>, i64)>,
+}
+
+impl DecodedBlock {
+    /// Rows in the block.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+    /// Whether row `i` has a point cloud.
+    pub(crate) fn points_row(&self, i: usize) -> Option<&[u8]> {
+        let p = self.points.as_ref()?;
+        if p.is_null(i) {
+            return None;
+        }
+        let (counts, nulls) = self.point_counts.as_ref()?;
+        if nulls.as_ref().is_some_and(|n| n.is_null(i)) || counts.is_empty() {
+            return None;
+        }
+        Some(p.value(i))
+    }
+    /// Row `i`'s T_o point counts (validated <= N).
+    pub(crate) fn counts_row(&self, i: usize, obs: usize) -> &[u32] {
+        match &self.point_counts {
+            Some((c, _)) if c.len() >= (i + 1) * obs => &c[i * obs..(i + 1) * obs],
+            _ => &[],
+        }
+    }
+    /// Row `i`'s colours, if any.
+    pub(crate) fn colors_row(&self, i: usize) -> Option<&[u8]> {
+        let c = self.colors.as_ref()?;
+        (!c.is_null(i)).then(|| c.value(i))
+    }
+}
+
+/// The dataset-stable id of an instruction: the first 8 bytes of its UTF-8 SHA-256, big-endian, with the top
+/// bit cleared (so it is a non-negative int64); `-1` stands for no instruction.
+pub fn instruction_id(text: &str) -> i64 {
+    use sha2::{Digest, Sha256};
+    let d = Sha256::digest(text.as_bytes());
+    let mut b = [0u8; 8];
+    b.copy_from_slice(&d[..8]);
+    (u64::from_be_bytes(b) >> 1) as i64
+}
+
+fn lists<T: arrow_array::ArrowPrimitiveType>(
+    view: &SampleView<'_>,
+    name: &str,
+    path: &Path,
+) -> Result<Lists<T::Native>, LoaderError> {
+    let c = view.column(name)?;
+    let l = c.as_list_opt::<i32>().ok_or_else(|| {
+        LoaderError::bad_shard(
+            path,
+            format!("column `{name}` is {}, expected a list", c.data_type()),
+        )
+    })?;
+    let inner = l.values();
+    let (values, width) = match inner.data_type() {
+        DataType::FixedSizeList(_, k) => (
+            inner
+                .as_fixed_size_list()
+                .values()
+                .as_primitive_opt::<T>()
+                .cloned(),
+            (*k).max(0) as usize,
+        ),
+        _ => (inner.as_primitive_opt::<T>().cloned(), 1),
+    };
+    let values = values.ok_or_else(|| {
+        LoaderError::bad_shard(
+            path,
+            format!("column `{name}`: values are not {}", T::DATA_TYPE),
+        )
+    })?;
+    let offsets = l.offsets().inner().clone();
+    let last = offsets.last().copied().unwrap_or(0).max(0) as usize;
+    if offsets.first().copied().unwrap_or(0) < 0
+        || offsets.windows(2).any(|w| w[1] < w[0])
+        || last * width > values.len()
+    {
+        return Err(LoaderError::bad_shard(
+            path,
+            format!("column `{name}`: list offsets out of range"),
+        ));
+    }
+    Ok(Lists {
+        offsets,
+        values: values.values().clone(),
+        width,
+    })
+}
+
+fn domain_code(s: &str) -> Option<u8> {
+    match s {
+        "human" => Some(0),
+        "robot" => Some(1),
+        "sim" => Some(2),
+        _ => None,
+    }
+}
+
+/// Reads row group `group` of `reader` and checks every row against `shape`.
+pub fn decode(
+    reader: &ShardReader,
+    group: usize,
+    shape: Shape,
+) -> Result<DecodedBlock, LoaderError> {
+    let path = reader.path();
+    // A decoder bug on a hostile file must not take the process down: turn a panic into an error.
+    let batch = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        reader.read_row_group(group, Some(&COLUMNS))
+    }))
+    .map_err(|_| {
+        LoaderError::bad_shard(
+            path,
+            format!("row group {group}: the Parquet decoder failed"),
+        )
+    })?
+    .map_err(|e| LoaderError::bad_shard(path, format!("row group {group}: {e}")))?;
+    let at = |m: String| LoaderError::bad_shard(path, format!("row group {group}: {m}"));
+    let view = SampleView::new(&batch, path);
+    let rows = view.rows();
+    if rows as u64 != reader.row_group_rows(group) {
+        return Err(at(format!(
+            "decoded {rows} rows, the footer says {}",
+            reader.row_group_rows(group)
+        )));
+    }
+    let sample_id = view.primitive::<UInt64Type>("sample_id")?.values().clone();
+    let embodiment = view
+        .primitive::<UInt16Type>("embodiment_id")?
+        .values()
+        .clone();
+    let joints = view.primitive::<UInt16Type>("num_joints")?.values().clone();
+    let domain = view
+        .strings("domain")?
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            d.as_deref().and_then(domain_code).ok_or_else(|| {
+                at(format!(
+                    "row {i}: domain {d:?}, expected human, robot or sim"
+                ))
+            })
+        })
+        .collect::<Result<Vec<u8>, _>>()?;
+    let actions = lists::<Float32Type>(&view, "actions", path)?;
+    let state = lists::<Float32Type>(&view, "state", path)?;
+    let joint_index = lists::<UInt16Type>(&view, "joint_index", path)?;
+    let joint_embodiment = lists::<UInt16Type>(&view, "joint_embodiment", path)?;
+    let function = lists::<UInt16Type>(&view, "joint_function", path)?;
+    let rotation = lists::<UInt16Type>(&view, "joint_rotation", path)?;
+    let mask_col = view.column("action_mask")?;
+    let mask = mask_col
+        .as_fixed_size_list_opt()
+        .filter(|f| f.value_length() as usize == shape.horizon)
+        .and_then(|f| f.values().as_boolean_opt().map(|b| b.values().clone()))
+        .ok_or_else(|| {
+            at(format!(
+                "action_mask is not fixed_size_list<bool, {}>",
+                shape.horizon
+            ))
+        })?;
+    if mask.len() != rows * shape.horizon {
+        return Err(at("action_mask has the wrong length".to_string()));
+    }
+    if actions.width != shape.horizon {
+        return Err(at(format!(
+            "actions hold trajectories of {} steps, the dataset's T is {}",
+            actions.width, shape.horizon
+        )));
+    }
+    let counts_col = view.column("point_counts")?;
+    let point_counts = match counts_col.as_fixed_size_list_opt() {
+        Some(f) if f.value_length() as usize == shape.obs_horizon => {
+            let v = f
+                .values()
+                .as_primitive_opt::<UInt32Type>()
+                .ok_or_else(|| at("point_counts values are not uint32".to_string()))?;
+            if v.len() != rows * shape.obs_horizon {
+                return Err(at("point_counts has the wrong length".to_string()));
+            }
+            Some((v.values().clone(), f.nulls().cloned()))
+        }
+        _ => {
+            return Err(at(format!(
+                "point_counts is not fixed_size_list<uint32, {}>",
+                shape.obs_horizon
+            )));
+        }
+    };
+    let points = view.binary("points")?.clone();
+    let colors = view.binary("colors")?.clone();
+    let frame = shape.obs_horizon * shape.points;
+    if points.value_length() as usize != frame * 12 || colors.value_length() as usize != frame * 3 {
+        return Err(at(format!(
+            "points are {} bytes and colours {} per row, expected {} and {} (T_o = {}, N = {})",
+            points.value_length(),
+            colors.value_length(),
+            frame * 12,
+            frame * 3,
+            shape.obs_horizon,
+            shape.points
+        )));
+    }
+    // Instructions: dictionary keys resolved once per block.
+    let instr_col = view.column("instruction")?;
+    let (instruction, instructions) = match instr_col.data_type() {
+        DataType::Dictionary(_, v) if **v == DataType::Utf8 => {
+            let d = instr_col
+                .as_dictionary_opt::<Int32Type>()
+                .ok_or_else(|| at("instruction keys are not int32".to_string()))?;
+            let values = d.values().as_string::<i32>();
+            let dict: Vec<(Arc<str>, i64)> = values
+                .iter()
+                .map(|v| {
+                    let s = v.unwrap_or_default();
+                    (Arc::<str>::from(s), instruction_id(s))
+                })
+                .collect();
+            let keys = d
+                .keys()
+                .iter()
+                .map(|k| match k {
+                    Some(k) if (k as usize) < dict.len() && k >= 0 => Ok(Some(k as u32)),
+                    Some(k) => Err(at(format!("instruction key {k} outside its dictionary"))),
+                    None => Ok(None),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            (keys, dict)
+        }
+        _ => {
+            let strings = view.strings("instruction")?;
+            let mut dict: Vec<(Arc<str>, i64)> = Vec::new();
+            let keys = strings
+                .iter()
+                .map(|s| {
+                    s.as_ref().map(|s| {
+                        let k = dict.iter().position(|(d, _)| &**d == s).unwrap_or_else(|| {
+                            dict.push((Arc::from(s.as_str()), instruction_id(s)));
+                            dict.len() - 1
+                        });
+                        k as u32
+                    })
+                })
+                .collect();
+            (keys, dict)
+        }
+    };
+    let block = DecodedBlock {
+        rows,
+        sample_id,
+        domain,
+        embodiment,
+        joints,
+        actions,
+        action_mask: mask,
+        state,
+        joint_index,
+        function,
+        rotation,
+        point_counts,
+        points: Some(points),
+        colors: Some(colors),
+        instruction,
+        instructions,
+    };
+    for i in 0..rows {
+        check_row(&block, &joint_embodiment, i, shape)
+            .map_err(|m| at(format!("sample {}: {m}", block.sample_id[i])))?;
+    }
+    Ok(block)
+}
+
+fn check_row(
+    b: &DecodedBlock,
+    joint_embodiment: &Lists<u16>,
+    i: usize,
+    shape: Shape,
+) -> Result<(), String> {
+    let d = b.joints[i] as usize;
+    if d == 0 {
+        return Err("has no joint tokens".to_string());
+    }
+    for (name, n) in [
+        ("actions", b.actions.count(i)),
+        ("state", b.state.count(i)),
+        ("joint_index", b.joint_index.count(i)),
+        ("joint_embodiment", joint_embodiment.count(i)),
+        ("joint_function", b.function.count(i)),
+        ("joint_rotation", b.rotation.count(i)),
+    ] {
+        if n != d {
+            return Err(format!("{name} has {n} tokens, num_joints is {d}"));
+        }
+    }
+    let e = b.embodiment[i];
+    if let Some(&x) = joint_embodiment.row(i).iter().find(|&&x| x != e) {
+        return Err(format!("a token has embodiment {x}, the sample's is {e}"));
+    }
+    if b.actions
+        .row(i)
+        .iter()
+        .chain(b.state.row(i))
+        .any(|v| !v.is_finite())
+    {
+        return Err("actions or state hold NaN or infinity".to_string());
+    }
+    if b.points_row(i).is_some() {
+        let counts = b.counts_row(i, shape.obs_horizon);
+        if let Some(c) = counts.iter().find(|&&c| c as usize > shape.points) {
+            return Err(format!("a frame claims {c} points, N is {}", shape.points));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,747 @@
+//! The streaming loader: shuffled, mixed, padded, normalized batches of satdata samples, split between
+//! ranks and workers, resumable exactly.
+//!
+//! One module per concern:
+//! - [`inputs`]: dataset directories and mixture files, compatibility checks, shard verification;
+//! - [`mixture`]: weights (per dataset, domain or embodiment) and temperature, the per-position stream draw;
+//! - [`shuffle`]: the deterministic two-level shuffle (block order, then a full shuffle of each window);
+//! - [`partition`]: the split of an epoch between ranks and workers, the remainder policy;
+//! - [`state`]: the resumable state;
+//! - [`block`]: decoding and validating a row group;
+//! - [`batch`]: the [`Batch`] type and its assembly (padding, FPS prefix, normalization);
+//! - [`normalize`]: the per-(embodiment, joint) affine maps and their inverse.
+//!
+//! Memory: the loader holds, per stream, the window being served plus `prefetch` windows being decoded, each
+//! at most `window_rows + (rows of one row group - 1)` decoded samples, plus the batch being assembled:
+//! `streams * (1 + prefetch) * (window_rows + row_group_rows) * decoded_row_bytes + batch bytes`, whatever
+//! the size of the datasets (the index it keeps is a few dozen bytes per row group).
+
+pub mod batch;
+pub mod block;
+pub mod error;
+pub mod inputs;
+pub mod mixture;
+pub mod normalize;
+pub mod partition;
+mod rng;
+pub mod shuffle;
+pub mod state;
+
+use std::collections::{HashMap, VecDeque};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, sync_channel};
+
+use rayon::prelude::*;
+use satdata::shard::ShardReader;
+use sha2::{Digest, Sha256};
+
+pub use batch::Batch;
+pub use block::{DecodedBlock, Shape, instruction_id};
+pub use error::LoaderError;
+pub use inputs::{BadShard, DatasetInput, Mixture, OpenDataset, ShardCheck};
+pub use mixture::{Stream, Weighting};
+pub use normalize::{Affine, NormalizationMode, Normalizer};
+pub use partition::{Plan, Remainder};
+pub use state::LoaderState;
+
+use batch::{Assembly, Pick};
+use mixture::Chooser;
+use shuffle::{CycleLayout, WindowKey, window_permutation};
+
+/// Everything that shapes what the loader serves. `Default` gives the documented defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoaderOptions {
+    /// Samples per batch (256).
+    pub batch_size: usize,
+    /// Seed of every shuffle and draw (0).
+    pub seed: u64,
+    /// This process's rank (0).
+    pub rank: usize,
+    /// Number of ranks (1).
+    pub world_size: usize,
+    /// This data-loader worker within the rank (0).
+    pub worker: usize,
+    /// Data-loader workers per rank (1).
+    pub num_workers: usize,
+    /// Mixture weights ([`Weighting::Natural`]).
+    pub weighting: Weighting,
+    /// Mixture temperature: p ∝ n^(1/temperature) (1.0).
+    pub temperature: f64,
+    /// Samples per epoch (default: all samples of all datasets).
+    pub epoch_samples: Option<u64>,
+    /// Samples per shuffle window (4096): the in-memory level of the shuffle.
+    pub window_rows: usize,
+    /// Windows decoded ahead of the one being served, per stream (1).
+    pub prefetch: usize,
+    /// Decoding threads (0 = one per core).
+    pub threads: usize,
+    /// Points kept per frame, M <= N (default N).
+    pub points: Option<usize>,
+    /// Also return colours (false).
+    pub colors: bool,
+    /// Normalize actions and states (None = raw values).
+    pub normalize: Option<NormalizationMode>,
+    /// Normalization file for every dataset (default: the mixture file's, else each dataset's
+    /// `stats/normalization.json`).
+    pub normalization_file: Option<PathBuf>,
+    /// What to do with the remainder of an epoch that does not split evenly (drop).
+    pub remainder: Remainder,
+    /// Leave out a last, short batch of an epoch (false).
+    pub drop_last: bool,
+    /// How shards are verified before they are read (SHA-256).
+    pub check: ShardCheck,
+    /// Skip bad shards and row groups (listed in [`LoaderStats`]) instead of failing (false).
+    pub skip_bad_shards: bool,
+}
+
+impl Default for LoaderOptions {
+    fn default() -> Self {
+        LoaderOptions {
+            batch_size: 256,
+            seed: 0,
+            rank: 0,
+            world_size: 1,
+            worker: 0,
+            num_workers: 1,
+            weighting: Weighting::Natural,
+            temperature: 1.0,
+            epoch_samples: None,
+            window_rows: 4096,
+            prefetch: 1,
+            threads: 0,
+            points: None,
+            colors: false,
+            normalize: None,
+            normalization_file: None,
+            remainder: Remainder::Drop,
+            drop_last: false,
+            check: ShardCheck::Sha256,
+            skip_bad_shards: false,
+        }
+    }
+}
+
+/// What the loader did and left out.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct LoaderStats {
+    /// Samples served.
+    pub samples: u64,
+    /// Batches served.
+    pub batches: u64,
+    /// Shards left out at open (checksum, size, footer).
+    pub bad_shards: Vec<BadShard>,
+    /// Row groups that failed to decode or validate while streaming (skipped).
+    pub bad_row_groups: Vec<BadShard>,
+    /// Epoch positions skipped because their row group was bad.
+    pub skipped_samples: u64,
+}
+
+type BlockResult = Result<Arc<DecodedBlock>, (PathBuf, String)>;
+
+struct Window {
+    perm: Vec<u32>,
+    /// Prefix sums of the rows of the window's blocks.
+    cum: Vec<u64>,
+    /// Stream block indices.
+    ids: Vec<u32>,
+    blocks: Vec<BlockResult>,
+}
+
+#[derive(Default)]
+struct Cursor {
+    layout: Option<Arc<CycleLayout>>,
+    current: Option<(WindowKey, Arc<Window>)>,
+    pending: VecDeque<(WindowKey, Receiver<Window>)>,
+}
+
+/// The loader of one rank (and worker).
+pub struct Loader {
+    options: LoaderOptions,
+    datasets: Vec<Arc<OpenDataset>>,
+    streams: Arc<Vec<Stream>>,
+    chooser: Chooser,
+    pooled: bool,
+    shape: Shape,
+    pool: Arc<rayon::ThreadPool>,
+    normalizers: Option<Vec<Arc<Normalizer>>>,
+    epoch_len: u64,
+    fingerprint: String,
+    epoch: u64,
+    plan: Plan,
+    parts: u64,
+    remainder: Remainder,
+    consumed: u64,
+    counts: Vec<u64>,
+    counts_pos: u64,
+    cursors: Vec<Cursor>,
+    stats: LoaderStats,
+    reported_bad: std::collections::HashSet<(u16, u32, u32)>,
+}
+
+fn invalid(option: &'static str, value: impl ToString, expected: &str) -> LoaderError {
+    LoaderError::InvalidOption {
+        option,
+        value: value.to_string(),
+        expected: expected.to_string(),
+    }
+}
+
+impl Loader {
+    /// Opens the datasets of `mixture` (verifying every shard) and prepares epoch 0.
+    pub fn open(mixture: &Mixture, options: LoaderOptions) -> Result<Loader, LoaderError> {
+        let o = &options;
+        if o.batch_size == 0 {
+            return Err(invalid("batch_size", 0, "at least 1"));
+        }
+        if o.world_size == 0 || o.rank >= o.world_size {
+            return Err(invalid(
+                "rank",
+                format!("{} of world_size {}", o.rank, o.world_size),
+                "0 <= rank < world_size",
+            ));
+        }
+        if o.num_workers == 0 || o.worker >= o.num_workers {
+            return Err(invalid(
+                "worker",
+                format!("{} of num_workers {}", o.worker, o.num_workers),
+                "0 <= worker < num_workers",
+            ));
+        }
+        if o.window_rows == 0 {
+            return Err(invalid("window_rows", 0, "at least 1"));
+        }
+        if mixture.datasets.is_empty() {
+            return Err(LoaderError::Empty {
+                message: "no dataset given".to_string(),
+            });
+        }
+        let threads = if o.threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            o.threads
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("satdata-loader-{i}"))
+            .build()
+            .map_err(|e| {
+                invalid(
+                    "threads",
+                    threads,
+                    &format!("a thread count the system allows ({e})"),
+                )
+            })?;
+        let datasets: Vec<OpenDataset> = pool.install(|| {
+            mixture
+                .datasets
+                .iter()
+                .map(|d| inputs::open_dataset(d, o.check, o.skip_bad_shards))
+                .collect::<Result<_, _>>()
+        })?;
+        inputs::check_compatible(&datasets)?;
+        let p = &datasets[0].manifest.params;
+        let shape = Shape {
+            horizon: p.horizon,
+            obs_horizon: p.obs_horizon,
+            points: p.points,
+        };
+        if let Some(m) = o.points
+            && m > shape.points
+        {
+            return Err(invalid(
+                "points",
+                m,
+                &format!("at most the datasets' N = {}", shape.points),
+            ));
+        }
+        let (streams, pooled) = mixture::streams(&datasets, &o.weighting, o.temperature)?;
+        let total: u64 = streams.iter().map(|s| s.rows).sum();
+        let epoch_len = o.epoch_samples.unwrap_or(total);
+        if epoch_len == 0 {
+            return Err(LoaderError::Empty {
+                message: "the datasets hold no readable samples".to_string(),
+            });
+        }
+        if pooled && epoch_len != total && o.epoch_samples.is_some() {
+            // A pooled epoch is one pass; a different size needs the weighted draw.
+        }
+        let normalizers = match o.normalize {
+            None => None,
+            Some(mode) => {
+                let mut cache: HashMap<PathBuf, Arc<Normalizer>> = HashMap::new();
+                let mut out = Vec::new();
+                for d in &datasets {
+                    let path = o
+                        .normalization_file
+                        .clone()
+                        .or_else(|| mixture.normalization.clone())
+                        .unwrap_or_else(|| {
+                            d.dir
+                                .join(&d.manifest.statistics_dir)
+                                .join("normalization.json")
+                        });
+                    if !cache.contains_key(&path) {
+                        if !path.is_file() {
+                            return Err(LoaderError::BadFile {
+                                path,
+                                message: "normalization statistics are missing (write them with `satdata stats`)".to_string(),
+                            });
+                        }
+                        cache.insert(path.clone(), Arc::new(Normalizer::read(&path, mode)?));
+                    }
+                    out.push(cache[&path].clone());
+                }
+                Some(out)
+            }
+        };
+        let mut h = Sha256::new();
+        for d in &datasets {
+            for (i, _) in &d.shards {
+                h.update(d.manifest.shards[*i].sha256.as_bytes());
+            }
+            h.update(b"|");
+        }
+        h.update(
+            format!(
+                "{}|{}|{:?}|{}|{}|{:?}",
+                o.seed,
+                o.window_rows,
+                o.weighting,
+                o.temperature,
+                epoch_len,
+                streams
+                    .iter()
+                    .map(|s| (s.rows, s.probability))
+                    .collect::<Vec<_>>()
+            )
+            .as_bytes(),
+        );
+        let fingerprint: String = h
+            .finalize()
+            .iter()
+            .take(16)
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        let stats = LoaderStats {
+            bad_shards: datasets.iter().flat_map(|d| d.bad.clone()).collect(),
+            ..LoaderStats::default()
+        };
+        let parts = (o.world_size * o.num_workers) as u64;
+        let n_streams = streams.len();
+        Ok(Loader {
+            chooser: Chooser::new(&streams),
+            pooled,
+            shape,
+            pool: Arc::new(pool),
+            normalizers,
+            epoch_len,
+            fingerprint,
+            epoch: 0,
+            plan: Plan::full(epoch_len),
+            parts,
+            remainder: o.remainder,
+            consumed: 0,
+            counts: vec![0; n_streams],
+            counts_pos: 0,
+            cursors: (0..n_streams).map(|_| Cursor::default()).collect(),
+            stats,
+            reported_bad: Default::default(),
+            datasets: datasets.into_iter().map(Arc::new).collect(),
+            streams: Arc::new(streams),
+            options,
+        })
+    }
+
+    /// The options.
+    pub fn options(&self) -> &LoaderOptions {
+        &self.options
+    }
+    /// The datasets, in input order.
+    pub fn datasets(&self) -> &[Arc<OpenDataset>] {
+        &self.datasets
+    }
+    /// The streams samples are drawn from, with their target probabilities.
+    pub fn streams(&self) -> &[Stream] {
+        &self.streams
+    }
+    /// T, T_o and N.
+    pub fn shape(&self) -> Shape {
+        self.shape
+    }
+    /// Samples per epoch (over all ranks).
+    pub fn epoch_len(&self) -> u64 {
+        self.epoch_len
+    }
+    /// The current epoch.
+    pub fn epoch(&self) -> u64 {
+        self.epoch
+    }
+    /// Samples this rank/worker serves in the current epoch (the same for every rank and worker).
+    pub fn part_len(&self) -> u64 {
+        self.plan.part_len(self.parts, self.remainder)
+    }
+    /// Batches this rank/worker serves in the current epoch.
+    pub fn batches_per_epoch(&self) -> u64 {
+        let l = self.part_len();
+        let b = self.options.batch_size as u64;
+        if self.options.drop_last {
+            l / b
+        } else {
+            l.div_ceil(b)
+        }
+    }
+    /// What was served and left out so far.
+    pub fn stats(&self) -> &LoaderStats {
+        &self.stats
+    }
+    /// The normalizer of each dataset, when normalizing.
+    pub fn normalizers(&self) -> Option<&[Arc<Normalizer>]> {
+        self.normalizers.as_deref()
+    }
+
+    /// Jumps to the start of `epoch`.
+    pub fn set_epoch(&mut self, epoch: u64) {
+        self.epoch = epoch;
+        self.plan = Plan::full(self.epoch_len);
+        self.parts = (self.options.world_size * self.options.num_workers) as u64;
+        self.remainder = self.options.remainder;
+        self.consumed = 0;
+        self.counts.iter_mut().for_each(|c| *c = 0);
+        self.counts_pos = 0;
+        for c in &mut self.cursors {
+            *c = Cursor::default();
+        }
+    }
+
+    /// The resumable state (after the last batch returned).
+    pub fn state(&self) -> LoaderState {
+        LoaderState {
+            version: state::STATE_VERSION,
+            fingerprint: self.fingerprint.clone(),
+            epoch: self.epoch,
+            plan: self.plan.clone(),
+            parts: self.parts,
+            remainder: self.remainder,
+            consumed: self.consumed,
+        }
+    }
+
+    /// Continues from `state`. With the same world size and workers, the batches that follow are
+    /// byte-identical to those of the run that saved it; with another, what was left of the epoch is split
+    /// anew, so nothing of the epoch is served twice or skipped (beyond the new split's dropped remainder).
+    pub fn load_state(&mut self, state: &LoaderState) -> Result<(), LoaderError> {
+        if state.version != state::STATE_VERSION {
+            return Err(LoaderError::BadState {
+                message: format!(
+                    "version {}, expected {}",
+                    state.version,
+                    state::STATE_VERSION
+                ),
+            });
+        }
+        if state.fingerprint != self.fingerprint {
+            return Err(LoaderError::BadState {
+                message: format!(
+                    "saved for other datasets or options (fingerprint {}, this loader's is {})",
+                    state.fingerprint, self.fingerprint
+                ),
+            });
+        }
+        let sorted = state.plan.ranges.windows(2).all(|w| w[0].1 <= w[1].0);
+        if state.parts == 0
+            || !sorted
+            || state
+                .plan
+                .ranges
+                .last()
+                .is_some_and(|r| r.1 > self.epoch_len)
+        {
+            return Err(LoaderError::BadState {
+                message: "the saved plan does not fit this epoch".to_string(),
+            });
+        }
+        let parts = (self.options.world_size * self.options.num_workers) as u64;
+        self.set_epoch(state.epoch);
+        if state.parts == parts && state.remainder == self.options.remainder {
+            self.plan = state.plan.clone();
+            self.consumed = state
+                .consumed
+                .min(self.plan.part_len(parts, self.remainder));
+        } else {
+            self.plan = state
+                .plan
+                .remaining(state.parts, state.remainder, state.consumed);
+            self.consumed = 0;
+        }
+        Ok(())
+    }
+
+    /// The next batch, or `None` at the end of the epoch (the call after that starts the next epoch).
+    pub fn next_batch(&mut self) -> Result<Option<Batch>, LoaderError> {
+        let part = (self.options.rank * self.options.num_workers + self.options.worker) as u64;
+        let len = self.part_len();
+        let mut picks = Vec::with_capacity(self.options.batch_size);
+        while picks.len() < self.options.batch_size && self.consumed < len {
+            let pos = self
+                .plan
+                .part_position(part, self.parts, self.remainder, self.consumed);
+            match self.sample_at(pos)? {
+                Some(p) => picks.push(p),
+                None => self.stats.skipped_samples += 1,
+            }
+            self.consumed += 1;
+        }
+        if picks.is_empty() || (self.options.drop_last && picks.len() < self.options.batch_size) {
+            let next = self.epoch + 1;
+            self.set_epoch(next);
+            return Ok(None);
+        }
+        let assembly = Assembly {
+            horizon: self.shape.horizon,
+            obs_horizon: self.shape.obs_horizon,
+            n: self.shape.points,
+            m: self.options.points.unwrap_or(self.shape.points),
+            colors: self.options.colors,
+            normalizers: self.normalizers.as_deref(),
+        };
+        let batch = assembly.build(&picks)?;
+        self.stats.samples += batch.size as u64;
+        self.stats.batches += 1;
+        Ok(Some(batch))
+    }
+
+    /// Inverts the normalization of a batch's `actions` and `state` in place (no-op when not normalizing).
+    pub fn denormalize(&self, batch: &mut Batch) -> Result<(), LoaderError> {
+        let Some(nz) = &self.normalizers else {
+            return Ok(());
+        };
+        let (d, t) = (batch.max_joints, batch.horizon);
+        for i in 0..batch.size {
+            let n = &nz[batch.dataset[i] as usize];
+            let e = batch.embodiment[i] as u16;
+            for k in 0..d {
+                let tok = i * d + k;
+                if !batch.token_mask[tok] {
+                    continue;
+                }
+                let j = batch.joint_index[tok] as u16;
+                let a = n.action(e, j)?;
+                for v in &mut batch.actions[tok * t..(tok + 1) * t] {
+                    *v = a.invert(*v);
+                }
+                batch.state[tok] = n.state(e, j)?.invert(batch.state[tok]);
+            }
+        }
+        Ok(())
+    }
+
+    /// The stream-local index of epoch position `pos` and its stream.
+    fn local(&mut self, pos: u64) -> (usize, u64) {
+        if self.pooled {
+            return (0, pos);
+        }
+        let (seed, epoch) = (self.options.seed, self.epoch);
+        if pos < self.counts_pos {
+            self.counts.iter_mut().for_each(|c| *c = 0);
+            self.counts_pos = 0;
+        }
+        while self.counts_pos < pos {
+            let s = self.chooser.choose(seed, epoch, self.counts_pos);
+            self.counts[s] += 1;
+            self.counts_pos += 1;
+        }
+        let s = self.chooser.choose(seed, epoch, pos);
+        let k = self.counts[s];
+        self.counts[s] += 1;
+        self.counts_pos += 1;
+        (s, k)
+    }
+
+    fn layout(&mut self, s: usize, cycle: u64) -> Arc<CycleLayout> {
+        if let Some(l) = &self.cursors[s].layout
+            && l.cycle == cycle
+        {
+            return l.clone();
+        }
+        let l = Arc::new(CycleLayout::new(
+            self.options.seed,
+            self.epoch,
+            s,
+            &self.streams[s],
+            cycle,
+            self.options.window_rows,
+        ));
+        self.cursors[s].layout = Some(l.clone());
+        l
+    }
+
+    fn spawn_window(&self, s: usize, layout: &CycleLayout, key: WindowKey) -> Receiver<Window> {
+        let (tx, rx) = sync_channel(1);
+        let (a, b) = layout.windows[key.window];
+        let ids: Vec<u32> = layout.blocks[a..b].to_vec();
+        let streams = self.streams.clone();
+        let readers: Vec<Arc<ShardReader>> = ids
+            .iter()
+            .map(|&i| {
+                let blk = &streams[s].blocks[i as usize];
+                self.datasets[blk.dataset as usize].shards[blk.shard as usize]
+                    .1
+                    .reader
+                    .clone()
+            })
+            .collect();
+        let (seed, epoch, shape) = (self.options.seed, self.epoch, self.shape);
+        let pool = self.pool.clone();
+        pool.spawn(move || {
+            let stream = &streams[s];
+            let mut cum = vec![0u64];
+            for &i in &ids {
+                cum.push(
+                    cum.last().copied().unwrap_or(0) + u64::from(stream.blocks[i as usize].rows),
+                );
+            }
+            let rows = cum.last().copied().unwrap_or(0) as usize;
+            let blocks: Vec<BlockResult> = ids
+                .par_iter()
+                .zip(readers.par_iter())
+                .map(|(&i, reader)| {
+                    let blk = &stream.blocks[i as usize];
+                    block::decode(reader, blk.group as usize, shape)
+                        .map(Arc::new)
+                        .map_err(|e| {
+                            (
+                                reader.path().to_path_buf(),
+                                format!("row group {}: {e}", blk.group),
+                            )
+                        })
+                })
+                .collect();
+            let perm = window_permutation(seed, epoch, s, key, rows);
+            let _ = tx.send(Window {
+                perm,
+                cum,
+                ids,
+                blocks,
+            });
+        });
+        rx
+    }
+
+    fn next_key(&mut self, s: usize, key: WindowKey) -> Option<(Arc<CycleLayout>, WindowKey)> {
+        let layout = self.layout(s, key.cycle);
+        if let Some(k) = layout.next(key) {
+            return Some((layout, k));
+        }
+        // Next cycle: only when the stream is drawn more than its size in an epoch.
+        let rows = self.streams[s].rows;
+        if rows * (key.cycle + 1) >= self.epoch_len {
+            return None;
+        }
+        let next = Arc::new(CycleLayout::new(
+            self.options.seed,
+            self.epoch,
+            s,
+            &self.streams[s],
+            key.cycle + 1,
+            self.options.window_rows,
+        ));
+        Some((
+            next,
+            WindowKey {
+                cycle: key.cycle + 1,
+                window: 0,
+            },
+        ))
+    }
+
+    fn window(&mut self, s: usize, key: WindowKey) -> Result<Arc<Window>, LoaderError> {
+        if let Some((k, w)) = &self.cursors[s].current
+            && *k == key
+        {
+            return Ok(w.clone());
+        }
+        // Drop prefetched windows before `key`; keep the one that is `key`.
+        let mut found = None;
+        while let Some((k, rx)) = self.cursors[s].pending.pop_front() {
+            if k == key {
+                found = Some(rx);
+                break;
+            }
+        }
+        let rx = match found {
+            Some(rx) => rx,
+            None => {
+                self.cursors[s].pending.clear();
+                let layout = self.layout(s, key.cycle);
+                self.spawn_window(s, &layout, key)
+            }
+        };
+        let w = Arc::new(rx.recv().map_err(|_| LoaderError::Empty {
+            message: "a decoding thread stopped".to_string(),
+        })?);
+        self.cursors[s].current = Some((key, w.clone()));
+        // Keep `prefetch` windows decoding ahead.
+        let mut last = self.cursors[s].pending.back().map_or(key, |(k, _)| *k);
+        while self.cursors[s].pending.len() < self.options.prefetch {
+            let Some((layout, k)) = self.next_key(s, last) else {
+                break;
+            };
+            let rx = self.spawn_window(s, &layout, k);
+            self.cursors[s].pending.push_back((k, rx));
+            last = k;
+        }
+        Ok(w)
+    }
+
+    fn sample_at(&mut self, pos: u64) -> Result<Option<Pick>, LoaderError> {
+        let (s, k) = self.local(pos);
+        let rows = self.streams[s].rows;
+        let (cycle, j) = (k / rows, k % rows);
+        let layout = self.layout(s, cycle);
+        let (w, off) = layout.locate(j);
+        let window = self.window(s, WindowKey { cycle, window: w })?;
+        let m = u64::from(window.perm[off as usize]);
+        let bi = window.cum.partition_point(|&c| c <= m) - 1;
+        let row = (m - window.cum[bi]) as usize;
+        let id = window.ids[bi];
+        let blk = &self.streams[s].blocks[id as usize];
+        let row = match &blk.subset {
+            Some(sub) => sub[row] as usize,
+            None => row,
+        };
+        match &window.blocks[bi] {
+            Ok(b) => Ok(Some(Pick {
+                block: b.clone(),
+                row,
+                dataset: blk.dataset,
+            })),
+            Err((path, message)) => {
+                if !self.options.skip_bad_shards {
+                    return Err(LoaderError::BadShard {
+                        path: path.clone(),
+                        message: message.clone(),
+                    });
+                }
+                if self
+                    .reported_bad
+                    .insert((blk.dataset, blk.shard, blk.group))
+                {
+                    self.stats.bad_row_groups.push(BadShard {
+                        path: path.clone(),
+                        reason: message.clone(),
+                    });
+                }
+                Ok(None)
+            }
+        }
+    }
+}
+
+impl Iterator for Loader {
+    type Item = Result<Batch, LoaderError>;
+    /// Batches of the current epoch; `None` at its end (iterating again serves the next epoch).
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_batch().transpose()
+    }
+}
