@@ -64,6 +64,21 @@ impl<T: arrow_buffer::ArrowNativeType> Lists<T> {
     }
 }
 
+/// Decoded samples alive in the process (all loaders): what the memory bound is about.
+static LIVE_ROWS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Samples currently held decoded by every loader of the process (windows being served or prefetched, and
+/// batches being assembled).
+pub fn decoded_rows_alive() -> usize {
+    LIVE_ROWS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+impl Drop for DecodedBlock {
+    fn drop(&mut self) {
+        LIVE_ROWS.fetch_sub(self.rows, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
 /// One decoded row group (or the rows of it a stream uses).
 pub struct DecodedBlock {
     pub(crate) rows: usize,
@@ -333,6 +348,7 @@ pub fn decode(
             (keys, dict)
         }
     };
+    LIVE_ROWS.fetch_add(rows, std::sync::atomic::Ordering::Relaxed);
     let block = DecodedBlock {
         rows,
         sample_id,

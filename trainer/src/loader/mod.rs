@@ -37,7 +37,7 @@ use satdata::shard::ShardReader;
 use sha2::{Digest, Sha256};
 
 pub use batch::Batch;
-pub use block::{DecodedBlock, Shape, instruction_id};
+pub use block::{DecodedBlock, Shape, decoded_rows_alive, instruction_id};
 pub use error::LoaderError;
 pub use inputs::{BadShard, DatasetInput, Mixture, OpenDataset, ShardCheck};
 pub use mixture::{Stream, Weighting};
@@ -150,7 +150,8 @@ struct Window {
 
 #[derive(Default)]
 struct Cursor {
-    layout: Option<Arc<CycleLayout>>,
+    /// The layouts of the cycle being served and of the next one (prefetch may reach into it).
+    layouts: Vec<Arc<CycleLayout>>,
     current: Option<(WindowKey, Arc<Window>)>,
     pending: VecDeque<(WindowKey, Receiver<Window>)>,
 }
@@ -559,9 +560,7 @@ impl Loader {
     }
 
     fn layout(&mut self, s: usize, cycle: u64) -> Arc<CycleLayout> {
-        if let Some(l) = &self.cursors[s].layout
-            && l.cycle == cycle
-        {
+        if let Some(l) = self.cursors[s].layouts.iter().find(|l| l.cycle == cycle) {
             return l.clone();
         }
         let l = Arc::new(CycleLayout::new(
@@ -572,7 +571,11 @@ impl Loader {
             cycle,
             self.options.window_rows,
         ));
-        self.cursors[s].layout = Some(l.clone());
+        let layouts = &mut self.cursors[s].layouts;
+        if layouts.len() >= 2 {
+            layouts.remove(0);
+        }
+        layouts.push(l.clone());
         l
     }
 
@@ -638,14 +641,7 @@ impl Loader {
         if rows * (key.cycle + 1) >= self.epoch_len {
             return None;
         }
-        let next = Arc::new(CycleLayout::new(
-            self.options.seed,
-            self.epoch,
-            s,
-            &self.streams[s],
-            key.cycle + 1,
-            self.options.window_rows,
-        ));
+        let next = self.layout(s, key.cycle + 1);
         Some((
             next,
             WindowKey {
