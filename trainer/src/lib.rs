@@ -1,8 +1,11 @@
 //! satdata-trainer: streams satdata shards for training the Structural Action Transformer.
 //!
-//! For now it opens datasets through the library's shard reader and summarises what they hold; the model
-//! and training loop build on [`DatasetInfo`]'s streaming pass.
+//! - [`loader`]: the streaming loader (mixtures, deterministic shuffle, rank partition, exact resume, padded
+//!   and normalized [`Batch`]es);
+//! - [`bench`]: the `loader-bench` measurement;
+//! - [`dataset_info`]: what a dataset holds, counted by streaming its shards.
 
+pub mod bench;
 pub mod loader;
 
 pub use loader::{Batch, Loader, LoaderError, LoaderOptions, LoaderState, Mixture};
