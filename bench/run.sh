@@ -9,6 +9,9 @@
 #   bench/run.sh sim      zarr -> shards (ingest sim), frames/s: satdata vs zarr + numpy + pyarrow
 #   bench/run.sh human    MANO/keypoints -> joints, 640x480 depth -> FPS 1,024 points: satdata vs NumPy + fpsample
 #   bench/run.sh stats    dataset statistics over >= 1 GB: satdata vs pyarrow + numpy and polars (bench/stats.sh)
+#   bench/run.sh loader   the streaming loader, 30.8 KB rows into shuffled, padded, normalized batches of 256:
+#                         satdata-trainer loader-bench and satdata.Loader (Python) vs a pyarrow + NumPy
+#                         pipeline and the read-only pyarrow / polars rates, on one dataset in one run
 #   bench/run.sh          fps, layout, robot, sim and human
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,6 +28,26 @@ if [ "$what" = retarget ]; then
 fi
 if [ "$what" = stats ]; then
   exec bench/stats.sh
+fi
+if [ "$what" = loader ]; then
+  # The layout benchmark's rows (benches/shard_layout.rs: synthetic Shadow hand with mimic joints, 24 joints,
+  # T = 64, stride 1, T_o = 2 x N = 1,024 points from 4,096-point clouds, row groups of 256), 8 times as many
+  # episodes: 20,160 rows, about 250 MB of shards, larger than the loader's shuffle window.
+  data="${CARGO_TARGET_DIR:-target}/bench-data/loader/dataset"
+  cargo build --profile fast -p satdata -p satdata-trainer --bins
+  bin="${CARGO_TARGET_DIR:-target}/fast"
+  if [ ! -f "$data/manifest.json" ]; then
+    "$bin/satdata" ingest synthetic -e shadow_right --episodes 48 --seconds 14 --rate 30 --cloud-rate 30 \
+      --cloud-points 4096 --include-mimic -T 64 --max-pad 63 --stride 1 -N 1024 --row-group-rows 256 \
+      --out "$data" --overwrite --quiet
+  fi
+  [ -f "$data/stats/normalization.json" ] || .venv/bin/python bench/loader_stats.py "$data"
+  .venv/bin/python -c "import satdata" 2>/dev/null || .venv/bin/python -m pip install -q ./python
+  echo "== satdata-trainer loader-bench (Rust), batches of 256, normalized"
+  "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --quiet
+  echo "== Python (each stage its own process)"
+  .venv/bin/python bench/loader_compare.py "$data"
+  exit 0
 fi
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags, zarr, PIL" 2>/dev/null; then
   python3 -m venv .venv

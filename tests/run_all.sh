@@ -4,8 +4,9 @@
 #   - fontconfig and a TrueType font (Debian packages fontconfig, fonts-dejavu-core) for chart tests;
 #   - the HDF5 C library (Debian package libhdf5-dev) for the `hdf5` feature (`ingest sim` on Minari / D4RL);
 #   - a Python virtual environment in .venv with tests/requirements.txt (pyarrow, polars, numpy; rosbags for
-#     the robot-log tests; zarr, numcodecs, h5py for the simulation stores) for the tests that read shards,
-#     recordings and sample stores with other tools.
+#     the robot-log tests; zarr, numcodecs, h5py for the simulation stores; maturin and pytest for the Python
+#     package) for the tests that read shards, recordings and sample stores with other tools.
+# After the Rust tests it builds the Python package (python/) into .venv and runs its pytest tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,7 +23,7 @@ if ! pkg-config --exists hdf5 2>/dev/null && [ ! -f /usr/include/hdf5/serial/hdf
 fi
 
 PY="${PYTHON:-python3}"
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, rosbags, zarr, numcodecs, h5py" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, rosbags, zarr, numcodecs, h5py, maturin, pytest" 2>/dev/null; then
   echo "== creating .venv with tests/requirements.txt"
   "$PY" -m venv .venv
   .venv/bin/python -m pip install -q --upgrade pip
@@ -36,3 +37,7 @@ echo "== cargo clippy --workspace --all-targets --all-features -- -D warnings"
 cargo clippy --workspace --all-targets --all-features --quiet -- -D warnings
 echo "== cargo test --workspace --all-features"
 cargo test --workspace --all-features
+echo "== Python package: build python/ into .venv, pytest python/tests"
+.venv/bin/python -m pip install -q --no-build-isolation --force-reinstall --no-deps ./python
+# pytest's exit code 5 (no test collected) is a failure here, like any other non-zero code.
+SATDATA_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/satdata" .venv/bin/python -m pytest -q python/tests

@@ -1,0 +1,214 @@
+"""The loader benchmark's Python side (bench/run.sh loader), on the dataset bench/run.sh builds.
+
+Stages, each in its own process (so each peak RSS is its own):
+  read_pyarrow   read-only: pyarrow reads every shard (all columns), no shuffle, no batches
+  read_polars    read-only: polars reads every shard
+  pipeline       a pyarrow + NumPy pipeline doing the loader's job: row groups in a shuffled order, windows
+                 of 16 row groups (4,096 rows) shuffled in memory, batches of 256 padded to D_max,
+                 q01/q99-normalized, points cut to M, as NumPy arrays
+  satdata        satdata.Loader (the Rust loader through the Python binding) into NumPy, same job
+  check          satdata.Loader's first batches against the same rows read and processed by pyarrow + NumPy
+
+Usage: python bench/loader_compare.py DATASET [stage ...]   (all stages by default)
+"""
+
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+BATCH, WINDOW_GROUPS = 256, 16
+
+
+def peak_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def shards(ds: Path):
+    m = json.loads((ds / "manifest.json").read_text())
+    return m, [ds / s["file"] for s in m["shards"]]
+
+
+def normalization(ds: Path):
+    doc = json.loads((ds / "stats" / "normalization.json").read_text())
+    lut = {}
+    for e in doc["embodiments"]:
+        for j in e["joints"]:
+            lut[(e["id"], j["index"])] = (j["action"]["q01"], j["action"]["q99"], j["position"]["q01"], j["position"]["q99"])
+    return lut
+
+
+def read_pyarrow(ds):
+    import pyarrow.parquet as pq
+
+    m, files = shards(ds)
+    t0 = time.perf_counter()
+    rows = sum(pq.read_table(f).num_rows for f in files)
+    return rows, time.perf_counter() - t0
+
+
+def read_polars(ds):
+    import polars as pl
+
+    m, files = shards(ds)
+    t0 = time.perf_counter()
+    rows = sum(pl.read_parquet(f).height for f in files)
+    return rows, time.perf_counter() - t0
+
+
+def group_arrays(table, T, To, N, M):
+    """One row group's columns as NumPy (tokens flattened), plus per-row token offsets."""
+    acts = table["actions"].combine_chunks()
+    offsets = acts.offsets.to_numpy()
+    values = acts.values.flatten().to_numpy(zero_copy_only=False).reshape(-1, T)
+    state = table["state"].combine_chunks().values.to_numpy(zero_copy_only=False)
+    jidx = table["joint_index"].combine_chunks().values.to_numpy(zero_copy_only=False)
+    emb_tok = table["joint_embodiment"].combine_chunks().values.to_numpy(zero_copy_only=False)
+    fun = table["joint_function"].combine_chunks().values.to_numpy(zero_copy_only=False)
+    rot = table["joint_rotation"].combine_chunks().values.to_numpy(zero_copy_only=False)
+    mask = table["action_mask"].combine_chunks().values.to_numpy(zero_copy_only=False).reshape(-1, T)
+    pts_col = table["points"].combine_chunks()
+    pts = np.frombuffer(pts_col.buffers()[1], dtype="<f4").reshape(len(table), To, N, 3)[:, :, :M]
+    counts = table["point_counts"].combine_chunks().values.to_numpy(zero_copy_only=False).reshape(-1, To)
+    return dict(offsets=offsets, values=values, state=state, jidx=jidx, emb_tok=emb_tok, fun=fun, rot=rot,
+                mask=mask, points=pts, counts=np.minimum(counts, M).astype(np.int32),
+                emb=table["embodiment_id"].to_numpy(), sid=table["sample_id"].to_numpy())
+
+
+def make_batch(rows, lut_arrays, T, M):
+    """Padded, normalized batch of a list of (group arrays, row)."""
+    B = len(rows)
+    D = max(int(g["offsets"][r + 1] - g["offsets"][r]) for g, r in rows)
+    actions = np.zeros((B, D, T), np.float32)
+    state = np.zeros((B, D), np.float32)
+    ids = np.zeros((B, D, 3), np.int64)
+    tmask = np.zeros((B, D), bool)
+    amask = np.zeros((B, T), bool)
+    points = np.empty((B,) + rows[0][0]["points"].shape[1:], np.float32)
+    counts = np.zeros((B, points.shape[1]), np.int32)
+    sid = np.zeros(B, np.int64)
+    a_lo, a_hi, s_lo, s_hi = lut_arrays
+    for i, (g, r) in enumerate(rows):
+        a, b = g["offsets"][r], g["offsets"][r + 1]
+        d = b - a
+        e = g["emb"][r]
+        j = g["jidx"][a:b]
+        lo, hi = a_lo[e, j], a_hi[e, j]
+        actions[i, :d] = (2.0 * (g["values"][a:b] - lo[:, None]) / (hi - lo)[:, None] - 1.0)
+        state[i, :d] = 2.0 * (g["state"][a:b] - s_lo[e, j]) / (s_hi[e, j] - s_lo[e, j]) - 1.0
+        ids[i, :d, 0], ids[i, :d, 1], ids[i, :d, 2] = g["emb_tok"][a:b], g["fun"][a:b], g["rot"][a:b]
+        tmask[i, :d] = True
+        amask[i] = g["mask"][r]
+        points[i] = g["points"][r]
+        counts[i] = g["counts"][r]
+        sid[i] = g["sid"][r]
+    return dict(actions=actions, state=state, ids=ids, token_mask=tmask, action_mask=amask, points=points,
+                point_counts=counts, sample_id=sid)
+
+
+def lut_arrays(lut):
+    E = max(e for e, _ in lut) + 1
+    J = max(j for _, j in lut) + 1
+    arrs = [np.ones((E, J)) for _ in range(4)]
+    for (e, j), v in lut.items():
+        for k in range(4):
+            arrs[k][e, j] = v[k]
+    return arrs
+
+
+def pipeline(ds, M=1024, seed=0):
+    import pyarrow.parquet as pq
+
+    m, files = shards(ds)
+    T, To, N = m["params"]["horizon"], m["params"]["obs_horizon"], m["params"]["points"]
+    luts = lut_arrays(normalization(ds))
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    pfs = [pq.ParquetFile(f) for f in files]
+    groups = [(k, g) for k, pf in enumerate(pfs) for g in range(pf.num_row_groups)]
+    order = rng.permutation(len(groups))
+    served = 0
+    for w in range(0, len(order), WINDOW_GROUPS):
+        window = [group_arrays(pfs[groups[i][0]].read_row_group(groups[i][1]), T, To, N, M) for i in order[w:w + WINDOW_GROUPS]]
+        rows = [(g, r) for g in window for r in range(len(g["sid"]))]
+        perm = rng.permutation(len(rows))
+        for b in range(0, len(perm), BATCH):
+            batch = make_batch([rows[i] for i in perm[b:b + BATCH]], luts, T, M)
+            served += len(batch["sample_id"])
+    return served, time.perf_counter() - t0
+
+
+def satdata_loader(ds, M=1024):
+    import satdata
+
+    t0 = time.perf_counter()
+    loader = satdata.Loader(str(ds), batch_size=BATCH, points=M, normalize=True)
+    t1 = time.perf_counter()
+    served = 0
+    for b in loader:
+        served += len(b["sample_id"])
+    return served, time.perf_counter() - t1, t1 - t0
+
+
+def check(ds, M=1024, batches=4):
+    import pyarrow.parquet as pq
+    import satdata
+
+    m, files = shards(ds)
+    T, To, N = m["params"]["horizon"], m["params"]["obs_horizon"], m["params"]["points"]
+    luts = lut_arrays(normalization(ds))
+    got = []
+    loader = satdata.Loader(str(ds), batch_size=BATCH, points=M, normalize=True)
+    for b in loader:
+        got.append(b)
+        if len(got) == batches:
+            break
+    want_ids = set(int(s) for b in got for s in b["sample_id"])
+    by_id = {}
+    for f in files:
+        pf = pq.ParquetFile(f)
+        for g in range(pf.num_row_groups):
+            ga = group_arrays(pf.read_row_group(g), T, To, N, M)
+            for r, s in enumerate(ga["sid"].tolist()):
+                if s in want_ids:
+                    by_id[s] = (ga, r)
+    worst = 0.0
+    for b in got:
+        ref = make_batch([by_id[int(s)] for s in b["sample_id"]], luts, T, M)
+        for k in ("ids", "token_mask", "action_mask", "points", "point_counts", "sample_id"):
+            assert np.array_equal(b[k], ref[k]), k
+        for k in ("actions", "state"):
+            worst = max(worst, float(np.max(np.abs(b[k] - ref[k]))))
+            np.testing.assert_allclose(b[k], ref[k], rtol=1e-5, atol=1e-5)
+    return len(got) * BATCH, worst
+
+
+def main():
+    ds = Path(sys.argv[1])
+    stages = sys.argv[2:] or ["read_pyarrow", "read_polars", "pipeline", "satdata", "check"]
+    if len(stages) > 1:
+        for s in stages:
+            out = subprocess.run([sys.executable, __file__, str(ds), s], check=True, capture_output=True, text=True)
+            print(out.stdout.strip())
+        return
+    s = stages[0]
+    if s == "check":
+        n, worst = check(ds)
+        print(f"check: satdata.Loader's first {n} samples equal pyarrow + NumPy's batches of the same rows "
+              f"(ids, masks, points, counts exact; actions/state max |diff| {worst:.2e})")
+        return
+    extra = ""
+    if s == "satdata":
+        n, secs, open_s = satdata_loader(ds)
+        extra = f" (open + SHA-256 verify {open_s:.2f} s)"
+    else:
+        n, secs = {"read_pyarrow": read_pyarrow, "read_polars": read_polars, "pipeline": pipeline}[s](ds)
+    print(f"{s:13s} {n:7d} rows in {secs:6.2f} s: {n / secs:8.0f} rows/s, peak RSS {peak_mib():5.0f} MiB{extra}")
+
+
+if __name__ == "__main__":
+    main()
