@@ -205,8 +205,13 @@ def test_bad_inputs_raise_clear_python_exceptions(dataset, tmp_path):
     shard.write_bytes(bytes(data))
     with pytest.raises(satdata.BadShardError, match=r"shard-00000\.parquet.*SHA-256"):
         satdata.Loader(bad)
-    loader = satdata.Loader(bad, skip_bad_shards=True)
-    assert len(loader.stats()["bad_shards"]) == 1
+    # (The dataset has one shard: all of it is bad, so mix it with a good one.)
+    with pytest.raises(satdata.SatdataError, match="no samples"):
+        satdata.Loader(bad, skip_bad_shards=True)
+    loader = satdata.Loader([bad, dataset], skip_bad_shards=True)
+    assert [b["path"].endswith("shard-00000.parquet") for b in loader.stats()["bad_shards"]] == [True]
+    assert loader.epoch_len == satdata.Loader(dataset).epoch_len
+    assert all((b["dataset"] == 1).all() for b in loader)
     # Incompatible datasets (another T) name both.
     other = ingest(tmp_path / "t4", "xhand_right", 1, 1.0, horizon=4)
     with pytest.raises(satdata.IncompatibleDatasetsError, match="horizon T"):
