@@ -3,6 +3,8 @@
 //! For now it opens datasets through the library's shard reader and summarises what they hold; the model
 //! and training loop build on [`DatasetInfo`]'s streaming pass.
 
+pub mod model;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,118 @@
+//! The model's hyper-parameters (`[model]` of a `trainer/configs/*.toml` file).
+
+use serde::{Deserialize, Serialize};
+
+use super::ModelError;
+
+/// Shape and size of a Structural Action Transformer.
+///
+/// Sizes the paper gives are cited where used; the rest are this crate's choices (trainer/README.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SatConfig {
+    /// d_feat: width of an observation token and of an action token before the transformer.
+    pub d_feat: usize,
+    /// Transformer width as a multiple of d_feat.
+    pub width_mult: usize,
+    /// DiT blocks.
+    pub depth: usize,
+    /// Attention heads (must divide the width).
+    pub heads: usize,
+    /// MLP hidden width as a multiple of the transformer width.
+    pub mlp_ratio: usize,
+    /// Width of the conditioning vector c (the flow-time embedding) that feeds every adaLN-Zero modulation.
+    pub cond_dim: usize,
+    /// Sinusoidal frequencies of the flow-time embedding (its input width).
+    pub time_freqs: usize,
+    /// M: FPS group centres (local tokens) per cloud.
+    pub groups: usize,
+    /// K: points per kNN group.
+    pub group_size: usize,
+    /// Points of each cloud the model reads (the FPS prefix; at most the dataset's N).
+    pub points: usize,
+    /// Hidden widths of the shared PointNet (point-wise MLP before the max-pool), also used by the global one.
+    pub pointnet: Vec<usize>,
+    /// Hidden width of the centre-coordinate MLP (positional embedding).
+    pub centre_hidden: usize,
+    /// Hidden width of the shared action MLP T -> d_feat.
+    pub action_hidden: usize,
+    /// T: action horizon (steps per joint trajectory).
+    pub horizon: usize,
+    /// T_o: observation frames.
+    pub obs_horizon: usize,
+    /// Rows of the e (embodiment) table.
+    pub embodiments: usize,
+    /// Rows of the f (function) table.
+    pub functions: usize,
+    /// Rows of the r (rotation) table.
+    pub rotations: usize,
+    /// Rows of the offline instruction table (instruction ids must be below it).
+    pub instructions: usize,
+    /// Most T5 tokens kept per instruction.
+    #[serde(default = "default_language_tokens")]
+    pub language_tokens: usize,
+}
+
+fn default_language_tokens() -> usize {
+    32
+}
+
+impl SatConfig {
+    /// Transformer width.
+    pub fn width(&self) -> usize {
+        self.d_feat * self.width_mult
+    }
+
+    /// Feature width of one frame's share of a token (d_feat / T_o).
+    pub fn frame_feat(&self) -> usize {
+        self.d_feat / self.obs_horizon.max(1)
+    }
+
+    /// Checks that the sizes fit together.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |field: &str, expected: String| {
+            Err(ModelError::Config {
+                field: field.into(),
+                expected,
+            })
+        };
+        if self.d_feat == 0 || self.width_mult == 0 || self.depth == 0 {
+            return bad("d_feat/width_mult/depth", "positive values".into());
+        }
+        if self.obs_horizon == 0 || self.d_feat % self.obs_horizon != 0 {
+            return bad(
+                "obs_horizon",
+                format!("a positive divisor of d_feat = {}", self.d_feat),
+            );
+        }
+        if self.heads == 0 || self.width() % self.heads != 0 {
+            return bad(
+                "heads",
+                format!("a positive divisor of the width {}", self.width()),
+            );
+        }
+        if self.groups == 0 || self.group_size == 0 || self.points < self.groups {
+            return bad(
+                "groups/group_size/points",
+                "groups > 0, group_size > 0, points >= groups".into(),
+            );
+        }
+        if self.group_size > self.points {
+            return bad("group_size", format!("at most points = {}", self.points));
+        }
+        if self.pointnet.is_empty() || self.horizon == 0 || self.time_freqs < 2 {
+            return bad(
+                "pointnet/horizon/time_freqs",
+                "a non-empty PointNet, T > 0, at least 2 frequencies".into(),
+            );
+        }
+        if self.embodiments == 0
+            || self.functions == 0
+            || self.rotations == 0
+            || self.instructions == 0
+        {
+            return bad("embodiments/functions/rotations/instructions", "positive table sizes".into());
+        }
+        Ok(())
+    }
+}

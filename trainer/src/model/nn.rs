@@ -1,0 +1,106 @@
+//! Building blocks: MLPs, parameter-free layer norm, deterministic initialisation of a `VarMap`.
+
+use candle_core::{D, Tensor};
+use candle_nn::{Linear, Module, VarBuilder, VarMap};
+
+use super::ModelError;
+use super::rng::Rng;
+
+/// Point-wise MLP with GELU between layers (none after the last).
+#[derive(Debug, Clone)]
+pub struct Mlp {
+    layers: Vec<Linear>,
+}
+
+impl Mlp {
+    /// Layers of widths `widths[0] -> widths[1] -> ...`, named `prefix.0`, `prefix.1`, ...
+    pub fn new(widths: &[usize], vb: VarBuilder) -> Result<Mlp, ModelError> {
+        let layers = widths
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| candle_nn::linear(w[0], w[1], vb.pp(i.to_string())))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Mlp { layers })
+    }
+}
+
+impl Module for Mlp {
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let mut h = x.clone();
+        for (i, l) in self.layers.iter().enumerate() {
+            h = l.forward(&h)?;
+            if i + 1 < self.layers.len() {
+                h = h.gelu()?;
+            }
+        }
+        Ok(h)
+    }
+}
+
+/// Layer norm over the last dimension without learned scale or shift (adaLN supplies them).
+pub fn layer_norm(x: &Tensor, eps: f64) -> candle_core::Result<Tensor> {
+    let mean = x.mean_keepdim(D::Minus1)?;
+    let xc = x.broadcast_sub(&mean)?;
+    let var = xc.sqr()?.mean_keepdim(D::Minus1)?;
+    xc.broadcast_div(&(var + eps)?.sqrt()?)
+}
+
+/// Which initialisation a parameter gets, by name.
+fn rule(name: &str) -> Init {
+    if name.ends_with(".bias") {
+        Init::Zeros
+    } else if name.contains(".ada.") || name.starts_with("final.out.") {
+        // adaLN-Zero (DiT, Peebles & Xie 2023): modulations and the output layer start at zero, so every
+        // block starts as the identity.
+        Init::Zeros
+    } else if name.ends_with(".embeddings") {
+        Init::Normal(0.02)
+    } else {
+        Init::Xavier
+    }
+}
+
+enum Init {
+    Zeros,
+    Normal(f64),
+    Xavier,
+}
+
+/// Overwrites every variable of `varmap` (in name order) from a seeded generator, so that a seed gives the
+/// same model on every run and backend: biases and adaLN-Zero layers 0, embedding tables N(0, 0.02),
+/// weights Xavier-uniform.
+pub fn init_vars(varmap: &VarMap, seed: u64) -> Result<(), ModelError> {
+    let mut rng = Rng::derive(seed, 1);
+    let data = varmap.data().lock().map_err(|_| ModelError::Poisoned)?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &data[name];
+        let shape = var.shape().clone();
+        let n = shape.elem_count();
+        let values: Vec<f32> = match rule(name) {
+            Init::Zeros => vec![0.0; n],
+            Init::Normal(std) => (0..n).map(|_| (rng.normal() * std) as f32).collect(),
+            Init::Xavier => {
+                let dims = shape.dims();
+                let (fan_out, fan_in) = match dims {
+                    [o, i] => (*o, *i),
+                    _ => (n, 1),
+                };
+                let a = (6.0 / (fan_in + fan_out) as f64).sqrt();
+                (0..n).map(|_| ((rng.uniform() * 2.0 - 1.0) * a) as f32).collect()
+            }
+        };
+        var.set(&Tensor::from_vec(values, shape, var.device())?)?;
+    }
+    Ok(())
+}
+
+/// Variables of `varmap` sorted by name.
+pub fn sorted_vars(varmap: &VarMap) -> Result<Vec<(String, candle_core::Var)>, ModelError> {
+    let data = varmap.data().lock().map_err(|_| ModelError::Poisoned)?;
+    let mut v: Vec<(String, candle_core::Var)> =
+        data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(v)
+}

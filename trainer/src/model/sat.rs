@@ -1,0 +1,193 @@
+//! The Structural Action Transformer: tokenizers + DiT + velocity head, the flow-matching loss and the
+//! Euler sampler.
+
+use std::path::Path;
+
+use candle_core::{D, DType, Device, Tensor};
+use candle_nn::{Linear, Module, VarBuilder, VarMap};
+
+use super::action::ActionTokenizer;
+use super::config::SatConfig;
+use super::dit::{Block, attention_bias, modulate};
+use super::language::Language;
+use super::nn::{Mlp, init_vars, layer_norm};
+use super::point::PointTokenizer;
+use super::rng::Rng;
+use super::{ModelBatch, ModelError};
+
+/// The policy: v_theta(A_tau, tau | observation, instruction, codebook tags).
+pub struct Sat {
+    /// Its configuration.
+    pub cfg: SatConfig,
+    /// The trainable parameters (a frozen T5 encoder is not among them).
+    pub varmap: VarMap,
+    device: Device,
+    points: PointTokenizer,
+    obs_proj: Linear,
+    language: Language,
+    actions: ActionTokenizer,
+    act_proj: Linear,
+    time: Mlp,
+    blocks: Vec<Block>,
+    final_ada: Linear,
+    final_hidden: Linear,
+    final_out: Linear,
+}
+
+impl std::fmt::Debug for Sat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Sat(d_feat {}, depth {}, {:?})", self.cfg.d_feat, self.cfg.depth, self.language)
+    }
+}
+
+/// The flow-matching loss of a batch.
+#[derive(Debug, Clone)]
+pub struct FlowLoss {
+    /// Masked MSE over every real (token, step) of the batch (differentiable scalar).
+    pub loss: Tensor,
+    /// [B]: each sample's masked MSE over its own real elements.
+    pub per_sample: Tensor,
+}
+
+impl Sat {
+    /// A freshly initialised model (seeded); with `t5`, the language tokens come from that T5 directory.
+    pub fn new(cfg: &SatConfig, t5: Option<&Path>, device: &Device, seed: u64) -> Result<Sat, ModelError> {
+        cfg.validate()?;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+        let (d, w, c) = (cfg.d_feat, cfg.width(), cfg.cond_dim);
+        let language = match t5 {
+            Some(dir) => Language::t5(cfg, dir, vb.pp("language"), device)?,
+            None => Language::table(cfg, vb.pp("language"))?,
+        };
+        let sat = Sat {
+            points: PointTokenizer::new(cfg, vb.pp("points"))?,
+            obs_proj: candle_nn::linear(d, w, vb.pp("obs_proj"))?,
+            language,
+            actions: ActionTokenizer::new(cfg, vb.pp("actions"))?,
+            act_proj: candle_nn::linear(d, w, vb.pp("act_proj"))?,
+            time: Mlp::new(&[cfg.time_freqs, c, c], vb.pp("time"))?,
+            blocks: (0..cfg.depth)
+                .map(|i| Block::new(cfg, vb.pp(format!("blocks.{i:02}"))))
+                .collect::<Result<_, _>>()?,
+            final_ada: candle_nn::linear(c, 2 * w, vb.pp("final.ada"))?,
+            final_hidden: candle_nn::linear(w, w, vb.pp("final.hidden"))?,
+            final_out: candle_nn::linear(w, cfg.horizon, vb.pp("final.out"))?,
+            cfg: cfg.clone(),
+            varmap,
+            device: device.clone(),
+        };
+        init_vars(&sat.varmap, seed)?;
+        Ok(sat)
+    }
+
+    /// The device the model lives on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Trainable parameters (excluding a frozen T5 encoder).
+    pub fn parameter_count(&self) -> usize {
+        self.varmap.all_vars().iter().map(|v| v.elem_count()).sum()
+    }
+
+    /// Sinusoidal embedding of the flow times (DiT's timestep embedding, tau scaled by 1000).
+    fn time_embedding(&self, tau: &[f32]) -> Result<Tensor, ModelError> {
+        let half = self.cfg.time_freqs / 2;
+        let mut v = Vec::with_capacity(tau.len() * 2 * half);
+        for &t in tau {
+            let t = t as f64 * 1000.0;
+            let freqs = (0..half).map(|i| (-(10_000f64.ln()) * i as f64 / half as f64).exp());
+            let args: Vec<f64> = freqs.map(|f| t * f).collect();
+            v.extend(args.iter().map(|a| a.cos() as f32));
+            v.extend(args.iter().map(|a| a.sin() as f32));
+        }
+        let e = Tensor::from_vec(v, (tau.len(), 2 * half), &self.device)?;
+        Ok(if 2 * half < self.cfg.time_freqs {
+            e.pad_with_zeros(1, 0, self.cfg.time_freqs - 2 * half)?
+        } else {
+            e
+        })
+    }
+
+    /// The velocity field: `a_tau` [B, D_max, T] at flow times `tau` (one per sample) -> [B, D_max, T].
+    /// `shuffle` turns on the training augmentation of the point tokenizer.
+    pub fn velocity(
+        &self,
+        batch: &ModelBatch,
+        a_tau: &Tensor,
+        tau: &[f32],
+        shuffle: Option<&mut Rng>,
+    ) -> Result<Tensor, ModelError> {
+        let (b, dm, _) = a_tau.dims3()?;
+        let pts = self.points.forward(batch, shuffle)?;
+        let obs = self.obs_proj.forward(&pts.tokens)?;
+        let lang = self.language.forward(
+            &batch.instruction_ids_host,
+            &batch.instruction_ids,
+            batch.instructions.as_deref(),
+        )?;
+        let act = self
+            .act_proj
+            .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
+        let n_pts = obs.dims()[1];
+        let n_obs = n_pts + lang.len;
+        let s = n_obs + dm;
+        let mut valid = Vec::with_capacity(b * s);
+        for i in 0..b {
+            valid.extend(std::iter::repeat_n(pts.valid[i], n_pts));
+            valid.extend_from_slice(&lang.valid[i * lang.len..(i + 1) * lang.len]);
+            valid.extend_from_slice(&batch.token_mask_host[i * dm..(i + 1) * dm]);
+        }
+        let bias = attention_bias(&valid, b, s, n_obs, &self.device)?;
+        let c = self.time.forward(&self.time_embedding(tau)?)?.silu()?;
+        let mut x = Tensor::cat(&[&obs, &lang.tokens, &act], 1)?;
+        for block in &self.blocks {
+            x = block.forward(&x, &c, &bias)?;
+        }
+        let m = self.final_ada.forward(&c)?.unsqueeze(1)?.chunk(2, D::Minus1)?;
+        let h = modulate(&layer_norm(&x.narrow(1, n_obs, dm)?, 1e-6)?, &m[0], &m[1])?;
+        Ok(self
+            .final_out
+            .forward(&self.final_hidden.forward(&h)?.gelu()?)?)
+    }
+
+    /// Flow-matching loss with given noise A_0 ([B * D_max * T] values) and flow times tau ([B]):
+    /// A_tau = (1 - tau) A_0 + tau A_1, target A_1 - A_0, MSE masked by action_mask x token_mask.
+    pub fn flow_loss(
+        &self,
+        batch: &ModelBatch,
+        noise: &[f32],
+        tau: &[f32],
+        shuffle: Option<&mut Rng>,
+    ) -> Result<FlowLoss, ModelError> {
+        let (b, d, t) = batch.actions.dims3()?;
+        let a0 = Tensor::from_vec(noise.to_vec(), (b, d, t), &self.device)?;
+        let tt = Tensor::from_vec(tau.to_vec(), (b, 1, 1), &self.device)?;
+        let a1 = &batch.actions;
+        let a_tau = (a0.broadcast_mul(&tt.affine(-1.0, 1.0)?)? + a1.broadcast_mul(&tt)?)?;
+        let target = (a1 - &a0)?;
+        let v = self.velocity(batch, &a_tau, tau, shuffle)?;
+        let mask = batch.loss_mask()?;
+        let err = ((v - target)?.sqr()? * &mask)?;
+        let per_count = mask.sum((1, 2))?;
+        let per_sample = err.sum((1, 2))?.broadcast_div(&per_count.maximum(1.0)?)?;
+        let loss = err.sum_all()?.broadcast_div(&mask.sum_all()?.maximum(1.0)?)?;
+        Ok(FlowLoss { loss, per_sample })
+    }
+
+    /// Euler integration of the velocity from tau = 0 (noise drawn from `rng`) to 1 in `steps` steps
+    /// (at least 1): the sampled normalized chunks [B, D_max, T], padded tokens zeroed.
+    pub fn sample(&self, batch: &ModelBatch, steps: usize, rng: &mut Rng) -> Result<Tensor, ModelError> {
+        let (b, d, t) = batch.actions.dims3()?;
+        let steps = steps.max(1);
+        let mut a = Tensor::from_vec(rng.normals(b * d * t), (b, d, t), &self.device)?;
+        let dt = 1.0 / steps as f64;
+        for k in 0..steps {
+            let tau = vec![(k as f64 * dt) as f32; b];
+            let v = self.velocity(batch, &a, &tau, None)?;
+            a = (a + (v * dt)?)?;
+        }
+        Ok(a.broadcast_mul(&batch.token_mask.unsqueeze(2)?)?)
+    }
+}
