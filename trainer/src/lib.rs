@@ -4,6 +4,7 @@
 //! and training loop build on [`DatasetInfo`]'s streaming pass.
 
 pub mod model;
+pub mod train;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

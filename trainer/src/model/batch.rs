@@ -225,3 +225,58 @@ impl ModelBatch {
             .to_dtype(DType::F32)?)
     }
 }
+
+/// Stacks single samples (or batches) into one batch padded to the largest D_a.
+pub fn stack(parts: &[&HostBatch]) -> Result<HostBatch, ModelError> {
+    let first = parts.first().ok_or(ModelError::Batch {
+        field: "batch_size".into(),
+        expected: "at least one sample".into(),
+        got: "0".into(),
+    })?;
+    let (t, to, m) = (first.horizon, first.obs_horizon, first.points_per_cloud);
+    let d_max = parts.iter().map(|p| p.d_max).max().unwrap_or(1);
+    let mut out = HostBatch {
+        d_max,
+        horizon: t,
+        obs_horizon: to,
+        points_per_cloud: m,
+        ..HostBatch::default()
+    };
+    for p in parts {
+        p.check()?;
+        if (p.horizon, p.obs_horizon, p.points_per_cloud) != (t, to, m) {
+            return Err(ModelError::Batch {
+                field: "horizon/obs_horizon/points".into(),
+                expected: format!("T={t}, T_o={to}, M={m} like the first part"),
+                got: format!("T={}, T_o={}, M={}", p.horizon, p.obs_horizon, p.points_per_cloud),
+            });
+        }
+        let d = p.d_max;
+        for r in 0..p.batch_size {
+            for j in 0..d_max {
+                if j < d {
+                    let k = r * d + j;
+                    out.actions.extend_from_slice(&p.actions[k * t..(k + 1) * t]);
+                    out.token_mask.push(p.token_mask[k]);
+                    out.ids.extend_from_slice(&p.ids[k * 3..k * 3 + 3]);
+                    out.state.push(p.state[k]);
+                } else {
+                    out.actions.extend(std::iter::repeat_n(0.0, t));
+                    out.token_mask.push(false);
+                    out.ids.extend([0, 0, 0]);
+                    out.state.push(0.0);
+                }
+            }
+        }
+        out.action_mask.extend_from_slice(&p.action_mask);
+        out.points.extend_from_slice(&p.points);
+        out.point_counts.extend_from_slice(&p.point_counts);
+        out.instruction.extend(p.instruction.iter().cloned());
+        out.instruction_id.extend_from_slice(&p.instruction_id);
+        out.embodiment.extend_from_slice(&p.embodiment);
+        out.domain.extend(p.domain.iter().cloned());
+        out.sample_id.extend_from_slice(&p.sample_id);
+        out.batch_size += p.batch_size;
+    }
+    Ok(out)
+}

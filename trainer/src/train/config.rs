@@ -1,0 +1,94 @@
+//! A run's configuration file: `[model]` ([`SatConfig`]) and `[train]` ([`TrainConfig`]).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::TrainError;
+use super::optim::AdamWParams;
+use crate::model::SatConfig;
+
+/// Training hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Samples per batch.
+    pub batch_size: usize,
+    /// Optimizer steps of the whole schedule.
+    pub steps: u64,
+    /// Linear warm-up steps.
+    pub warmup: u64,
+    /// Peak learning rate (the paper: 1e-4).
+    pub lr: f64,
+    /// Learning rate at the end of the cosine decay (the paper: 1e-6).
+    pub min_lr: f64,
+    /// Peak learning rate of a fine-tune run started from a checkpoint (the paper: 1e-5).
+    pub finetune_lr: f64,
+    /// Gradient clipping: largest global L2 norm (0 = off).
+    pub grad_clip: f64,
+    /// Seed of initialisation, noise, flow times, shuffles and the held-out split.
+    pub seed: u64,
+    /// Steps between checkpoints.
+    pub checkpoint_every: u64,
+    /// Steps between `metrics.jsonl` lines.
+    pub log_every: u64,
+    /// Share of episodes held out for evaluation.
+    pub heldout: f64,
+    /// Euler steps K of the sampler (the paper's default 10).
+    pub sample_steps: usize,
+    /// AdamW settings.
+    #[serde(default)]
+    pub adamw: AdamWParams,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            batch_size: 64,
+            steps: 100_000,
+            warmup: 10_000,
+            lr: 1e-4,
+            min_lr: 1e-6,
+            finetune_lr: 1e-5,
+            grad_clip: 1.0,
+            seed: 0,
+            checkpoint_every: 1000,
+            log_every: 10,
+            heldout: 0.1,
+            sample_steps: 10,
+            adamw: AdamWParams::default(),
+        }
+    }
+}
+
+/// The whole configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Model sizes.
+    pub model: SatConfig,
+    /// Training settings.
+    #[serde(default)]
+    pub train: TrainConfig,
+}
+
+impl RunConfig {
+    /// Reads a TOML config file.
+    pub fn read(path: &Path) -> Result<RunConfig, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        let cfg: RunConfig = toml::from_str(&text).map_err(|e| TrainError::Config {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        cfg.model.validate().map_err(|e| TrainError::Config {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Ok(cfg)
+    }
+
+    /// The TOML text of this config.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}

@@ -1,0 +1,388 @@
+//! Training the Structural Action Transformer: the loop, AdamW and its schedule, checkpoints, metrics.
+//!
+//! - [`config`]: [`RunConfig`] (`[model]` + `[train]`);
+//! - [`optim`]: AdamW, warm-up + cosine schedule, gradient clipping;
+//! - [`checkpoint`]: atomic checkpoints (weights, optimizer, generator, loader state);
+//! - [`metrics`]: `metrics.jsonl` and the SVG loss plot;
+//! - [`source`]: the [`BatchSource`] trait and an in-memory source;
+//! - [`interim_data`]: a small in-memory dataset reader used until the streaming loader lands.
+
+pub mod checkpoint;
+pub mod config;
+pub mod interim_data;
+pub mod metrics;
+pub mod optim;
+pub mod source;
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+
+pub use config::{RunConfig, TrainConfig};
+pub use source::{BatchSource, MemorySource};
+
+use crate::model::nn::sorted_vars;
+use crate::model::{HostBatch, ModelBatch, ModelError, Rng, Sat};
+use checkpoint::{Checkpoint, CheckpointState};
+use metrics::MetricsLine;
+use optim::{AdamW, learning_rate};
+
+/// Errors of training, evaluation and prediction.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The model failed.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A config file is invalid.
+    #[error("config {path}: {message}")]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A checkpoint is unreadable or does not fit the run.
+    #[error("checkpoint {path}: {message}")]
+    Checkpoint {
+        /// The checkpoint.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A dataset cannot be used.
+    #[error("dataset {dataset}: {message}")]
+    Data {
+        /// The dataset.
+        dataset: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A dataset has no normalization statistics.
+    #[error("dataset {dataset}: no normalization statistics at {path} (compute them with `satdata stats {dataset}`)")]
+    MissingNormalization {
+        /// The dataset.
+        dataset: PathBuf,
+        /// Where they were looked for.
+        path: PathBuf,
+    },
+    /// Reading shards failed.
+    #[error(transparent)]
+    Shard(#[from] satdata::shard::ShardError),
+    /// Drawing the loss plot failed.
+    #[error("loss plot: {0}")]
+    Plot(String),
+    /// The batch source has nothing to give.
+    #[error("the batch source is empty")]
+    EmptySource,
+}
+
+impl TrainError {
+    /// An I/O error on `path`.
+    pub fn io(path: &Path, source: std::io::Error) -> TrainError {
+        TrainError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+impl From<candle_core::Error> for TrainError {
+    fn from(e: candle_core::Error) -> Self {
+        TrainError::Model(ModelError::Candle(e))
+    }
+}
+
+/// What one optimizer step did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepStats {
+    /// Steps done after this one.
+    pub step: u64,
+    /// Flow loss of the batch.
+    pub loss: f32,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Per-sample flow losses.
+    pub per_sample: Vec<f32>,
+}
+
+/// A stable 64-bit FNV-1a hash (hex) of a string, for config identity.
+pub fn fnv_hex(s: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in s.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Model, optimizer, schedule position and random generator of a run.
+pub struct Trainer {
+    /// The model.
+    pub model: Sat,
+    /// Its optimizer.
+    pub optim: AdamW,
+    /// The run's configuration.
+    pub cfg: RunConfig,
+    /// Steps done.
+    pub step: u64,
+    /// Noise, flow times and shuffles.
+    pub rng: Rng,
+    /// Peak learning rate of the schedule (the config's `lr`, or `finetune_lr` for a fine-tune).
+    pub peak_lr: f64,
+    /// Codebook hash of the training data.
+    pub codebook_hash: String,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Trainer(step {}, {:?})", self.step, self.model)
+    }
+}
+
+impl Trainer {
+    /// A fresh run: model initialised from the config's seed.
+    pub fn new(cfg: RunConfig, t5: Option<&Path>, device: &Device, codebook_hash: &str) -> Result<Trainer, TrainError> {
+        let model = Sat::new(&cfg.model, t5, device, cfg.train.seed)?;
+        let optim = AdamW::new(sorted_vars(&model.varmap)?, cfg.train.adamw.clone())?;
+        Ok(Trainer {
+            model,
+            optim,
+            peak_lr: cfg.train.lr,
+            rng: Rng::derive(cfg.train.seed, 2),
+            cfg,
+            step: 0,
+            codebook_hash: codebook_hash.to_string(),
+        })
+    }
+
+    /// Identity of the model config (a checkpoint of another config is refused).
+    pub fn config_hash(&self) -> String {
+        fnv_hex(&serde_json::to_string(&self.cfg.model).unwrap_or_default())
+    }
+
+    /// The learning rate of the next step.
+    pub fn lr(&self) -> f64 {
+        let t = &self.cfg.train;
+        learning_rate(self.step, t.warmup, t.steps, self.peak_lr, t.min_lr)
+    }
+
+    /// One optimizer step on a batch: fresh noise and flow times, flow loss, backward, clip, AdamW.
+    pub fn train_step(&mut self, batch: &HostBatch) -> Result<StepStats, TrainError> {
+        let mb = ModelBatch::from_host(batch, self.cfg.model.points, self.model.device())?;
+        let (b, d, t) = (batch.batch_size, batch.d_max, batch.horizon);
+        let noise = self.rng.normals(b * d * t);
+        let tau: Vec<f32> = (0..b).map(|_| self.rng.uniform() as f32).collect();
+        let fl = self.model.flow_loss(&mb, &noise, &tau, Some(&mut self.rng))?;
+        let grads = fl.loss.backward()?;
+        let (norm, clipped) = self.optim.clip(&grads, self.cfg.train.grad_clip)?;
+        let lr = self.lr();
+        self.optim.step(&clipped, lr)?;
+        self.step += 1;
+        Ok(StepStats {
+            step: self.step,
+            loss: fl.loss.to_scalar::<f32>()?,
+            lr,
+            grad_norm: norm,
+            per_sample: fl.per_sample.to_vec1::<f32>()?,
+        })
+    }
+
+    /// Model weights as named tensors.
+    pub fn weights(&self) -> Result<HashMap<String, Tensor>, TrainError> {
+        Ok(sorted_vars(&self.model.varmap)?
+            .into_iter()
+            .map(|(k, v)| (k, v.as_tensor().clone()))
+            .collect())
+    }
+
+    /// Writes a checkpoint of the current state to `run`.
+    pub fn save(&self, run: &Path, loader: serde_json::Value) -> Result<PathBuf, TrainError> {
+        let state = CheckpointState {
+            step: self.step,
+            optimizer_t: self.optim.t,
+            rng: self.rng.clone(),
+            loader,
+            config_hash: self.config_hash(),
+            codebook_hash: self.codebook_hash.clone(),
+        };
+        checkpoint::save(run, &self.weights()?, &self.optim.state_tensors(), &state)
+    }
+
+    /// Copies checkpoint weights into the model, refusing a different config or codebook.
+    pub fn load_weights(&mut self, ck: &Checkpoint) -> Result<(), TrainError> {
+        let refuse = |message: String| TrainError::Checkpoint {
+            path: ck.dir.clone(),
+            message,
+        };
+        if ck.state.config_hash != self.config_hash() {
+            return Err(refuse(format!(
+                "was trained with another model config (hash {}, this config {})",
+                ck.state.config_hash,
+                self.config_hash()
+            )));
+        }
+        if !self.codebook_hash.is_empty() && ck.state.codebook_hash != self.codebook_hash {
+            return Err(refuse(format!(
+                "was trained on data of codebook {}, these datasets use codebook {}",
+                ck.state.codebook_hash, self.codebook_hash
+            )));
+        }
+        for (name, var) in sorted_vars(&self.model.varmap)? {
+            let t = ck
+                .model
+                .get(&name)
+                .ok_or_else(|| refuse(format!("has no weights `{name}`")))?;
+            if t.shape() != var.shape() {
+                return Err(refuse(format!("weights `{name}` have shape {:?}, the model {:?}", t.dims(), var.dims())));
+            }
+            var.set(t)?;
+        }
+        Ok(())
+    }
+
+    /// Restores everything for an exact resume: weights, optimizer moments, step, generator, and the
+    /// source's state.
+    pub fn resume(&mut self, ck: &Checkpoint, source: &mut dyn BatchSource) -> Result<(), TrainError> {
+        self.load_weights(ck)?;
+        self.optim
+            .load_state(&ck.optimizer, ck.state.optimizer_t)
+            .map_err(|message| TrainError::Checkpoint {
+                path: ck.dir.clone(),
+                message,
+            })?;
+        self.step = ck.state.step;
+        self.rng = ck.state.rng.clone();
+        source.load_state(&ck.state.loader)?;
+        Ok(())
+    }
+
+    /// A fine-tune: weights from `ck`, a fresh optimizer and schedule at the config's `finetune_lr`.
+    pub fn finetune_from(&mut self, ck: &Checkpoint) -> Result<(), TrainError> {
+        self.load_weights(ck)?;
+        self.peak_lr = self.cfg.train.finetune_lr;
+        Ok(())
+    }
+}
+
+/// Hooks of a training run (progress display, Ctrl-C).
+pub trait TrainObserver {
+    /// After every step.
+    fn on_step(&mut self, _stats: &StepStats, _samples_per_s: f64) {}
+    /// After every checkpoint.
+    fn on_checkpoint(&mut self, _dir: &Path) {}
+    /// Checked after every step; true ends the run with a checkpoint.
+    fn should_stop(&self) -> bool {
+        false
+    }
+}
+
+/// An observer that does nothing.
+#[derive(Debug, Default)]
+pub struct Quiet;
+impl TrainObserver for Quiet {}
+
+/// The outcome of [`run`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunSummary {
+    /// Steps done when the run ended.
+    pub step: u64,
+    /// Steps this call did.
+    pub steps_this_run: u64,
+    /// Loss of the first and the last step of this call.
+    pub first_loss: f32,
+    /// Loss of the last step.
+    pub last_loss: f32,
+    /// Training samples per second.
+    pub samples_per_s: f64,
+    /// True when the observer stopped it.
+    pub interrupted: bool,
+    /// The last checkpoint.
+    pub checkpoint: Option<PathBuf>,
+}
+
+/// Trains until `until` steps are done (or the observer stops it), logging to `run/metrics.jsonl`,
+/// checkpointing every `checkpoint_every` steps and at the end, and drawing `run/loss.svg`.
+pub fn run(
+    trainer: &mut Trainer,
+    source: &mut dyn BatchSource,
+    run_dir: &Path,
+    until: u64,
+    observer: &mut dyn TrainObserver,
+) -> Result<RunSummary, TrainError> {
+    std::fs::create_dir_all(run_dir).map_err(|e| TrainError::io(run_dir, e))?;
+    let metrics_path = run_dir.join("metrics.jsonl");
+    metrics::truncate_after(&metrics_path, trainer.step)?;
+    let t = trainer.cfg.train.clone();
+    let start = trainer.step;
+    let started = Instant::now();
+    let (mut window, mut window_samples) = (Instant::now(), 0usize);
+    let (mut first, mut last) = (f32::NAN, f32::NAN);
+    let mut checkpoint = None;
+    let mut interrupted = false;
+    while trainer.step < until {
+        let batch = source.next_batch()?;
+        let stats = trainer.train_step(&batch)?;
+        window_samples += batch.batch_size;
+        if first.is_nan() {
+            first = stats.loss;
+        }
+        last = stats.loss;
+        let sps = window_samples as f64 / window.elapsed().as_secs_f64().max(1e-9);
+        observer.on_step(&stats, sps);
+        if t.log_every > 0 && stats.step % t.log_every == 0 {
+            let mut groups: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+            for (i, l) in stats.per_sample.iter().enumerate() {
+                let name = batch.embodiment.get(i).map_or("?".to_string(), |e| e.to_string());
+                let g = groups.entry(name).or_default();
+                g.0 += *l as f64;
+                g.1 += 1;
+            }
+            metrics::append(
+                &metrics_path,
+                &MetricsLine {
+                    step: stats.step,
+                    loss: stats.loss as f64,
+                    lr: stats.lr,
+                    grad_norm: stats.grad_norm,
+                    samples_per_s: sps,
+                    per_embodiment: groups.into_iter().map(|(k, (s, n))| (k, s / n as f64)).collect(),
+                },
+            )?;
+            window = Instant::now();
+            window_samples = 0;
+        }
+        let stop = observer.should_stop();
+        if stop || (t.checkpoint_every > 0 && stats.step % t.checkpoint_every == 0) || trainer.step == until {
+            let dir = trainer.save(run_dir, source.state())?;
+            observer.on_checkpoint(&dir);
+            checkpoint = Some(dir);
+        }
+        if stop {
+            interrupted = true;
+            break;
+        }
+    }
+    metrics::plot_loss(&run_dir.join("loss.svg"), &metrics::read(&metrics_path))?;
+    let done = trainer.step - start;
+    Ok(RunSummary {
+        step: trainer.step,
+        steps_this_run: done,
+        first_loss: first,
+        last_loss: last,
+        samples_per_s: (done as f64 * t.batch_size as f64) / started.elapsed().as_secs_f64().max(1e-9),
+        interrupted,
+        checkpoint,
+    })
+}

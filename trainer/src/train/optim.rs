@@ -1,0 +1,148 @@
+//! AdamW with a checkpointable state, the warm-up + cosine learning-rate schedule and gradient clipping.
+
+use std::collections::HashMap;
+
+use candle_core::backprop::GradStore;
+use candle_core::{Tensor, Var};
+use serde::{Deserialize, Serialize};
+
+use crate::model::ModelError;
+
+/// Optimizer hyper-parameters (`[train]` of a config file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdamWParams {
+    /// beta_1.
+    pub beta1: f64,
+    /// beta_2.
+    pub beta2: f64,
+    /// epsilon.
+    pub eps: f64,
+    /// Decoupled weight decay.
+    pub weight_decay: f64,
+}
+
+impl Default for AdamWParams {
+    /// The paper's optimizer settings: AdamW, beta = (0.9, 0.999), eps 1e-8, weight decay 0.01.
+    fn default() -> Self {
+        AdamWParams {
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.01,
+        }
+    }
+}
+
+/// AdamW over named variables (updated in name order, so runs are reproducible).
+#[derive(Debug)]
+pub struct AdamW {
+    vars: Vec<(String, Var)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    /// Updates done.
+    pub t: u64,
+    params: AdamWParams,
+}
+
+impl AdamW {
+    /// A fresh optimizer over `vars` (sorted by name).
+    pub fn new(vars: Vec<(String, Var)>, params: AdamWParams) -> Result<AdamW, ModelError> {
+        let m = vars
+            .iter()
+            .map(|(_, v)| v.as_tensor().zeros_like())
+            .collect::<Result<Vec<_>, _>>()?;
+        let v = m.clone();
+        Ok(AdamW {
+            vars,
+            m,
+            v,
+            t: 0,
+            params,
+        })
+    }
+
+    /// The global L2 norm of the gradients, and the gradients scaled so that it is at most `max_norm`
+    /// (no clipping when `max_norm` is 0).
+    pub fn clip(&self, grads: &GradStore, max_norm: f64) -> Result<(f64, Vec<Option<Tensor>>), ModelError> {
+        let gs: Vec<Option<Tensor>> = self.vars.iter().map(|(_, v)| grads.get(v).cloned()).collect();
+        let mut sq = 0f64;
+        for g in gs.iter().flatten() {
+            sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+        }
+        let norm = sq.sqrt();
+        if max_norm > 0.0 && norm > max_norm {
+            let s = max_norm / (norm + 1e-6);
+            let scaled = gs
+                .into_iter()
+                .map(|g| g.map(|g| g * s).transpose())
+                .collect::<Result<Vec<_>, _>>()?;
+            return Ok((norm, scaled));
+        }
+        Ok((norm, gs))
+    }
+
+    /// One update with learning rate `lr` from (clipped) gradients in the optimizer's variable order.
+    pub fn step(&mut self, grads: &[Option<Tensor>], lr: f64) -> Result<(), ModelError> {
+        self.t += 1;
+        let p = &self.params;
+        let bc1 = 1.0 - p.beta1.powi(self.t as i32);
+        let bc2 = 1.0 - p.beta2.powi(self.t as i32);
+        for (i, (_, var)) in self.vars.iter().enumerate() {
+            let Some(g) = &grads[i] else { continue };
+            let m = ((&self.m[i] * p.beta1)? + (g * (1.0 - p.beta1))?)?;
+            let v = ((&self.v[i] * p.beta2)? + (g.sqr()? * (1.0 - p.beta2))?)?;
+            let mhat = (&m / bc1)?;
+            let vhat = (&v / bc2)?;
+            let theta = var.as_tensor();
+            let decayed = (theta * (1.0 - lr * p.weight_decay))?;
+            let update = (mhat / (vhat.sqrt()? + p.eps)?)?;
+            var.set(&(decayed - (update * lr)?)?)?;
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        Ok(())
+    }
+
+    /// The moments as named tensors (`m.NAME`, `v.NAME`), for a checkpoint.
+    pub fn state_tensors(&self) -> HashMap<String, Tensor> {
+        let mut out = HashMap::new();
+        for (i, (name, _)) in self.vars.iter().enumerate() {
+            out.insert(format!("m.{name}"), self.m[i].clone());
+            out.insert(format!("v.{name}"), self.v[i].clone());
+        }
+        out
+    }
+
+    /// Restores the moments written by [`AdamW::state_tensors`] and the update count.
+    pub fn load_state(&mut self, tensors: &HashMap<String, Tensor>, t: u64) -> Result<(), String> {
+        for (i, (name, var)) in self.vars.iter().enumerate() {
+            for (kind, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
+                let key = format!("{kind}.{name}");
+                let x = tensors
+                    .get(&key)
+                    .ok_or_else(|| format!("optimizer state lacks `{key}`"))?;
+                if x.shape() != var.shape() {
+                    return Err(format!(
+                        "optimizer state `{key}` has shape {:?}, the model {:?}",
+                        x.dims(),
+                        var.dims()
+                    ));
+                }
+                *slot = x.clone();
+            }
+        }
+        self.t = t;
+        Ok(())
+    }
+}
+
+/// Learning rate after `step` updates: linear warm-up to `peak` over `warmup` steps, then a cosine decay
+/// to `min` at `total` steps (constant `min` after).
+pub fn learning_rate(step: u64, warmup: u64, total: u64, peak: f64, min: f64) -> f64 {
+    if warmup > 0 && step < warmup {
+        return peak * (step + 1) as f64 / warmup as f64;
+    }
+    let span = total.saturating_sub(warmup).max(1) as f64;
+    let p = ((step - warmup.min(step)) as f64 / span).clamp(0.0, 1.0);
+    min + 0.5 * (peak - min) * (1.0 + (std::f64::consts::PI * p).cos())
+}
