@@ -10,6 +10,9 @@ pub mod loader;
 
 pub use loader::{Batch, Loader, LoaderError, LoaderOptions, LoaderState, Mixture};
 
+pub mod model;
+pub mod train;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
