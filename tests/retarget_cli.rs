@@ -251,3 +251,35 @@ print("ok", t.num_rows)
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn an_input_without_times_is_skipped_with_the_flag_that_fixes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("untimed.log");
+    // The streamer sample with its `| t = ...` labels removed: the frame rate is unknown.
+    let text = std::fs::read_to_string(quest("bimanual_wave_streamer.log")).unwrap();
+    let untimed: String = text
+        .lines()
+        .map(|l| match (l.find(" | t = "), l.find(":,")) {
+            (Some(a), Some(b)) if a < b => format!("{}{}\n", &l[..a], &l[b..]),
+            _ => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(&log, untimed).unwrap();
+    let o = common::satdata(&["retarget", log.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).lines().next(),
+        Some(
+            format!(
+                "satdata: skipped {}: {}: the log has no timestamps (labels without `| t = ...`): its sample rate must be given (pass --rate HZ)",
+                log.display(),
+                log.display()
+            )
+            .as_str()
+        )
+    );
+    // With the rate it is retargeted.
+    let o = common::satdata(&["-q", "retarget", log.to_str().unwrap(), "--rate", "30"]);
+    common::ok(&o);
+}
