@@ -112,9 +112,33 @@ fn codebook_stats_draw_svg_and_png_charts() {
             "--quiet",
         ]));
         let bytes = std::fs::read(&path).unwrap();
-        assert!(bytes.len() > 2000, "{name}: {} bytes", bytes.len());
         if name.ends_with(".png") {
-            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+            // A drawn chart, not a blank image: a light background with dark text and coloured bars.
+            let mut reader = png::Decoder::new(std::io::Cursor::new(&bytes))
+                .read_info()
+                .unwrap();
+            let mut buf = vec![0; reader.output_buffer_size()];
+            let info = reader.next_frame(&mut buf).unwrap();
+            assert_eq!(info.width, 1000, "{name}");
+            let px = info.color_type.samples();
+            let pixels: Vec<&[u8]> = buf[..info.buffer_size()].chunks(px).collect();
+            let dark = pixels
+                .iter()
+                .filter(|p| p[..3].iter().all(|&c| c < 80))
+                .count();
+            let light = pixels
+                .iter()
+                .filter(|p| p[..3].iter().all(|&c| c > 240))
+                .count();
+            let coloured = pixels
+                .iter()
+                .filter(|p| p[..3].iter().max().unwrap() - p[..3].iter().min().unwrap() > 60)
+                .count();
+            assert!(
+                light > pixels.len() / 2 && dark > 500 && coloured > 5000,
+                "{name}: {light} light, {dark} dark, {coloured} coloured of {} pixels",
+                pixels.len()
+            );
         } else {
             let svg = String::from_utf8(bytes).unwrap();
             assert!(
