@@ -90,7 +90,7 @@ fn zarr_chunks_that_decompress_beyond_their_shape_are_refused() {
 /// A `.npy` file with this header dict and `data` after it (format 1.0, padded to 64 bytes).
 fn npy_with_header(dict: &str, data: &[u8]) -> Vec<u8> {
     let mut header = dict.to_string();
-    while (10 + header.len() + 1) % 64 != 0 {
+    while !(10 + header.len() + 1).is_multiple_of(64) {
         header.push(' ');
     }
     header.push('\n');

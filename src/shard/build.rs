@@ -211,7 +211,7 @@ impl BuildDir {
         std::fs::create_dir_all(staging.join(STATS_DIR)).map_err(ShardError::io(&staging))?;
         std::fs::create_dir_all(&resume_dir).map_err(ShardError::io(&resume_dir))?;
         if point.is_none() {
-            fsio::write_atomic(&resume_dir.join(RUN_FILE), run.as_bytes())
+            fsio::write_atomic(resume_dir.join(RUN_FILE), run.as_bytes())
                 .map_err(ShardError::io(&resume_dir))?;
         }
         // The journals, rewritten to what the resume point keeps, then appended to.

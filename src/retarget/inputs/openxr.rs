@@ -300,7 +300,7 @@ impl OpenXrRecording {
 
     /// Writes the file.
     pub fn write(&self, path: &Path) -> Result<(), RetargetError> {
-        crate::fsio::write_atomic(path, &self.to_bytes()).map_err(RetargetError::io(path))
+        crate::fsio::write_atomic(path, self.to_bytes()).map_err(RetargetError::io(path))
     }
 
     /// Per hand, the keypoints of every frame in the world frame (`None` where not valid).
