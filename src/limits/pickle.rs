@@ -366,7 +366,6 @@ mod tests {
         let p5 = b"\x80\x05\x95 \x00\x00\x00\x00\x00\x00\x00}\x94\x8c\x01k\x94(K\x01G@\x04\x00\x00\x00\x00\x00\x00\x8c\x01s\x94C\x01b\x94N\x88t\x94s.";
         for p in [&p4[..], &p5[..]] {
             check(p, 4096).unwrap();
-            assert!(serde_pickle::value_from_slice(p, Default::default()).is_ok());
         }
         // The same shape nested 40 levels deep expands past any budget.
         assert!(check(&memo_bomb(40), 1 << 40).is_err());

@@ -347,4 +347,23 @@ mod tests {
                 .contains("point_step")
         );
     }
+
+    #[test]
+    fn huge_claimed_sizes_are_an_error_before_allocating() {
+        // 4 billion rows of 4 GiB each claimed by a 24-byte message: refused before the point buffers are
+        // sized from width x height.
+        let cloud = PointCloud2 {
+            header: Header::default(),
+            height: u32::MAX,
+            width: 1,
+            fields: vec![field("x", 0, 7), field("y", 4, 7), field("z", 8, 7)],
+            is_bigendian: false,
+            point_step: 12,
+            row_step: u32::MAX,
+            data: vec![0; 24],
+            is_dense: true,
+        };
+        let e = decode_points(&cloud).unwrap_err().to_string();
+        assert!(e.contains("24 bytes of point data"), "{e}");
+    }
 }
