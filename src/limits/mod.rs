@@ -73,9 +73,7 @@ pub fn check_budget(path: &Path, field: &str, bytes: u64) -> Result<usize, Limit
         return Err(LimitError::new(
             path,
             field,
-            format!(
-                "claims {bytes} bytes, above the memory budget of {budget} bytes (raise it with --memory-budget)"
-            ),
+            format!("claims {bytes} bytes, above the memory budget of {budget} bytes"),
         ));
     }
     usize::try_from(bytes).map_err(|_| {
