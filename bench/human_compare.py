@@ -52,6 +52,11 @@ for stride in (4, 2, 1):
     bp_ms, cloud = best_ms(lambda: back_project(depth, stride))
     exact_ms, _ = best_ms(lambda: fpsample.fps_sampling(cloud, 1024, start_idx=0), repeat=3)
     kd_ms, _ = best_ms(lambda: fpsample.bucket_fps_kdline_sampling(cloud, 1024, h=5, start_idx=0), repeat=3)
-    np_ms, _ = best_ms(lambda: numpy_fps(cloud, 1024), repeat=2)
+    np_ms, np_idx = best_ms(lambda: numpy_fps(cloud, 1024), repeat=2)
+    fp_idx = np.asarray(fpsample.fps_sampling(cloud, 1024, start_idx=0))
+    same = np.array_equal(np.asarray(np_idx).reshape(-1)[: len(fp_idx)], fp_idx)
     total = decode_ms + bp_ms + exact_ms
-    print(f"{stride:6} {len(cloud):6} {bp_ms:15.2f} {exact_ms:16.2f} {kd_ms:20.2f} {np_ms:13.2f} {total:15.2f}")
+    print(f"{stride:6} {len(cloud):6} {bp_ms:15.2f} {exact_ms:16.2f} {kd_ms:20.2f} {np_ms:13.2f} {total:15.2f}"
+          f"  fps_sampling = NumPy FPS order: {'yes' if same else 'no'}")
+print("output check: satdata's cloud is built inside the Rust benchmark and not written out, so it is not compared "
+      "here; the two Python FPS codes are compared above (tests/human.rs checks satdata's back-projection).")

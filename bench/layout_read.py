@@ -50,6 +50,11 @@ for layout in ["binary", "flat", "nested"]:
     print(f"{layout:7} pyarrow 1 thread   {rows / pa1_all:14,.0f}")
     print(f"{layout:7} pyarrow            {rows / pa_all:14,.0f}   {rows / pa_pts:14,.0f}")
     print(f"{layout:7} polars             {rows / pl_all:14,.0f}   {rows / pl_pts:14,.0f}")
+    # Output check between the two Python readers (satdata's reader is timed in benches/shard_layout.rs,
+    # which checks its own decode of each layout against the values it wrote).
+    a = np.asarray(points_numpy_pyarrow(path, layout), dtype=np.float32).reshape(-1)
+    b = np.asarray(points_numpy_polars(path, layout), dtype=np.float32).reshape(-1)
+    print(f"{layout:7} output check: pyarrow and polars points {'SAME' if np.array_equal(a, b) else 'DIFFERENT'} ({a.size} floats)")
 
 # Writing the format's layout with pyarrow, same zstd level and row-group size as satdata's writer.
 t = pq.read_table(root / "binary.parquet")

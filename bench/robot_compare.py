@@ -58,16 +58,26 @@ def run(path, reader, encoding):
 
 
 def main():
+    seen = {}
     for name, path, reader, encoding in FILES:
         if not path.exists():
             sys.exit(f'{path} is missing: run `cargo bench --bench robot_decode --features rosbags` first')
         best = float('inf')
         for _ in range(5):
             t = time.perf_counter()
-            n, nbytes, _ = run(path, reader, encoding)
+            n, _, values = run(path, reader, encoding)
             best = min(best, time.perf_counter() - t)
+        n, nbytes, values = run(path, reader, encoding)
+        seen[name] = (n, values)
         print(f'rosbags {name}: {n} messages, {nbytes / 1e6:.1f} MB in {best * 1e3:.1f} ms: '
               f'{n / best:,.0f} messages/s, {nbytes / best / 1e6:.1f} MB/s')
+    # Output check: the three containers hold the same recording, so every reader must decode the same
+    # messages and values. satdata's decoded values are not compared here (they stay inside the Rust
+    # benchmark); tests/robot.rs checks satdata's decoder against rosbags message by message.
+    same = len(set(seen.values())) == 1
+    print(f"output check: {'SAME' if same else 'DIFFERENT'} message and value counts in every container: {seen}")
+    if not same:
+        sys.exit(1)
 
 
 if __name__ == '__main__':

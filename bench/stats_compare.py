@@ -64,8 +64,20 @@ def with_polars():
     return comp["len"].sum(), comp, (pos, act)
 
 
+results = {}
 for name, f in [("pyarrow + numpy", with_pyarrow), ("polars (Python)", with_polars)]:
     t0 = time.perf_counter()
-    rows, _, _ = f()
+    rows, _, res = f()
+    results[name] = res
     dt = time.perf_counter() - t0
     print(f"{name:16} {rows} rows, {size / 1e6:.0f} MB in {dt:.2f} s: {rows / dt:,.0f} rows/s, {size / 1e6 / dt:,.0f} MB/s")
+
+# Output check between the two Python sides: per (embodiment, joint) means of positions agree. satdata's
+# statistics are written by `satdata stats` (bench/stats.sh) in its own JSON layout and are not parsed here.
+np_means = {k: v[0]["mean"] for k, v in results["pyarrow + numpy"].items()}
+pos = results["polars (Python)"][0]
+pl_means = {(int(e), int(j)): m for e, j, m in zip(pos["embodiment_id"], pos["joint_index"], pos["mean"])}
+worst = max(abs(np_means[k] - pl_means.get(k, float("nan"))) for k in np_means)
+same = set(np_means) == set(pl_means) and worst < 1e-6
+print(f"output check: pyarrow and polars position means {'SAME' if same else 'DIFFERENT'} "
+      f"({len(np_means)} joints, max |diff| {worst:.1e})")

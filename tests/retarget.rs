@@ -235,6 +235,9 @@ fn objective_gradient_matches_finite_differences_in_every_method() {
         let cb = codebook();
         let emb = cb.embodiment("xhand_right").unwrap();
         let mut r = Retargeter::new(&cfg, m.clone(), emb, Some(method)).unwrap();
+        // The gradient of the objective that counts the smoothing term in its value (the default counts it
+        // in the gradient only, as dex_retargeting does, so its value has no such term to differentiate).
+        r.set_smoothing_term(satdata::retarget::solver::SmoothingTerm::Objective);
         for trial in 0..10 {
             let k = perturbed_keypoints(&cfg, &m, &mut rng);
             r.retarget_robot_frame(&k); // sets this frame's targets and weights

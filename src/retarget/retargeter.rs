@@ -12,7 +12,7 @@ use nalgebra::{Matrix3, Vector3};
 use super::config::{Method, RetargetConfig};
 use super::frames;
 use super::kinematics::RobotModel;
-use super::solver::{SolveReport, Solver, SolverSettings, Stop, Term};
+use super::solver::{SmoothingTerm, SolveReport, Solver, SolverSettings, Stop, Term};
 use super::{Hand, Keypoints, RetargetError};
 use crate::codebook::{Embodiment, Side};
 
@@ -143,6 +143,10 @@ pub struct Retargeter {
     weights: Vec<f64>,
     robot_vectors: Vec<Vector3<f64>>,
     initial: Vec<f64>,
+    /// Extra starting points of the first frame (fractions 0.2 and 0.8 of each range, and 0 clamped).
+    starts: Vec<Vec<f64>>,
+    /// Scratch for a trial start.
+    trial: Vec<f64>,
     x: Vec<f64>,
     prev: Vec<f64>,
     variable_names: Vec<String>,
@@ -293,6 +297,7 @@ impl Retargeter {
         let settings = SolverSettings {
             huber_delta,
             smoothing: config.smoothing,
+            smoothing_term: SmoothingTerm::default(),
             max_iterations: config.max_iterations,
             max_time: config
                 .max_time_ms
@@ -301,6 +306,30 @@ impl Retargeter {
         };
         let solver = Solver::new(model.clone(), &terms, vars, lower, upper, fixed, settings);
         let n_terms = terms.len();
+        let starts: Vec<Vec<f64>> = [0.2, 0.8]
+            .iter()
+            .map(|&f| {
+                initial
+                    .iter()
+                    .zip(solver.lower().iter().zip(solver.upper()))
+                    .map(|(&mid, (&l, &u))| {
+                        if l.is_finite() && u.is_finite() {
+                            l + f * (u - l)
+                        } else {
+                            mid
+                        }
+                    })
+                    .collect()
+            })
+            .chain(std::iter::once(
+                solver
+                    .lower()
+                    .iter()
+                    .zip(solver.upper())
+                    .map(|(&l, &u)| 0.0f64.clamp(l, u))
+                    .collect(),
+            ))
+            .collect();
         Ok(Retargeter {
             method,
             hand,
@@ -314,6 +343,8 @@ impl Retargeter {
             targets: vec![Vector3::zeros(); n_terms],
             weights: base_weights,
             robot_vectors: vec![Vector3::zeros(); n_terms],
+            starts,
+            trial: initial.clone(),
             x: initial.clone(),
             prev: initial.clone(),
             initial,
@@ -381,6 +412,17 @@ impl Retargeter {
     /// The robot vectors at the last solution.
     pub fn robot_vectors(&self) -> &[Vector3<f64>] {
         &self.robot_vectors
+    }
+
+    /// Where the smoothing term enters (see [`SmoothingTerm`]; the default counts it in the gradient only,
+    /// as dex_retargeting does).
+    pub fn set_smoothing_term(&mut self, term: SmoothingTerm) {
+        self.solver.settings_mut().smoothing_term = term;
+    }
+
+    /// The previous frame's solution (the warm start and smoothing reference of the next frame).
+    pub fn previous(&self) -> &[f64] {
+        &self.prev
     }
 
     /// The solver (for objective and gradient checks).
@@ -457,9 +499,27 @@ impl Retargeter {
         let first = !self.filtered;
         self.solver
             .set_smoothing(if first { 0.0 } else { self.smoothing });
-        let report: SolveReport =
+        let mut report: SolveReport =
             self.solver
                 .solve(&mut self.x, &self.targets, &self.weights, &self.prev);
+        if first {
+            // Start-up: the first frame has no warm start, and the fit has local minima (a finger curled
+            // the wrong way round); a few more starts, the best kept. Later frames track it.
+            for s in 0..self.starts.len() {
+                self.trial.copy_from_slice(&self.starts[s]);
+                let r =
+                    self.solver
+                        .solve(&mut self.trial, &self.targets, &self.weights, &self.prev);
+                if r.objective < report.objective {
+                    report = SolveReport {
+                        iterations: report.iterations + r.iterations,
+                        evaluations: report.evaluations + r.evaluations,
+                        ..r
+                    };
+                    self.x.copy_from_slice(&self.trial);
+                }
+            }
+        }
         self.solver.robot_vectors(&self.x, &mut self.robot_vectors);
         let mut sum = 0.0;
         let mut max: f64 = 0.0;

@@ -38,6 +38,22 @@ pub struct Term {
     pub task: usize,
 }
 
+/// Where the smoothing term lambda |x - x_prev|^2 enters a frame's problem.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmoothingTerm {
+    /// In the objective value, the gradient and the Gauss-Newton matrix: the solver minimises fit +
+    /// smoothing, a trade-off that pulls every frame toward the previous one.
+    Objective,
+    /// In the gradient and the Gauss-Newton matrix only, as dex_retargeting counts its `normal_delta`
+    /// term (its objective returns the Huber value; the gradient adds 2 lambda (x - x_prev)): the line
+    /// search accepts any step that lowers the fit, so the frame converges to a minimum of the fit, and
+    /// lambda only damps the steps toward the previous frame's solution (a Levenberg-Marquardt-like
+    /// proximal damping that picks the minimum nearest the warm start).
+    #[default]
+    Gradient,
+}
+
 /// Optimiser settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverSettings {
@@ -45,6 +61,8 @@ pub struct SolverSettings {
     pub huber_delta: f64,
     /// Smoothing weight lambda.
     pub smoothing: f64,
+    /// Where the smoothing term enters.
+    pub smoothing_term: SmoothingTerm,
     /// Iteration cap per frame.
     pub max_iterations: usize,
     /// Time cap per frame.
@@ -181,6 +199,11 @@ impl Solver {
         self.settings.smoothing = lambda;
     }
 
+    /// The settings, to change (iteration cap, tolerance, smoothing term) between frames.
+    pub fn settings_mut(&mut self) -> &mut SolverSettings {
+        &mut self.settings
+    }
+
     /// Lower bounds of the variables.
     pub fn lower(&self) -> &[f64] {
         &self.lower
@@ -281,7 +304,9 @@ impl Solver {
             let dx = x[k] - prev[k];
             smooth += dx * dx;
         }
-        f += lambda * smooth;
+        if self.settings.smoothing_term == SmoothingTerm::Objective {
+            f += lambda * smooth;
+        }
         if derivs {
             for a in 0..n {
                 self.hess[a * n + a] += 2.0 * lambda;
