@@ -249,8 +249,8 @@ fn study(s: &Setup, name: &str, frames: &[Keypoints], variant: &str, reference: 
     let d = names.len();
     let mut jerk = Vec::new();
     for w in outputs.windows(3) {
-        for j in 0..d {
-            jerk.push((w[2][j] - 2.0 * w[1][j] + w[0][j]).abs());
+        for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
+            jerk.push((c - 2.0 * b + a).abs());
         }
     }
     let e = Stats::of(&errors);

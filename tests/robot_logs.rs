@@ -31,8 +31,11 @@ fn shared_conformance(what: &str) -> Option<PathBuf> {
     }
 }
 
-/// (topic, log time, data) of every message, in file order.
-fn messages(path: &Path) -> (Vec<(String, u64, Vec<u8>)>, Vec<String>) {
+/// (topic, log time, data) of one message.
+type Msg = (String, u64, Vec<u8>);
+
+/// Every message in file order, and the recording's notes.
+fn messages(path: &Path) -> (Vec<Msg>, Vec<String>) {
     let rec = Recording::open(path).unwrap();
     let info = rec.info().unwrap();
     let read = rec
@@ -199,18 +202,11 @@ fn a_joint_state_topic_fed_by_an_arm_and_a_gripper_driver_is_merged_by_name() {
     for k in 0..ep.frames() {
         let t = 0.01 * (k + 1) as f64;
         let row = ep.positions.frame(k);
-        for j in 0..7 {
-            assert!(
-                (row[j] - arm_q(j, t)).abs() < 1e-9,
-                "frame {k} arm joint {j}"
-            );
+        for (j, v) in row[..7].iter().enumerate() {
+            assert!((v - arm_q(j, t)).abs() < 1e-9, "frame {k} arm joint {j}");
         }
-        for j in 0..2 {
-            assert!(
-                (row[7 + j] - hand_q(j, t)).abs() < 1e-9,
-                "frame {k} hand joint {j}: {}",
-                row[7 + j]
-            );
+        for (j, v) in row[7..].iter().enumerate() {
+            assert!((v - hand_q(j, t)).abs() < 1e-9, "frame {k} hand joint {j}: {v}");
         }
     }
     // A name no publisher carries is still an error naming it.

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use anyhow::Context;
+use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use satdata::chunk::ChunkOptions;
@@ -232,8 +233,13 @@ struct CommonArgs {
     strict: bool,
     /// Joint values beyond the codebook limits: `clamp` them onto the limits, or `keep` them as recorded.
     /// Either way they are counted per joint in the summary and the manifest.
-    #[arg(long, value_parser = ["clamp", "keep"], default_value = "clamp")]
-    limits: String,
+    #[arg(
+        long = "limits",
+        value_name = "clamp|keep",
+        default_value = "clamp",
+        value_parser = clap::builder::PossibleValuesParser::new(["clamp", "keep"]).map(|s| s == "keep")
+    )]
+    keep_limits: bool,
 }
 
 impl CommonArgs {
@@ -269,7 +275,7 @@ impl CommonArgs {
                 zstd_level: self.zstd_level,
             },
             overwrite: self.overwrite,
-            limits: if self.limits == "keep" {
+            limits: if self.keep_limits {
                 LimitPolicy::Keep
             } else {
                 LimitPolicy::Clamp
