@@ -206,7 +206,10 @@ fn a_joint_state_topic_fed_by_an_arm_and_a_gripper_driver_is_merged_by_name() {
             assert!((v - arm_q(j, t)).abs() < 1e-9, "frame {k} arm joint {j}");
         }
         for (j, v) in row[7..].iter().enumerate() {
-            assert!((v - hand_q(j, t)).abs() < 1e-9, "frame {k} hand joint {j}: {v}");
+            assert!(
+                (v - hand_q(j, t)).abs() < 1e-9,
+                "frame {k} hand joint {j}: {v}"
+            );
         }
     }
     // A name no publisher carries is still an error naming it.
