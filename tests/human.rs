@@ -93,10 +93,28 @@ fn log_rotation(r: &DMat3) -> DVec3 {
 /// The documented anatomical frame of MANO joint `j` (1..=15) of the right template: x along the rest
 /// bone, z the palm normal (fingers) or minus the palm's long axis (thumb) made orthogonal to x.
 fn anatomical_frame(j: usize) -> DMat3 {
-    let p = |i: usize| DVec3::from(MANO_J[i]);
+    anatomical_frame_in(&template_geometry(), j)
+}
+
+/// A right hand's rest joints (MANO order) and tips (MANO finger order).
+struct Geometry {
+    joints: [DVec3; 16],
+    tips: [DVec3; 5],
+}
+
+fn template_geometry() -> Geometry {
+    Geometry {
+        joints: MANO_J.map(DVec3::from),
+        tips: std::array::from_fn(mano_tip),
+    }
+}
+
+/// [`anatomical_frame`] on any rest geometry.
+fn anatomical_frame_in(g: &Geometry, j: usize) -> DMat3 {
+    let p = |i: usize| g.joints[i];
     let finger = (j - 1) / 3;
     let child = if (j - 1) % 3 == 2 {
-        mano_tip(finger)
+        g.tips[finger]
     } else {
         p(j + 1)
     };
@@ -116,8 +134,19 @@ const MIRROR_X: DMat3 = DMat3::from_cols(DVec3::NEG_X, DVec3::Y, DVec3::Z);
 /// Posed MANO joints (+ tips) in MediaPipe order for `theta` (15 axis-angles relative to the parent, in
 /// the canonical frame), `global` and `trans`: every point rotates about the rest wrist J_0, then trans.
 fn mano_keypoints(theta: &[DVec3; 15], global: DVec3, trans: DVec3, left: bool) -> [DVec3; 21] {
+    mano_keypoints_in(&template_geometry(), theta, global, trans, left)
+}
+
+/// [`mano_keypoints`] on any rest geometry.
+fn mano_keypoints_in(
+    geometry: &Geometry,
+    theta: &[DVec3; 15],
+    global: DVec3,
+    trans: DVec3,
+    left: bool,
+) -> [DVec3; 21] {
     let m = |v: DVec3| if left { MIRROR_X * v } else { v };
-    let rest = |i: usize| m(DVec3::from(MANO_J[i]));
+    let rest = |i: usize| m(geometry.joints[i]);
     let g0 = rodrigues(global);
     let wrist = rest(0) + trans;
     // MediaPipe keypoints of MANO finger f (index, middle, pinky, ring, thumb).
@@ -141,7 +170,7 @@ fn mano_keypoints(theta: &[DVec3; 15], global: DVec3, trans: DVec3, left: bool) 
             g *= rodrigues(theta[j - 1]);
             parent_rest = rest(j);
         }
-        out[kp[f][3]] = pos + g * (m(mano_tip(f)) - parent_rest);
+        out[kp[f][3]] = pos + g * (m(geometry.tips[f]) - parent_rest);
     }
     out
 }
@@ -373,6 +402,148 @@ fn mano_tree_poses_come_back_on_both_paths() {
         wrist_mm <= 1.0 && wrist_deg <= 1.0,
         "wrist: {wrist_mm} mm, {wrist_deg} deg"
     );
+}
+
+/// With `--mano-model`, the joint frames and the wrist come from the model's own rest joints,
+/// `J_regressor . (v_template + shapedirs . beta)`, and its fingertip vertices: a model whose shape differs
+/// from the template (a bigger hand, a pinky that beta moves) gives back the angles it was posed with and
+/// the wrist at trans + J_0(beta); the template does not.
+#[test]
+fn mano_model_rest_joints_follow_the_regressor_and_betas() {
+    let dir = tempfile::tempdir().unwrap();
+    const V: usize = 778;
+    let scale = 1.08;
+    let tips_v = [317usize, 444, 673, 556, 745];
+    let mut v_template = vec![DVec3::ZERO; V];
+    let template = template_geometry();
+    for j in 0..16 {
+        v_template[j] = template.joints[j] * scale;
+        v_template[100 + j] = template.joints[j] * scale;
+    }
+    for (f, &v) in tips_v.iter().enumerate() {
+        v_template[v] = template.tips[f] * scale;
+    }
+    // beta_0 moves the pinky (joints 7-9 and its tip) and the wrist.
+    let mut shapedirs = vec![[DVec3::ZERO; 10]; V];
+    for v in [7, 8, 9, 107, 108, 109, 673] {
+        shapedirs[v][0] = DVec3::new(0.0, 0.004, -0.006);
+    }
+    for v in [0, 100] {
+        shapedirs[v][0] = DVec3::new(0.003, 0.0, 0.0);
+    }
+    let betas = [1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let posed_vertex = |v: usize| v_template[v] + shapedirs[v][0] * betas[0];
+    let geometry = Geometry {
+        joints: std::array::from_fn(posed_vertex),
+        tips: std::array::from_fn(|f| posed_vertex(tips_v[f])),
+    };
+    let mut regressor = vec![0.0; 16 * V];
+    for j in 0..16 {
+        regressor[j * V + j] = 0.5;
+        regressor[j * V + 100 + j] = 0.5;
+    }
+    let model = dir.path().join("MANO_RIGHT.pkl");
+    let flat = |v: &[DVec3]| v.iter().flat_map(|p| p.to_array()).collect::<Vec<f64>>();
+    let value = PyValue::Dict(vec![
+        (
+            "hands_components".into(),
+            PyValue::F32(vec![45, 45], identity_components()),
+        ),
+        ("hands_mean".into(), PyValue::F32(vec![45], vec![0.0; 45])),
+        (
+            "v_template".into(),
+            PyValue::F64(vec![V, 3], flat(&v_template)),
+        ),
+        (
+            "shapedirs".into(),
+            PyValue::F64(
+                vec![V, 3, 10],
+                shapedirs
+                    .iter()
+                    .flat_map(|d| {
+                        (0..3).flat_map(move |a| (0..10).map(move |b| d[b].to_array()[a]))
+                    })
+                    .collect(),
+            ),
+        ),
+        ("J_regressor".into(), PyValue::F64(vec![16, V], regressor)),
+    ]);
+    std::fs::write(&model, pickle::write(&value)).unwrap();
+
+    let mut rng = Rng(0x5151_2323_abab_7777);
+    let n = 60;
+    let (mut g_all, mut p_all, mut t_all, mut truth) = (vec![], vec![], vec![], vec![]);
+    for f in 0..n {
+        let angles = plausible_angles(&mut rng, f % 3 == 0);
+        let theta: [DVec3; 15] = std::array::from_fn(|j| {
+            let a = anatomical_frame_in(&geometry, j + 1);
+            let [b, sp, tw] = angles[j];
+            log_rotation(
+                &(a * (DMat3::from_rotation_y(b)
+                    * DMat3::from_rotation_z(sp)
+                    * DMat3::from_rotation_x(tw))
+                    * a.transpose()),
+            )
+        });
+        let global = DVec3::new(
+            rng.uniform(-2.0, 2.0),
+            rng.uniform(-2.0, 2.0),
+            rng.uniform(-2.0, 2.0),
+        );
+        let trans = DVec3::new(rng.uniform(-0.3, 0.3), 0.1, 0.5);
+        let kp = mano_keypoints_in(&geometry, &theta, global, trans, false);
+        g_all.extend(global.to_array());
+        p_all.extend(theta.iter().flat_map(|v| v.to_array()));
+        t_all.extend(trans.to_array());
+        truth.push((angles, kp[0]));
+    }
+    let npz = dir.path().join("shaped.npz");
+    write_npz(
+        &npz,
+        &[
+            NpzArray::F64(
+                "timestamps",
+                vec![n],
+                (0..n).map(|k| k as f64 / 30.0).collect(),
+            ),
+            NpzArray::F64("right_global_orient", vec![n, 3], g_all),
+            NpzArray::F64("right_pose", vec![n, 45], p_all),
+            NpzArray::F64("right_trans", vec![n, 3], t_all),
+            NpzArray::F64("right_betas", vec![10], betas.to_vec()),
+        ],
+    )
+    .unwrap();
+    let errors = |models: Vec<PathBuf>| {
+        let opts = HumanOptions {
+            mano_models: models,
+            ..HumanOptions::default()
+        };
+        let src = HumanSource::new(vec![npz.clone()], opts).unwrap();
+        let e = src.load(&src.list().unwrap()[0]).unwrap().remove(0);
+        let (mut angle, mut wrist): (f64, f64) = (0.0, 0.0);
+        for (f, (angles, w)) in truth.iter().enumerate() {
+            let row = e.positions.frame(f);
+            wrist = wrist.max((DVec3::new(row[0], row[1], row[2]) - *w).length());
+            for j in 0..JOINTS {
+                for c in 0..3 {
+                    angle = angle.max((row[9 + 3 * j + c] - angles[j][c]).abs().to_degrees());
+                }
+            }
+        }
+        (angle, wrist, e.metadata["joint_frames"].clone())
+    };
+    let (angle, wrist, note) = errors(vec![model]);
+    eprintln!("MANO model geometry: max angle error {angle:.2e} deg, wrist {wrist:.2e} m");
+    assert!(
+        note.contains("J_regressor") && note.contains("10 betas"),
+        "{note}"
+    );
+    assert!(angle <= 0.1 && wrist < 1e-6, "{angle} deg, {wrist} m");
+    // The mean-shape template is wrong for this hand: the wrist is off by J_0's change, the pinky's
+    // frames by its moved rest directions.
+    let (angle, wrist, note) = errors(vec![]);
+    assert!(note.contains("template"), "{note}");
+    assert!(angle > 1.0 && wrist > 0.005, "{angle} deg, {wrist} m");
 }
 
 /// ADT: a sequence in projectaria_tools' documented layout (Skeleton_T.json with the 51 labelled joints,

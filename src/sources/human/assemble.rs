@@ -75,7 +75,18 @@ pub(super) fn hand_episode(
     path: &Path,
     distal_splay: bool,
 ) -> Result<Episode, SourceError> {
-    let skeleton = HandSkeleton::builtin();
+    let owned;
+    let skeleton = match &track {
+        HandTrack::Mano(ManoTrack {
+            geometry: Some(g), ..
+        }) => {
+            owned = HandSkeleton::from_rest(g).map_err(|e| {
+                SourceError::format(path, format!("the MANO model's rest geometry: {e}"))
+            })?;
+            &owned
+        }
+        _ => HandSkeleton::builtin(),
+    };
     let side = track.side();
     let (samples, channels) = match track {
         HandTrack::Mano(track) => {
@@ -83,7 +94,7 @@ pub(super) fn hand_episode(
             meta.insert("side".into(), side.as_str().into());
             meta.insert(
                 "wrist_translation".into(),
-                "the MANO wrist joint, trans + J_0 (mean-shape template J_0)".into(),
+                "the MANO wrist joint, trans + J_0 (J_0 of the joint frames' rest geometry)".into(),
             );
             let mut samples = Vec::with_capacity(track.frames.len());
             for f in &track.frames {

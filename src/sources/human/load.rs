@@ -31,6 +31,29 @@ pub fn auto_stride(width: usize, height: usize) -> usize {
 }
 
 impl HumanSource {
+    /// A MANO track on the rest geometry of the user's model for its hand and shape, when one is given.
+    fn mano_track(&self, mut track: ManoTrack) -> HandTrack {
+        let note = match self.models.get(track.side) {
+            Some(m) => match &m.shape {
+                Ok(shape) => {
+                    track.geometry = Some(Box::new(shape.rest_geometry(&track.betas, track.side)));
+                    format!(
+                        "J_regressor . (v_template + shapedirs . beta) of {} ({} betas)",
+                        m.path.display(),
+                        track.betas.len()
+                    )
+                }
+                Err(e) => format!(
+                    "MANO's mean-shape template (human/hand_skeleton.toml): the shape of {} could not be read: {e}",
+                    m.path.display()
+                ),
+            },
+            None => "MANO's mean-shape template (human/hand_skeleton.toml)".into(),
+        };
+        track.metadata.insert("joint_frames".into(), note);
+        HandTrack::Mano(track)
+    }
+
     pub(super) fn rate(&self, format: HumanFormat) -> f64 {
         self.options.rate.unwrap_or_else(|| default_rate(format))
     }
@@ -61,7 +84,7 @@ impl HumanSource {
                     meta.insert("frame".into(), "ARCTIC world frame (m)".into());
                     episodes.push(hand_episode(
                         unit,
-                        HandTrack::Mano(t),
+                        self.mano_track(t),
                         Vec::new(),
                         None,
                         meta,
@@ -76,7 +99,7 @@ impl HumanSource {
                     meta.insert("frame".into(), "as recorded (m)".into());
                     episodes.push(hand_episode(
                         unit,
-                        HandTrack::Mano(t),
+                        self.mano_track(t),
                         Vec::new(),
                         None,
                         meta,
@@ -101,7 +124,7 @@ impl HumanSource {
                 );
                 episodes.push(hand_episode(
                     unit,
-                    HandTrack::Mano(t),
+                    self.mano_track(t),
                     Vec::new(),
                     None,
                     meta,
@@ -216,8 +239,9 @@ impl HumanSource {
         let mut meta = BTreeMap::new();
         meta.insert("format".into(), "hoi4d".into());
         meta.insert("sequence".into(), sequence.to_string());
-        if let Some(b) = betas.filter(|b| !b.is_empty()) {
-            meta.insert("mano_betas".into(), mano::format_values(&b));
+        let betas = betas.unwrap_or_default();
+        if !betas.is_empty() {
+            meta.insert("mano_betas".into(), mano::format_values(&betas));
         }
         let poses_path = root
             .join("HOI4D_annotations")
@@ -301,6 +325,8 @@ impl HumanSource {
             side,
             frames,
             metadata: BTreeMap::new(),
+            betas,
+            geometry: None,
         };
         let unit = Unit {
             format: HumanFormat::Hoi4d,
@@ -310,7 +336,7 @@ impl HumanSource {
         };
         let mut e = hand_episode(
             &unit,
-            HandTrack::Mano(track),
+            self.mano_track(track),
             clouds,
             poses.as_deref(),
             meta,

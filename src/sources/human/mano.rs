@@ -57,6 +57,10 @@ pub struct ManoTrack {
     pub frames: Vec<ManoFrame>,
     /// Metadata (shape, conventions).
     pub metadata: BTreeMap<String, String>,
+    /// The subject's shape (MANO betas; empty: the mean shape).
+    pub betas: Vec<f64>,
+    /// The rest geometry the joint frames are built on (`None`: the mean-shape template).
+    pub geometry: Option<Box<super::hand_model::RestGeometry>>,
 }
 
 /// The parts of a user's MANO model file that poses need.
@@ -68,6 +72,8 @@ pub struct ManoModel {
     pub hands_components: Vec<[f64; 45]>,
     /// Mean articulation (45).
     pub hands_mean: [f64; 45],
+    /// The shape part (rest joints of any beta), or why it could not be read.
+    pub shape: Result<super::mano_shape::ShapeModel, String>,
 }
 
 impl ManoModel {
@@ -116,6 +122,7 @@ impl ManoModel {
                 .map(|c| std::array::from_fn(|i| c[i]))
                 .collect(),
             hands_mean: std::array::from_fn(|i| mean.values[i]),
+            shape: super::mano_shape::ShapeModel::from_entries(&entries),
         })
     }
 
@@ -420,6 +427,10 @@ pub fn read_arctic(
                 None => "ARCTIC pose relative to MANO's mean pose (hands_mean not added: pass --mano-model to add it)".into(),
             },
         );
+        let betas = arrays
+            .get("shape")
+            .map(|s| s.values.iter().take(10).copied().collect())
+            .unwrap_or_default();
         if let Some(s) = arrays.get("shape") {
             metadata.insert("mano_betas".into(), format_values(&s.values));
         }
@@ -427,6 +438,8 @@ pub fn read_arctic(
             side,
             frames,
             metadata,
+            betas,
+            geometry: None,
         });
     }
     tracks.sort_by_key(|t| t.side);
@@ -613,6 +626,8 @@ pub fn read_mano_npz(path: &Path, models: &ManoModels) -> Result<Vec<ManoTrack>,
             side,
             frames,
             metadata,
+            betas: get("betas").map(|b| b.values.clone()).unwrap_or_default(),
+            geometry: None,
         });
     }
     if tracks.is_empty() {
@@ -700,6 +715,8 @@ pub fn read_dexycb(
         side,
         frames,
         metadata,
+        betas: Vec::new(),
+        geometry: None,
     })
 }
 
@@ -770,6 +787,7 @@ mod tests {
             path: "m.pkl".into(),
             hands_components: comps,
             hands_mean: [0.1; 45],
+            shape: Err("none".into()),
         };
         let p = model.pose_from_pca(&[1.0, -0.5]).unwrap();
         assert_eq!((p[0], p[1], p[2]), (2.1, -0.9, 0.1));

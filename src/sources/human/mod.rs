@@ -35,6 +35,7 @@ pub mod hand_model;
 pub mod keypoints;
 mod load;
 pub mod mano;
+pub mod mano_shape;
 pub mod pickle;
 pub mod samples;
 pub mod scan;

@@ -196,6 +196,57 @@ pub fn array(v: &Value) -> Result<PyArray, String> {
     Err(format!("expected a float array, found {}", describe(v)))
 }
 
+/// Reads an integer array (int32 or int64 items, by item size) from a pickled `ndarray`, e.g. the
+/// `indices` / `indptr` of a pickled scipy sparse matrix.
+pub fn int_array(v: &Value) -> Result<(Vec<usize>, Vec<i64>), String> {
+    let (shape, data, big) = match v {
+        Value::Tuple(t) if t.len() == 5 => match (shape_of(&t[1]), &t[4]) {
+            (Some(shape), Value::Bytes(data)) => (shape, data, big_endian(&t[2])),
+            _ => return Err(format!("expected an integer array, found {}", describe(v))),
+        },
+        Value::Tuple(t) if t.len() == 4 => match (&t[0], shape_of(&t[2])) {
+            (Value::Bytes(data), Some(shape)) => (shape, data, big_endian(&t[1])),
+            _ => return Err(format!("expected an integer array, found {}", describe(v))),
+        },
+        _ => return Err(format!("expected an integer array, found {}", describe(v))),
+    };
+    let n: usize = shape.iter().product();
+    if n == 0 {
+        return Ok((shape, Vec::new()));
+    }
+    let values = match data.len().checked_div(n) {
+        Some(4) if data.len() == 4 * n => data
+            .chunks_exact(4)
+            .map(|c| {
+                let b = [c[0], c[1], c[2], c[3]];
+                i64::from(if big {
+                    i32::from_be_bytes(b)
+                } else {
+                    i32::from_le_bytes(b)
+                })
+            })
+            .collect(),
+        Some(8) if data.len() == 8 * n => data
+            .chunks_exact(8)
+            .map(|c| {
+                let b: [u8; 8] = [c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]];
+                if big {
+                    i64::from_be_bytes(b)
+                } else {
+                    i64::from_le_bytes(b)
+                }
+            })
+            .collect(),
+        _ => {
+            return Err(format!(
+                "array of shape {shape:?} has {} data bytes: expected int32 or int64 items",
+                data.len()
+            ));
+        }
+    };
+    Ok((shape, values))
+}
+
 /// The objects of a pickled object array (`dtype=object`), e.g. what `np.save` writes for a dict.
 pub fn object_array_items(v: &Value) -> Option<&[Value]> {
     match v {
