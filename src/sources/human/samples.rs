@@ -535,12 +535,12 @@ Written by `satdata samples generate` from hand motions made with the project's 
 | path | format | content |
 |---|---|---|
 | `hoi4d/` | HOI4D root | right hand, 30 frames at 15 fps, frames 12-17 without a pose (a gap that splits the episode); 64x48 depth PNGs, `intrin.npy`, `3Dseg/output.log`; task C5/T2 |
-| `arctic/s01/box_grab_01.mano.npy` | ARCTIC | both hands, 45 frames at 30 fps |
+| `arctic/s01/box_grab_01.mano.npy` | ARCTIC | both hands, 45 frames at 30 fps; no mean pose is added (ingest with `--arctic-without-mean`) |
 | `mano_npz/bimanual_wave.npz` | generic MANO npz | both hands, 60 frames at 30 fps; the left hand is invalid in frames 20-35 |
 | `aria/hand_tracking_results.csv` | Aria MPS v2 | 45 rows at 30 Hz; the left hand has confidence -1 in rows 20-30 |
 | `egoexo4d/take_0001.json` | Ego-Exo4D hand annotation | 30 frames; the left hand is not annotated in frames 10-16 |
 | `keypoints/right_pinch.npy` | keypoints npy (T, 21, 3) | 40 frames with `right_pinch.timestamps.npy`; frames 15-17 are NaN (no hand) |
-| `dexcap/recording/` | DexCap raw frames | 6 frames, both hands' joints, 1280x720 depth, chest camera pose |
+| `dexcap/recording/` | DexCap raw frames | 6 frames, both hands' glove joints, wrist quaternions and tracking-camera poses (`pose_2.txt`, `pose_3.txt`) that DexCap's registration maps onto the motion, 1280x720 depth, chest camera pose |
 ";
 
 /// Writes every human sample under `dir` (normally `samples/human`); returns the written top-level paths.
