@@ -4,9 +4,9 @@
 //! Every reader yields [`ManoFrame`]s: the global orientation (axis-angle, canonical hand frame -> the
 //! recording frame), the 45 articulation parameters as axis-angle in MANO's flat-hand convention
 //! (`flat_hand_mean=True`: zero is the flat hand), and MANO's translation `trans`. MANO puts the wrist
-//! joint at `trans + J_0(beta)` (J_0 is the rest wrist of the subject's shape, which only the MANO model
-//! gives), so the floating-wrist translation channels of MANO sources are `trans`: the wrist up to that
-//! constant offset.
+//! joint at `trans + J_0(beta)`: the floating-wrist translation channels of MANO sources are that point,
+//! with `J_0` from the user's model and the subject's betas when a model is given ([`super::mano_shape`]),
+//! else from the mean-shape template.
 //!
 //! ## The generic npz (`satdata ingest human --format mano-npz`)
 //!
