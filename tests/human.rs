@@ -1622,6 +1622,77 @@ fn explicit_format_and_hand_filters() {
 
 /// Python's pickle and numpy are the producers and consumers of these layouts: numpy pickles of
 /// protocols 2, 4 and 5 read here, and the project's pickles, .mano.npy and .npz load in numpy.
+/// A MANO model pickled by Python as the real files are (a scipy sparse `J_regressor`, float arrays
+/// for `v_template` and `shapedirs`; protocols 2 and 5): the rest joints that satdata computes equal
+/// numpy's `J_regressor @ (v_template + shapedirs @ beta)`, and the tips are the template's vertices.
+#[test]
+fn mano_model_with_a_scipy_sparse_regressor_reads_as_numpy_computes_it() {
+    let Some(py) = common::python_with(
+        &["numpy", "scipy"],
+        "MANO model with a scipy sparse J_regressor",
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let script = r#"
+import json, pickle, sys, numpy as np, scipy.sparse as sp
+d = sys.argv[1]
+rng = np.random.default_rng(7)
+v = rng.normal(0, 0.05, (778, 3))
+sd = rng.normal(0, 0.002, (778, 3, 10))
+J = np.zeros((16, 778))
+for j in range(16):
+    idx = rng.choice(778, 6, replace=False)
+    J[j, idx] = rng.random(6)
+    J[j] /= J[j].sum()
+beta = np.linspace(-1.0, 1.0, 10)
+joints = J @ (v + sd @ beta)
+tips = (v + sd @ beta)[[317, 444, 673, 556, 745]]
+for proto, fmt in ((2, "csc"), (5, "csr")):
+    model = {"hands_components": np.eye(45), "hands_mean": np.zeros(45), "v_template": v,
+             "shapedirs": sd, "J_regressor": sp.csc_matrix(J) if fmt == "csc" else sp.csr_matrix(J)}
+    with open(f"{d}/MANO_RIGHT_{proto}.pkl", "wb") as f:
+        pickle.dump(model, f, protocol=proto)
+json.dump({"beta": beta.tolist(), "joints": joints.tolist(), "tips": tips.tolist()}, open(f"{d}/truth.json", "w"))
+"#;
+    let out = Command::new(&py)
+        .args(["-c", script, dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("truth.json")).unwrap())
+            .unwrap();
+    let beta: Vec<f64> = serde_json::from_value(truth["beta"].clone()).unwrap();
+    let joints: Vec<[f64; 3]> = serde_json::from_value(truth["joints"].clone()).unwrap();
+    let tips: Vec<[f64; 3]> = serde_json::from_value(truth["tips"].clone()).unwrap();
+    for proto in [2, 5] {
+        let path = dir.path().join(format!("MANO_RIGHT_{proto}.pkl"));
+        let model = satdata::sources::human::mano::ManoModel::read(&path).unwrap();
+        let shape = model
+            .shape
+            .as_ref()
+            .unwrap_or_else(|e| panic!("protocol {proto}: {e}"));
+        let g = shape.rest_geometry(&beta, Side::Right);
+        for (a, b) in g.joints.iter().zip(&joints) {
+            assert!(
+                (*a - DVec3::from(*b)).length() < 1e-12,
+                "protocol {proto}: {a} vs {b:?}"
+            );
+        }
+        for (a, b) in g.tips.iter().zip(&tips) {
+            assert!(
+                (*a - DVec3::from(*b)).length() < 1e-12,
+                "protocol {proto}: {a} vs {b:?}"
+            );
+        }
+    }
+}
+
 #[test]
 fn python_pickles_and_numpy_interoperate() {
     let Some(py) = common::python_with(&["numpy"], "pickle/numpy interoperability") else {

@@ -22,7 +22,7 @@ if ! pkg-config --exists hdf5 2>/dev/null && [ ! -f /usr/include/hdf5/serial/hdf
 fi
 
 PY="${PYTHON:-python3}"
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, rosbags, zarr, numcodecs, h5py" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, numpy, rosbags, zarr, numcodecs, h5py, scipy" 2>/dev/null; then
   echo "== creating .venv with tests/requirements.txt"
   "$PY" -m venv .venv
   .venv/bin/python -m pip install -q --upgrade pip
