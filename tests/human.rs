@@ -1194,11 +1194,21 @@ fn aria_sample_splits_at_invalid_hands() {
     );
     let m = manifest(&_out);
     assert_eq!(m["totals"]["segments"], 3);
-    // Keypoint episodes: 9 wrist + 15 x (bend, splay).
     let src = HumanSource::new(vec![samples_dir().join("aria")], HumanOptions::default()).unwrap();
     let eps = src.load(&src.list().unwrap()[0]).unwrap();
     // Wrist, MCP / CMC bend and splay, PIP / DIP bend: what keypoints determine.
     assert_eq!(eps[0].joint_names.len(), 29);
+    assert!(eps[0].metadata["distal_splay"].contains("bend only"));
+    // --keypoint-distal-splay adds the PIP / DIP splay estimate: 9 wrist + 15 x (bend, splay).
+    let opts = HumanOptions {
+        distal_splay: true,
+        ..HumanOptions::default()
+    };
+    let src = HumanSource::new(vec![samples_dir().join("aria")], opts).unwrap();
+    let all = src.load(&src.list().unwrap()[0]).unwrap();
+    assert_eq!(all[0].joint_names.len(), 39);
+    assert!(all[0].joint_names.contains(&"index2.splay".to_string()));
+    assert!(all[0].metadata["distal_splay"].contains("parent's twist"));
     assert_eq!(eps[1].frames(), 45 - 11);
     // A higher threshold drops the right hand's early rows (confidence 0.9 + 0.001 k).
     let opts = HumanOptions {
