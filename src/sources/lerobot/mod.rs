@@ -172,7 +172,7 @@ impl LerobotSource {
                 f.dtype == "float32" && f.shape.len() == 1 && f.width() % 3 == 0 && f.width() > 0
             })
             .map(|f| f.width());
-        let t = table::Table::read(
+        let t = table::Table::read_where(
             &path,
             &columns,
             &[
@@ -182,6 +182,7 @@ impl LerobotSource {
                 POINTCLOUD_COUNT,
                 POINTCLOUD_RGB,
             ],
+            Some(("episode_index", entry.index)),
         )?;
         let episode_index = t.ints("episode_index")?;
         let frame_index = t.ints("frame_index")?;

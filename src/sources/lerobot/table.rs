@@ -28,9 +28,44 @@ fn format(path: &Path, message: impl Into<String>) -> SourceError {
 impl Table {
     /// Reads the named columns of `path` (all of them must exist; `optional` ones may be absent).
     pub fn read(path: &Path, columns: &[&str], optional: &[&str]) -> Result<Table, SourceError> {
+        Self::read_where(path, columns, optional, None)
+    }
+
+    /// Like [`Table::read`], skipping the row groups whose statistics show that the int64 column `filter.0`
+    /// never equals `filter.1` (the rows of one episode in a file of many); row groups without statistics
+    /// are read.
+    pub fn read_where(
+        path: &Path,
+        columns: &[&str],
+        optional: &[&str],
+        filter: Option<(&str, i64)>,
+    ) -> Result<Table, SourceError> {
         let file = File::open(path).map_err(SourceError::io(path))?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+        let mut builder = ParquetRecordBatchReaderBuilder::try_new(file)
             .map_err(|e| format(path, format!("not a readable Parquet file: {e}")))?;
+        if let Some((column, value)) = filter {
+            let meta = builder.metadata().clone();
+            let leaf = meta
+                .file_metadata()
+                .schema_descr()
+                .columns()
+                .iter()
+                .position(|c| c.path().string() == column);
+            if let Some(leaf) = leaf {
+                let groups: Vec<usize> = (0..meta.num_row_groups())
+                    .filter(|&g| match meta.row_group(g).column(leaf).statistics() {
+                        Some(parquet::file::statistics::Statistics::Int64(st)) => {
+                            match (st.min_opt(), st.max_opt()) {
+                                (Some(lo), Some(hi)) => *lo <= value && value <= *hi,
+                                _ => true,
+                            }
+                        }
+                        _ => true,
+                    })
+                    .collect();
+                builder = builder.with_row_groups(groups);
+            }
+        }
         let schema = builder.schema().clone();
         let mut roots = Vec::new();
         for c in columns {
