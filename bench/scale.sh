@@ -5,7 +5,8 @@
 #   2. `satdata merge` time as a function of the number of parts (the parts made beforehand, not timed).
 # Both results are checked byte-identical to the single-process dataset.
 #
-# Usage: bench/scale.sh            (PROFILE=fast by default; EPISODES, SECONDS_PER_EPISODE, POINTS to resize)
+# Usage: bench/scale.sh   (PROFILE=fast by default, or SATDATA_BIN=BINARY; EPISODES, SECONDS_PER_EPISODE, POINTS
+#        resize the input)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,9 +16,13 @@ SECONDS_PER_EPISODE="${SECONDS_PER_EPISODE:-10}"
 POINTS="${POINTS:-1024}"
 PY="${SATDATA_PYTHON:-.venv/bin/python}"
 
-cargo build --quiet --profile "$PROFILE" --features stats
 TARGET_DIR="$(cargo metadata --format-version 1 --no-deps | "$PY" -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')"
-BIN="$TARGET_DIR/$PROFILE/satdata"
+if [ -n "${SATDATA_BIN:-}" ]; then
+  BIN="$SATDATA_BIN"                       # a binary built already
+else
+  cargo build --quiet --profile "$PROFILE"
+  BIN="$TARGET_DIR/$PROFILE/satdata"
+fi
 OUT="$TARGET_DIR/bench-data/scale"
 rm -rf "$OUT"
 mkdir -p "$OUT"
@@ -26,7 +31,7 @@ ARGS=(synthetic -e xhand_right,allegro_right,shadow_right,inspire_right --episod
       --seconds "$SECONDS_PER_EPISODE" -N "$POINTS")
 
 now() { "$PY" -c 'import time; print(time.perf_counter())'; }
-field() { "$PY" -c "import json, sys; print(json.load(open('$1'))$2)"; }
+field() { "$PY" -c "import json, sys; v = json.load(open('$1'))$2; print(f'{v:.2f}' if isinstance(v, float) else v)"; }
 same() {  # same DIR_A DIR_B: every file byte-identical
   (cd "$1" && find . -type f | sort | xargs sha256sum) > "$OUT/a.sums"
   (cd "$2" && find . -type f | sort | xargs sha256sum) > "$OUT/b.sums"
@@ -94,9 +99,9 @@ Input: ${ARGS[*]} (T=16, T_o=2): $FRAMES frames, $SAMPLES samples, $((BYTES / 10
 |---|---|---|---|---|
 | one process, rayon on $(nproc) threads | $ONE | $(rate "$FRAMES" "$ONE") | - | - |
 | Ray, 2 workers x 1 thread, 2 parts (whole command) | $RAY_WALL | $(rate "$FRAMES" "$RAY_WALL") | $RAY_MERGE | $RAY_SAME |
-| Ray, 2 parts: tasks only | $RAY_PARTS | $(rate "$FRAMES" "$RAY_PARTS") | | |
+| Ray, 2 parts: tasks only (submit to last part done) | $RAY_PARTS | $(rate "$FRAMES" "$RAY_PARTS") | | |
 | Ray, 2 workers x 1 thread, 8 parts (whole command) | $RAY8_WALL | $(rate "$FRAMES" "$RAY8_WALL") | $RAY8_MERGE | $RAY8_SAME |
-| Ray, 8 parts: tasks only | $RAY8_PARTS | $(rate "$FRAMES" "$RAY8_PARTS") | | |
+| Ray, 8 parts: tasks only (submit to last part done) | $RAY8_PARTS | $(rate "$FRAMES" "$RAY8_PARTS") | | |
 | one part (0/2) alone, 1 thread | $PART_S | $(rate "$PART_FRAMES" "$PART_S") | - | - |
 
 | parts merged | merge s | samples/s | same bytes |

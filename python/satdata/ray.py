@@ -190,8 +190,9 @@ def _run_tasks(
     remote_fn: Callable[..., Any],
     calls: List[tuple],
     describe: Callable[[dict], str],
-) -> List[dict]:
-    """Submits one task per part and reports each as it finishes; results in part order."""
+) -> tuple:
+    """Submits one task per part and reports each as it finishes; returns the results in part order and
+    the seconds from submitting the first task to the end of the last (Ray's start-up not included)."""
     import ray
 
     started_here = False
@@ -224,7 +225,7 @@ def _run_tasks(
                     f"{time.perf_counter() - started:.1f} s): {describe(results[k])}",
                     opts,
                 )
-        return [r for r in results if r is not None]
+        return [r for r in results if r is not None], time.perf_counter() - started
     finally:
         if started_here:
             ray.shutdown()
@@ -242,14 +243,12 @@ def ingest(opts: DriverOptions) -> dict:
     sizes = ", ".join(f"{len(p['units'])}" for p in plan["parts"])
     _log(f"{len(plan['units'])} units in {opts.parts} parts (units per part: {sizes}); parts in {work}", opts)
     outs = [str(work / f"part-{i:05d}") for i in range(opts.parts)]
-    started = time.perf_counter()
-    results = _run_tasks(
+    results, tasks_seconds = _run_tasks(
         opts,
         _ingest_part,
         [(binary, args, i, opts.parts, outs[i], opts.cpus_per_task, os.getcwd()) for i in range(opts.parts)],
         lambda r: f"{r['episodes']} episodes, {r['samples']} samples, {r['frames']} frames in {r['task_seconds']:.1f} s",
     )
-    tasks_seconds = time.perf_counter() - started
     merge_cmd = [binary, "--json", "merge", *outs, "--out", str(out)]
     if opts.overwrite:
         merge_cmd.append("--overwrite")
@@ -285,7 +284,7 @@ def stats(opts: DriverOptions) -> str:
     work = (opts.work or Path(datasets[0]).resolve().with_name(Path(datasets[0]).name + ".stats-parts")).resolve()
     work.mkdir(parents=True, exist_ok=True)
     files = [str(work / f"stats-{i:05d}.bin") for i in range(opts.parts)]
-    _run_tasks(
+    _ = _run_tasks(
         opts,
         _stats_part,
         [

@@ -310,7 +310,7 @@ pub fn run(cli: &Cli, cmd: &IngestCommand, out: &Output) -> anyhow::Result<ExitC
         }
     };
     progress.finish_and_clear();
-    report(&summary, filter.as_ref(), out)?;
+    report(&summary, filter.as_ref(), out, common.part.is_some())?;
     if let Some(r) = &robot
         && !out.quiet
     {
@@ -468,7 +468,12 @@ fn progress_bar(out: &Output) -> ProgressBar {
     bar
 }
 
-fn report(s: &RunSummary, filter: Option<&FilterCounts>, out: &Output) -> anyhow::Result<()> {
+fn report(
+    s: &RunSummary,
+    filter: Option<&FilterCounts>,
+    out: &Output,
+    part: bool,
+) -> anyhow::Result<()> {
     if out.json {
         let mut v = serde_json::to_value(s)?;
         if let (Some(f), Some(obj)) = (filter, v.as_object_mut()) {
@@ -501,7 +506,7 @@ fn report(s: &RunSummary, filter: Option<&FilterCounts>, out: &Output) -> anyhow
             f.kept, f.dropped
         ));
     }
-    if s.episodes == 0 {
+    if s.episodes == 0 && !part {
         eprintln!("satdata: error: no episode could be written");
     }
     Ok(())
