@@ -31,13 +31,13 @@ if [ "$what" = stats ]; then
 fi
 if [ "$what" = loader ]; then
   # The layout benchmark's rows (benches/shard_layout.rs: synthetic Shadow hand with mimic joints, 24 joints,
-  # T = 64, stride 1, T_o = 2 x N = 1,024 points from 4,096-point clouds, row groups of 256), 8 times as many
-  # episodes: 20,160 rows, about 250 MB of shards, larger than the loader's shuffle window.
+  # T = 64, stride 1, T_o = 2 x N = 1,024 points from 4,096-point clouds, row groups of 256), 4 times as many
+  # episodes: 10,080 rows, about 125 MB of shards, larger than the loader's shuffle window.
   data="${CARGO_TARGET_DIR:-target}/bench-data/loader/dataset"
   cargo build --profile fast -p satdata -p satdata-trainer --bins
   bin="${CARGO_TARGET_DIR:-target}/fast"
   if [ ! -f "$data/manifest.json" ]; then
-    "$bin/satdata" ingest synthetic -e shadow_right --episodes 48 --seconds 14 --rate 30 --cloud-rate 30 \
+    "$bin/satdata" ingest synthetic -e shadow_right --episodes 24 --seconds 14 --rate 30 --cloud-rate 30 \
       --cloud-points 4096 --include-mimic -T 64 --max-pad 63 --stride 1 -N 1024 --row-group-rows 256 \
       --out "$data" --overwrite --quiet
   fi

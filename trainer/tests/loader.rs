@@ -787,7 +787,7 @@ fn bad_inputs_are_clear_errors() {
         r#"{"format": "satdata-mixture", "version": 1, "datasets": [{"path": "a", "weight": 2}]}"#,
     )
     .unwrap();
-    let m = Mixture::from_paths(&[mix.clone()]).unwrap();
+    let m = Mixture::from_paths(std::slice::from_ref(&mix)).unwrap();
     assert_eq!(m.datasets[0].path, tmp.path().join("a"));
     assert_eq!(m.datasets[0].weight, Some(2.0));
     std::fs::write(

@@ -242,7 +242,7 @@ pub fn streams(
 
 fn finish(mut out: Vec<Stream>, pooled: bool) -> Result<(Vec<Stream>, bool), LoaderError> {
     let total: f64 = out.iter().map(|s| s.probability).sum();
-    if out.is_empty() || out.iter().all(|s| s.rows == 0) || !(total > 0.0) {
+    if out.is_empty() || out.iter().all(|s| s.rows == 0) || total.is_nan() || total <= 0.0 {
         return Err(LoaderError::Empty {
             message: "no stream with samples and a positive weight".to_string(),
         });

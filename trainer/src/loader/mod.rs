@@ -264,9 +264,6 @@ impl Loader {
                 message: "the datasets hold no readable samples".to_string(),
             });
         }
-        if pooled && epoch_len != total && o.epoch_samples.is_some() {
-            // A pooled epoch is one pass; a different size needs the weighted draw.
-        }
         let normalizers = match o.normalize {
             None => None,
             Some(mode) => {

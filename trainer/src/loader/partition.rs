@@ -160,7 +160,7 @@ mod tests {
                 Remainder::Drop => assert_eq!(seen.len(), before, "no duplicate"),
                 Remainder::Pad => assert_eq!(seen.len(), 23, "everything"),
             }
-            assert!(seen.len() as u64 >= 23 - parts + 1);
+            assert!(seen.len() as u64 > 23 - parts);
         }
     }
 

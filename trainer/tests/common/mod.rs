@@ -12,6 +12,7 @@ use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 /// A synthetic dataset: `episodes` episodes of `seconds` per embodiment at 30 fps, T = 8, T_o = 2,
 /// N = 64 points (clouds at 15 Hz when `clouds`), row groups of `row_group_rows`, shards of about
 /// `shard_bytes`.
+#[allow(clippy::too_many_arguments)]
 pub fn dataset(
     dir: &Path,
     embodiments: &[&str],
