@@ -1,7 +1,7 @@
 //! Inputs: dataset directories and mixture files, the checks that let datasets be mixed (format version,
 //! T, T_o, N, codebook), and the verification of every shard against its manifest entry before it is read.
 //!
-//! A mixture file is JSON (`schemas/mixture-v1.md`):
+//! A mixture file is JSON (described in `trainer/README.md`):
 //! `{"format": "satdata-mixture", "version": 1, "datasets": [{"path": "../a", "weight": 2.0}, ...],
 //! "normalization": "norm.json"}`; relative paths are relative to the file's directory.
 
