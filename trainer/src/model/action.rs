@@ -4,9 +4,9 @@
 use candle_core::Tensor;
 use candle_nn::{Embedding, Linear, Module, VarBuilder};
 
-use super::config::SatConfig;
-use super::nn::Mlp;
 use super::ModelError;
+use super::config::SatConfig;
+use super::nn::{Mlp, embedding, linear};
 
 /// Action tokens of width d_feat.
 #[derive(Debug, Clone)]
@@ -23,16 +23,21 @@ impl ActionTokenizer {
     pub fn new(cfg: &SatConfig, vb: VarBuilder) -> Result<ActionTokenizer, ModelError> {
         let d = cfg.d_feat;
         let sizes = [cfg.embodiments, cfg.functions, cfg.rotations];
-        let t = |i: usize| candle_nn::embedding(sizes[i], d, vb.pp(TABLES[i]));
+        let t = |i: usize| embedding(sizes[i], d, vb.pp(TABLES[i]));
         Ok(ActionTokenizer {
             mlp: Mlp::new(&[cfg.horizon, cfg.action_hidden, d], vb.pp("traj"))?,
             tables: [t(0)?, t(1)?, t(2)?],
-            state: candle_nn::linear(1, d, vb.pp("state"))?,
+            state: linear(1, d, vb.pp("state"))?,
         })
     }
 
     /// [B, D, T] noisy trajectories, [B, D, 3] ids, [B, D] state -> [B, D, d_feat].
-    pub fn forward(&self, traj: &Tensor, ids: &Tensor, state: &Tensor) -> Result<Tensor, ModelError> {
+    pub fn forward(
+        &self,
+        traj: &Tensor,
+        ids: &Tensor,
+        state: &Tensor,
+    ) -> Result<Tensor, ModelError> {
         let (b, d, _) = traj.dims3()?;
         let mut x = self.mlp.forward(traj)?;
         for (k, table) in self.tables.iter().enumerate() {

@@ -84,10 +84,20 @@ impl HostBatch {
 
     /// The rows `rows` of this batch as a new batch, re-padded to their own largest D_a.
     pub fn select(&self, rows: &[usize]) -> HostBatch {
-        let (d, t, to, m) = (self.d_max, self.horizon, self.obs_horizon, self.points_per_cloud);
+        let (d, t, to, m) = (
+            self.d_max,
+            self.horizon,
+            self.obs_horizon,
+            self.points_per_cloud,
+        );
         let d_new = rows
             .iter()
-            .map(|&r| self.token_mask[r * d..(r + 1) * d].iter().filter(|&&v| v).count())
+            .map(|&r| {
+                self.token_mask[r * d..(r + 1) * d]
+                    .iter()
+                    .filter(|&&v| v)
+                    .count()
+            })
             .max()
             .unwrap_or(0)
             .max(1);
@@ -109,13 +119,21 @@ impl HostBatch {
                 });
                 out.token_mask.push(real && self.token_mask[r * d + j]);
                 for k in 0..3 {
-                    out.ids.push(if real { self.ids[(r * d + j) * 3 + k] } else { 0 });
+                    out.ids.push(if real {
+                        self.ids[(r * d + j) * 3 + k]
+                    } else {
+                        0
+                    });
                 }
-                out.state.push(if real { self.state[r * d + j] } else { 0.0 });
+                out.state
+                    .push(if real { self.state[r * d + j] } else { 0.0 });
             }
-            out.action_mask.extend_from_slice(&self.action_mask[r * t..(r + 1) * t]);
-            out.points.extend_from_slice(&self.points[r * to * m * 3..(r + 1) * to * m * 3]);
-            out.point_counts.extend_from_slice(&self.point_counts[r * to..(r + 1) * to]);
+            out.action_mask
+                .extend_from_slice(&self.action_mask[r * t..(r + 1) * t]);
+            out.points
+                .extend_from_slice(&self.points[r * to * m * 3..(r + 1) * to * m * 3]);
+            out.point_counts
+                .extend_from_slice(&self.point_counts[r * to..(r + 1) * to]);
             out.instruction.push(self.instruction[r].clone());
             out.instruction_id.push(self.instruction_id[r]);
             if let Some(e) = self.embodiment.get(r) {
@@ -173,7 +191,11 @@ impl ModelBatch {
     }
 
     /// Moves a host batch onto `device`, keeping the first `points` points of every cloud (the FPS prefix).
-    pub fn from_host(host: &HostBatch, points: usize, device: &Device) -> Result<ModelBatch, ModelError> {
+    pub fn from_host(
+        host: &HostBatch,
+        points: usize,
+        device: &Device,
+    ) -> Result<ModelBatch, ModelError> {
         host.check()?;
         let (b, d, t, to, n) = (
             host.batch_size,
@@ -197,7 +219,11 @@ impl ModelBatch {
                 .flat_map(|c| c[..points * 3].iter().copied())
                 .collect()
         };
-        let f = |v: &[bool]| v.iter().map(|&x| if x { 1f32 } else { 0.0 }).collect::<Vec<f32>>();
+        let f = |v: &[bool]| {
+            v.iter()
+                .map(|&x| if x { 1f32 } else { 0.0 })
+                .collect::<Vec<f32>>()
+        };
         let ids: Vec<u32> = host.ids.iter().map(|&v| v as u32).collect();
         Ok(ModelBatch {
             actions: Tensor::from_vec(host.actions.clone(), (b, d, t), device)?,
@@ -248,7 +274,10 @@ pub fn stack(parts: &[&HostBatch]) -> Result<HostBatch, ModelError> {
             return Err(ModelError::Batch {
                 field: "horizon/obs_horizon/points".into(),
                 expected: format!("T={t}, T_o={to}, M={m} like the first part"),
-                got: format!("T={}, T_o={}, M={}", p.horizon, p.obs_horizon, p.points_per_cloud),
+                got: format!(
+                    "T={}, T_o={}, M={}",
+                    p.horizon, p.obs_horizon, p.points_per_cloud
+                ),
             });
         }
         let d = p.d_max;
@@ -256,7 +285,8 @@ pub fn stack(parts: &[&HostBatch]) -> Result<HostBatch, ModelError> {
             for j in 0..d_max {
                 if j < d {
                     let k = r * d + j;
-                    out.actions.extend_from_slice(&p.actions[k * t..(k + 1) * t]);
+                    out.actions
+                        .extend_from_slice(&p.actions[k * t..(k + 1) * t]);
                     out.token_mask.push(p.token_mask[k]);
                     out.ids.extend_from_slice(&p.ids[k * 3..k * 3 + 3]);
                     out.state.push(p.state[k]);

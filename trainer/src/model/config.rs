@@ -111,7 +111,10 @@ impl SatConfig {
             || self.rotations == 0
             || self.instructions == 0
         {
-            return bad("embodiments/functions/rotations/instructions", "positive table sizes".into());
+            return bad(
+                "embodiments/functions/rotations/instructions",
+                "positive table sizes".into(),
+            );
         }
         Ok(())
     }

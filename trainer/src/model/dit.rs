@@ -4,9 +4,9 @@
 use candle_core::{D, Tensor};
 use candle_nn::{Linear, Module, VarBuilder};
 
-use super::config::SatConfig;
-use super::nn::{Mlp, layer_norm};
 use super::ModelError;
+use super::config::SatConfig;
+use super::nn::{Mlp, layer_norm, linear};
 
 const EPS: f64 = 1e-6;
 
@@ -25,10 +25,10 @@ impl Block {
     pub fn new(cfg: &SatConfig, vb: VarBuilder) -> Result<Block, ModelError> {
         let w = cfg.width();
         Ok(Block {
-            qkv: candle_nn::linear(w, 3 * w, vb.pp("qkv"))?,
-            out: candle_nn::linear(w, w, vb.pp("proj"))?,
+            qkv: linear(w, 3 * w, vb.pp("qkv"))?,
+            out: linear(w, w, vb.pp("proj"))?,
             mlp: Mlp::new(&[w, cfg.mlp_ratio * w, w], vb.pp("mlp"))?,
-            ada: candle_nn::linear(cfg.cond_dim, 6 * w, vb.pp("ada"))?,
+            ada: linear(cfg.cond_dim, 6 * w, vb.pp("ada"))?,
             heads: cfg.heads,
         })
     }
@@ -43,7 +43,14 @@ impl Block {
         Ok((&x + m[5].broadcast_mul(&self.mlp.forward(&h)?)?)?)
     }
 
-    fn attention(&self, h: &Tensor, bias: &Tensor, b: usize, s: usize, w: usize) -> Result<Tensor, ModelError> {
+    fn attention(
+        &self,
+        h: &Tensor,
+        bias: &Tensor,
+        b: usize,
+        s: usize,
+        w: usize,
+    ) -> Result<Tensor, ModelError> {
         let hd = w / self.heads;
         let qkv = self
             .qkv
@@ -77,7 +84,13 @@ pub fn attention_allowed(valid: &[bool], n_obs: usize, s: usize, i: usize, j: us
 }
 
 /// Builds the additive bias from per-token validity (`valid` is [B * S]).
-pub fn attention_bias(valid: &[bool], b: usize, s: usize, n_obs: usize, device: &candle_core::Device) -> Result<Tensor, ModelError> {
+pub fn attention_bias(
+    valid: &[bool],
+    b: usize,
+    s: usize,
+    n_obs: usize,
+    device: &candle_core::Device,
+) -> Result<Tensor, ModelError> {
     let mut v = vec![0f32; b * s * s];
     for bi in 0..b {
         let row = &valid[bi * s..(bi + 1) * s];

@@ -10,6 +10,7 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder};
 use candle_transformers::models::t5;
 
 use super::ModelError;
+use super::nn::{embedding, linear};
 use super::config::SatConfig;
 
 /// The encoder of instructions.
@@ -64,7 +65,7 @@ pub fn t5_files(dir: &Path) -> [PathBuf; 3] {
 impl Language {
     /// The offline table, under `vb`.
     pub fn table(cfg: &SatConfig, vb: VarBuilder) -> Result<Language, ModelError> {
-        Ok(Language::Table(candle_nn::embedding(
+        Ok(Language::Table(embedding(
             cfg.instructions,
             cfg.width(),
             vb.pp("instruction"),
@@ -73,15 +74,29 @@ impl Language {
 
     /// A T5 encoder read from `dir` (frozen; its weights stay outside `vb`), with a learned projection
     /// d_model -> width under `vb`.
-    pub fn t5(cfg: &SatConfig, dir: &Path, vb: VarBuilder, device: &Device) -> Result<Language, ModelError> {
+    pub fn t5(
+        cfg: &SatConfig,
+        dir: &Path,
+        vb: VarBuilder,
+        device: &Device,
+    ) -> Result<Language, ModelError> {
         let [config, weights, tokenizer] = t5_files(dir);
-        let read = |p: &Path| std::fs::read(p).map_err(|e| ModelError::T5 { path: p.to_path_buf(), message: e.to_string() });
-        let t5cfg: t5::Config = serde_json::from_slice(&read(&config)?).map_err(|e| ModelError::T5 {
-            path: config.clone(),
-            message: format!("not a T5 config: {e}"),
-        })?;
+        let read = |p: &Path| {
+            std::fs::read(p).map_err(|e| ModelError::T5 {
+                path: p.to_path_buf(),
+                message: e.to_string(),
+            })
+        };
+        let t5cfg: t5::Config =
+            serde_json::from_slice(&read(&config)?).map_err(|e| ModelError::T5 {
+                path: config.clone(),
+                message: format!("not a T5 config: {e}"),
+            })?;
         let vbt = VarBuilder::from_buffered_safetensors(read(&weights)?, DType::F32, device)
-            .map_err(|e| ModelError::T5 { path: weights.clone(), message: e.to_string() })?;
+            .map_err(|e| ModelError::T5 {
+                path: weights.clone(),
+                message: e.to_string(),
+            })?;
         let encoder = t5::T5EncoderModel::load(vbt, &t5cfg).map_err(|e| ModelError::T5 {
             path: weights.clone(),
             message: format!("does not hold the encoder the config describes: {e}"),
@@ -93,7 +108,7 @@ impl Language {
         Ok(Language::T5(Box::new(T5Language {
             encoder: Mutex::new(encoder),
             tokenizer: tok,
-            proj: candle_nn::linear(t5cfg.d_model, cfg.width(), vb.pp("t5_proj"))?,
+            proj: linear(t5cfg.d_model, cfg.width(), vb.pp("t5_proj"))?,
             d_model: t5cfg.d_model,
             max_tokens: cfg.language_tokens.max(1),
             pad_id: t5cfg.pad_token_id as u32,
@@ -134,13 +149,20 @@ impl Language {
                     .iter()
                     .map(|s| t.encode(s.as_deref().unwrap_or("")))
                     .collect::<Result<Vec<_>, _>>()?;
-                let len = encoded.iter().map(|e| e.len() / t.d_model).max().unwrap_or(1).max(1);
+                let len = encoded
+                    .iter()
+                    .map(|e| e.len() / t.d_model)
+                    .max()
+                    .unwrap_or(1)
+                    .max(1);
                 let mut data = vec![0f32; b * len * t.d_model];
                 let mut valid = vec![false; b * len];
                 for (i, e) in encoded.iter().enumerate() {
                     let n = e.len() / t.d_model;
                     data[i * len * t.d_model..i * len * t.d_model + e.len()].copy_from_slice(e);
-                    valid[i * len..i * len + n].iter_mut().for_each(|v| *v = true);
+                    valid[i * len..i * len + n]
+                        .iter_mut()
+                        .for_each(|v| *v = true);
                 }
                 let x = Tensor::from_vec(data, (b, len, t.d_model), &t.device)?;
                 Ok(LanguageTokens {
@@ -161,11 +183,19 @@ impl T5Language {
             return Ok(v.clone());
         }
         drop(cache);
-        let enc = self.tokenizer.encode(text, true).map_err(|e| ModelError::Tokenize {
-            text: text.into(),
-            message: e.to_string(),
-        })?;
-        let mut ids: Vec<u32> = enc.get_ids().iter().copied().take(self.max_tokens).collect();
+        let enc = self
+            .tokenizer
+            .encode(text, true)
+            .map_err(|e| ModelError::Tokenize {
+                text: text.into(),
+                message: e.to_string(),
+            })?;
+        let mut ids: Vec<u32> = enc
+            .get_ids()
+            .iter()
+            .copied()
+            .take(self.max_tokens)
+            .collect();
         if ids.is_empty() {
             ids.push(self.pad_id);
         }

@@ -13,6 +13,7 @@ pub mod action;
 pub mod batch;
 pub mod config;
 pub mod dit;
+pub mod flops;
 pub mod language;
 pub mod nn;
 pub mod point;
@@ -51,7 +52,9 @@ pub enum ModelError {
         got: String,
     },
     /// A codebook or instruction id is outside its embedding table.
-    #[error("{table} id {id} is outside the model's table of {size} rows (the codebook does not match the model)")]
+    #[error(
+        "{table} id {id} is outside the model's table of {size} rows (the codebook does not match the model)"
+    )]
     Id {
         /// Which table.
         table: &'static str,

@@ -6,6 +6,20 @@ use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use super::ModelError;
 use super::rng::Rng;
 
+/// A linear layer `in -> out` (weight `[out, in]`, bias `[out]`) created as zeros: [`init_vars`] sets every
+/// value afterwards (cheaper than drawing candle's default initialisation first).
+pub fn linear(inp: usize, out: usize, vb: VarBuilder) -> candle_core::Result<Linear> {
+    let w = vb.get_with_hints((out, inp), "weight", candle_nn::Init::Const(0.0))?;
+    let b = vb.get_with_hints(out, "bias", candle_nn::Init::Const(0.0))?;
+    Ok(Linear::new(w, Some(b)))
+}
+
+/// An embedding table `[n, d]` created as zeros (see [`linear`]).
+pub fn embedding(n: usize, d: usize, vb: VarBuilder) -> candle_core::Result<candle_nn::Embedding> {
+    let e = vb.get_with_hints((n, d), "embeddings", candle_nn::Init::Const(0.0))?;
+    Ok(candle_nn::Embedding::new(e, d))
+}
+
 /// Point-wise MLP with GELU between layers (none after the last).
 #[derive(Debug, Clone)]
 pub struct Mlp {
@@ -18,7 +32,7 @@ impl Mlp {
         let layers = widths
             .windows(2)
             .enumerate()
-            .map(|(i, w)| candle_nn::linear(w[0], w[1], vb.pp(i.to_string())))
+            .map(|(i, w)| linear(w[0], w[1], vb.pp(i.to_string())))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Mlp { layers })
     }
@@ -88,7 +102,9 @@ pub fn init_vars(varmap: &VarMap, seed: u64) -> Result<(), ModelError> {
                     _ => (n, 1),
                 };
                 let a = (6.0 / (fan_in + fan_out) as f64).sqrt();
-                (0..n).map(|_| ((rng.uniform() * 2.0 - 1.0) * a) as f32).collect()
+                (0..n)
+                    .map(|_| ((rng.uniform() * 2.0 - 1.0) * a) as f32)
+                    .collect()
             }
         };
         var.set(&Tensor::from_vec(values, shape, var.device())?)?;

@@ -5,7 +5,7 @@ use candle_core::{D, DType, Tensor};
 use candle_nn::{Linear, Module, VarBuilder};
 
 use super::config::SatConfig;
-use super::nn::Mlp;
+use super::nn::{Mlp, linear};
 use super::rng::Rng;
 use super::{ModelBatch, ModelError};
 
@@ -41,9 +41,9 @@ impl PointTokenizer {
         let ff = cfg.frame_feat();
         Ok(PointTokenizer {
             local: Mlp::new(&widths, vb.pp("local"))?,
-            local_out: candle_nn::linear(last, ff, vb.pp("local_out"))?,
+            local_out: linear(last, ff, vb.pp("local_out"))?,
             global: Mlp::new(&widths, vb.pp("global"))?,
-            global_out: candle_nn::linear(last, ff, vb.pp("global_out"))?,
+            global_out: linear(last, ff, vb.pp("global_out"))?,
             centre: Mlp::new(&[3, cfg.centre_hidden, ff], vb.pp("centre"))?,
             groups: cfg.groups,
             group_size: cfg.group_size,
@@ -54,7 +54,11 @@ impl PointTokenizer {
 
     /// Tokenizes the batch's clouds. With `shuffle`, the local tokens of every frame are permuted at random
     /// (training augmentation); frames are permuted independently, so the concatenation pairs differ.
-    pub fn forward(&self, batch: &ModelBatch, shuffle: Option<&mut Rng>) -> Result<PointTokens, ModelError> {
+    pub fn forward(
+        &self,
+        batch: &ModelBatch,
+        shuffle: Option<&mut Rng>,
+    ) -> Result<PointTokens, ModelError> {
         let (b, to, m, _) = batch.points.dims4()?;
         if to != self.obs_horizon {
             return Err(ModelError::Batch {
@@ -98,7 +102,11 @@ impl PointTokenizer {
             .map(|&c| if c > 0 { 1.0 } else { 0.0 })
             .collect();
         let valid = (0..b)
-            .map(|i| batch.point_counts_host[i * to..(i + 1) * to].iter().any(|&c| c > 0))
+            .map(|i| {
+                batch.point_counts_host[i * to..(i + 1) * to]
+                    .iter()
+                    .any(|&c| c > 0)
+            })
             .collect();
         let on = Tensor::from_vec(frame_on, (bt, 1), dev)?;
         let global = global.broadcast_mul(&on)?;

@@ -10,7 +10,7 @@ use super::action::ActionTokenizer;
 use super::config::SatConfig;
 use super::dit::{Block, attention_bias, modulate};
 use super::language::Language;
-use super::nn::{Mlp, init_vars, layer_norm};
+use super::nn::{Mlp, init_vars, layer_norm, linear};
 use super::point::PointTokenizer;
 use super::rng::Rng;
 use super::{ModelBatch, ModelError};
@@ -36,7 +36,11 @@ pub struct Sat {
 
 impl std::fmt::Debug for Sat {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Sat(d_feat {}, depth {}, {:?})", self.cfg.d_feat, self.cfg.depth, self.language)
+        write!(
+            f,
+            "Sat(d_feat {}, depth {}, {:?})",
+            self.cfg.d_feat, self.cfg.depth, self.language
+        )
     }
 }
 
@@ -51,7 +55,20 @@ pub struct FlowLoss {
 
 impl Sat {
     /// A freshly initialised model (seeded); with `t5`, the language tokens come from that T5 directory.
-    pub fn new(cfg: &SatConfig, t5: Option<&Path>, device: &Device, seed: u64) -> Result<Sat, ModelError> {
+    pub fn new(
+        cfg: &SatConfig,
+        t5: Option<&Path>,
+        device: &Device,
+        seed: u64,
+    ) -> Result<Sat, ModelError> {
+        let sat = Sat::build(cfg, t5, device)?;
+        init_vars(&sat.varmap, seed)?;
+        Ok(sat)
+    }
+
+    /// The model with every parameter 0 (no initialisation): for counting parameters and for loading weights
+    /// that overwrite every variable.
+    pub fn build(cfg: &SatConfig, t5: Option<&Path>, device: &Device) -> Result<Sat, ModelError> {
         cfg.validate()?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
@@ -62,23 +79,27 @@ impl Sat {
         };
         let sat = Sat {
             points: PointTokenizer::new(cfg, vb.pp("points"))?,
-            obs_proj: candle_nn::linear(d, w, vb.pp("obs_proj"))?,
+            obs_proj: linear(d, w, vb.pp("obs_proj"))?,
             language,
             actions: ActionTokenizer::new(cfg, vb.pp("actions"))?,
-            act_proj: candle_nn::linear(d, w, vb.pp("act_proj"))?,
+            act_proj: linear(d, w, vb.pp("act_proj"))?,
             time: Mlp::new(&[cfg.time_freqs, c, c], vb.pp("time"))?,
             blocks: (0..cfg.depth)
                 .map(|i| Block::new(cfg, vb.pp(format!("blocks.{i:02}"))))
                 .collect::<Result<_, _>>()?,
-            final_ada: candle_nn::linear(c, 2 * w, vb.pp("final.ada"))?,
-            final_hidden: candle_nn::linear(w, w, vb.pp("final.hidden"))?,
-            final_out: candle_nn::linear(w, cfg.horizon, vb.pp("final.out"))?,
+            final_ada: linear(c, 2 * w, vb.pp("final.ada"))?,
+            final_hidden: linear(w, w, vb.pp("final.hidden"))?,
+            final_out: linear(w, cfg.horizon, vb.pp("final.out"))?,
             cfg: cfg.clone(),
             varmap,
             device: device.clone(),
         };
-        init_vars(&sat.varmap, seed)?;
         Ok(sat)
+    }
+
+    /// The language encoder.
+    pub fn language(&self) -> &Language {
+        &self.language
     }
 
     /// The device the model lives on.
@@ -127,9 +148,9 @@ impl Sat {
             &batch.instruction_ids,
             batch.instructions.as_deref(),
         )?;
-        let act = self
-            .act_proj
-            .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
+        let act =
+            self.act_proj
+                .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
         let n_pts = obs.dims()[1];
         let n_obs = n_pts + lang.len;
         let s = n_obs + dm;
@@ -145,7 +166,11 @@ impl Sat {
         for block in &self.blocks {
             x = block.forward(&x, &c, &bias)?;
         }
-        let m = self.final_ada.forward(&c)?.unsqueeze(1)?.chunk(2, D::Minus1)?;
+        let m = self
+            .final_ada
+            .forward(&c)?
+            .unsqueeze(1)?
+            .chunk(2, D::Minus1)?;
         let h = modulate(&layer_norm(&x.narrow(1, n_obs, dm)?, 1e-6)?, &m[0], &m[1])?;
         Ok(self
             .final_out
@@ -172,13 +197,20 @@ impl Sat {
         let err = ((v - target)?.sqr()? * &mask)?;
         let per_count = mask.sum((1, 2))?;
         let per_sample = err.sum((1, 2))?.broadcast_div(&per_count.maximum(1.0)?)?;
-        let loss = err.sum_all()?.broadcast_div(&mask.sum_all()?.maximum(1.0)?)?;
+        let loss = err
+            .sum_all()?
+            .broadcast_div(&mask.sum_all()?.maximum(1.0)?)?;
         Ok(FlowLoss { loss, per_sample })
     }
 
     /// Euler integration of the velocity from tau = 0 (noise drawn from `rng`) to 1 in `steps` steps
     /// (at least 1): the sampled normalized chunks [B, D_max, T], padded tokens zeroed.
-    pub fn sample(&self, batch: &ModelBatch, steps: usize, rng: &mut Rng) -> Result<Tensor, ModelError> {
+    pub fn sample(
+        &self,
+        batch: &ModelBatch,
+        steps: usize,
+        rng: &mut Rng,
+    ) -> Result<Tensor, ModelError> {
         let (b, d, t) = batch.actions.dims3()?;
         let steps = steps.max(1);
         let mut a = Tensor::from_vec(rng.normals(b * d * t), (b, d, t), &self.device)?;

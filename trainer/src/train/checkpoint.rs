@@ -33,7 +33,10 @@ pub struct CheckpointState {
 /// Writes `bytes` to `path` atomically: a temporary file in the same directory, fsync, rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp"));
     let mut f = fs::File::create(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
     f.write_all(bytes).map_err(|e| TrainError::io(&tmp, e))?;
@@ -75,7 +78,10 @@ pub fn save(
     }
     fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
     write_atomic(&tmp.join("model.safetensors"), &safetensors_bytes(model)?)?;
-    write_atomic(&tmp.join("optimizer.safetensors"), &safetensors_bytes(optimizer)?)?;
+    write_atomic(
+        &tmp.join("optimizer.safetensors"),
+        &safetensors_bytes(optimizer)?,
+    )?;
     let json = serde_json::to_vec_pretty(state).map_err(|e| TrainError::Checkpoint {
         path: tmp.clone(),
         message: e.to_string(),
@@ -88,7 +94,10 @@ pub fn save(
     }
     fs::rename(&tmp, &dest).map_err(|e| TrainError::io(&dest, e))?;
     fsync_dir(&root);
-    write_atomic(&run.join("latest"), format!("checkpoints/{name}\n").as_bytes())?;
+    write_atomic(
+        &run.join("latest"),
+        format!("checkpoints/{name}\n").as_bytes(),
+    )?;
     fsync_dir(run);
     Ok(dest)
 }

@@ -62,7 +62,11 @@ impl Normalizer {
         if f.format != "satdata-normalization" {
             return Err(TrainError::Data {
                 dataset: dataset.to_path_buf(),
-                message: format!("{}: format {:?}, expected satdata-normalization", path.display(), f.format),
+                message: format!(
+                    "{}: format {:?}, expected satdata-normalization",
+                    path.display(),
+                    f.format
+                ),
             });
         }
         let mut n = Normalizer::default();
@@ -154,7 +158,11 @@ impl Split {
             let h = u64::from_str_radix(&fnv_hex(&format!("{seed}:{k}")), 16).unwrap_or(0);
             Rng::new(h).uniform()
         };
-        let mut heldout: BTreeSet<String> = episodes.iter().filter(|k| score(k) < fraction).cloned().collect();
+        let mut heldout: BTreeSet<String> = episodes
+            .iter()
+            .filter(|k| score(k) < fraction)
+            .cloned()
+            .collect();
         if fraction > 0.0 && episodes.len() >= 2 {
             if heldout.is_empty() {
                 if let Some(k) = episodes.iter().min_by(|a, b| score(a).total_cmp(&score(b))) {
@@ -243,7 +251,10 @@ pub fn load(
             )));
         }
         if p.points < points {
-            return Err(bad(format!("N = {} points per cloud, the model reads {points}", p.points)));
+            return Err(bad(format!(
+                "N = {} points per cloud, the model reads {points}",
+                p.points
+            )));
         }
         match &first {
             None => {
@@ -269,7 +280,16 @@ pub fn load(
                 let view = SampleView::new(&batch, reader.path());
                 let ids = view.primitive::<arrow_array::types::UInt64Type>("sample_id")?;
                 for (row, s) in view.samples()?.into_iter().enumerate() {
-                    match record(&s, di, ids.value(row), points, horizon, obs_horizon, instruction_table, &data.normalizer) {
+                    match record(
+                        &s,
+                        di,
+                        ids.value(row),
+                        points,
+                        horizon,
+                        obs_horizon,
+                        instruction_table,
+                        &data.normalizer,
+                    ) {
                         Ok(r) => data.records.push(r),
                         Err(why) => data.skipped.push(format!(
                             "{}: sample {} (episode {}): {why}",
@@ -298,15 +318,26 @@ fn record(
 ) -> Result<Record, String> {
     let d = s.tokens.len();
     if d == 0 || s.actions.len() != d * t || s.state.len() != d || s.action_mask.len() != t {
-        return Err(format!("{d} tokens with {} action values, {} states", s.actions.len(), s.state.len()));
+        return Err(format!(
+            "{d} tokens with {} action values, {} states",
+            s.actions.len(),
+            s.state.len()
+        ));
     }
     let mut actions = Vec::with_capacity(d * t);
     let mut state = Vec::with_capacity(d);
     for j in 0..d {
         let (e, ji) = (s.tokens.embodiment[j], s.tokens.index[j]);
-        let missing = || format!("no normalization statistics for embodiment {e} joint {ji} (run `satdata stats`)");
+        let missing = || {
+            format!(
+                "no normalization statistics for embodiment {e} joint {ji} (run `satdata stats`)"
+            )
+        };
         for k in 0..t {
-            actions.push(norm.normalize(e, ji, s.actions[j * t + k]).ok_or_else(missing)?);
+            actions.push(
+                norm.normalize(e, ji, s.actions[j * t + k])
+                    .ok_or_else(missing)?,
+            );
         }
         state.push(norm.normalize(e, ji, s.state[j]).ok_or_else(missing)?);
     }
@@ -319,7 +350,10 @@ fn record(
         for (f, c) in clouds.iter().enumerate().take(to) {
             if let Some(c) = c {
                 if c.xyz.len() < points {
-                    return Err(format!("frame {f} has {} points, the model reads {points}", c.xyz.len()));
+                    return Err(format!(
+                        "frame {f} has {} points, the model reads {points}",
+                        c.xyz.len()
+                    ));
                 }
                 for (i, p) in c.xyz.iter().take(points).enumerate() {
                     pts[(f * points + i) * 3..(f * points + i) * 3 + 3].copy_from_slice(p);
@@ -333,7 +367,11 @@ fn record(
     }
     let mut ids = Vec::with_capacity(d * 3);
     for j in 0..d {
-        ids.extend([s.tokens.embodiment[j], s.tokens.function[j], s.tokens.rotation[j]]);
+        ids.extend([
+            s.tokens.embodiment[j],
+            s.tokens.function[j],
+            s.tokens.rotation[j],
+        ]);
     }
     let instruction = s.instruction.as_deref().map(str::to_string);
     let input = HostBatch {

@@ -76,8 +76,14 @@ pub fn plot_loss(path: &Path, lines: &[MetricsLine]) -> Result<(), TrainError> {
         let err = |e: String| TrainError::Plot(e);
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let x1 = pts.last().map_or(1.0, |p| p.0.max(1.0));
-        let (lo, hi) = pts.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
-        let (lo, hi) = if lo <= hi { (lo - 0.05, hi + 0.05) } else { (-1.0, 1.0) };
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        let (lo, hi) = if lo <= hi {
+            (lo - 0.05, hi + 0.05)
+        } else {
+            (-1.0, 1.0)
+        };
         let area = root.margin(40, 20, 60, 20);
         let mut chart = ChartBuilder::on(&area)
             .build_cartesian_2d(0f64..x1, lo..hi)

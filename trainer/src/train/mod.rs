@@ -9,9 +9,11 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod eval;
 pub mod interim_data;
 pub mod metrics;
 pub mod optim;
+pub mod session;
 pub mod source;
 
 use std::collections::{BTreeMap, HashMap};
@@ -68,7 +70,9 @@ pub enum TrainError {
         message: String,
     },
     /// A dataset has no normalization statistics.
-    #[error("dataset {dataset}: no normalization statistics at {path} (compute them with `satdata stats {dataset}`)")]
+    #[error(
+        "dataset {dataset}: no normalization statistics at {path} (compute them with `satdata stats {dataset}`)"
+    )]
     MissingNormalization {
         /// The dataset.
         dataset: PathBuf,
@@ -153,7 +157,12 @@ impl std::fmt::Debug for Trainer {
 
 impl Trainer {
     /// A fresh run: model initialised from the config's seed.
-    pub fn new(cfg: RunConfig, t5: Option<&Path>, device: &Device, codebook_hash: &str) -> Result<Trainer, TrainError> {
+    pub fn new(
+        cfg: RunConfig,
+        t5: Option<&Path>,
+        device: &Device,
+        codebook_hash: &str,
+    ) -> Result<Trainer, TrainError> {
         let model = Sat::new(&cfg.model, t5, device, cfg.train.seed)?;
         let optim = AdamW::new(sorted_vars(&model.varmap)?, cfg.train.adamw.clone())?;
         Ok(Trainer {
@@ -184,7 +193,9 @@ impl Trainer {
         let (b, d, t) = (batch.batch_size, batch.d_max, batch.horizon);
         let noise = self.rng.normals(b * d * t);
         let tau: Vec<f32> = (0..b).map(|_| self.rng.uniform() as f32).collect();
-        let fl = self.model.flow_loss(&mb, &noise, &tau, Some(&mut self.rng))?;
+        let fl = self
+            .model
+            .flow_loss(&mb, &noise, &tau, Some(&mut self.rng))?;
         let grads = fl.loss.backward()?;
         let (norm, clipped) = self.optim.clip(&grads, self.cfg.train.grad_clip)?;
         let lr = self.lr();
@@ -245,7 +256,11 @@ impl Trainer {
                 .get(&name)
                 .ok_or_else(|| refuse(format!("has no weights `{name}`")))?;
             if t.shape() != var.shape() {
-                return Err(refuse(format!("weights `{name}` have shape {:?}, the model {:?}", t.dims(), var.dims())));
+                return Err(refuse(format!(
+                    "weights `{name}` have shape {:?}, the model {:?}",
+                    t.dims(),
+                    var.dims()
+                )));
             }
             var.set(t)?;
         }
@@ -254,7 +269,11 @@ impl Trainer {
 
     /// Restores everything for an exact resume: weights, optimizer moments, step, generator, and the
     /// source's state.
-    pub fn resume(&mut self, ck: &Checkpoint, source: &mut dyn BatchSource) -> Result<(), TrainError> {
+    pub fn resume(
+        &mut self,
+        ck: &Checkpoint,
+        source: &mut dyn BatchSource,
+    ) -> Result<(), TrainError> {
         self.load_weights(ck)?;
         self.optim
             .load_state(&ck.optimizer, ck.state.optimizer_t)
@@ -278,6 +297,8 @@ impl Trainer {
 
 /// Hooks of a training run (progress display, Ctrl-C).
 pub trait TrainObserver {
+    /// Before the first step: steps already done and the step the run ends at.
+    fn on_start(&mut self, _done: u64, _until: u64) {}
     /// After every step.
     fn on_step(&mut self, _stats: &StepStats, _samples_per_s: f64) {}
     /// After every checkpoint.
@@ -331,6 +352,7 @@ pub fn run(
     let (mut first, mut last) = (f32::NAN, f32::NAN);
     let mut checkpoint = None;
     let mut interrupted = false;
+    observer.on_start(start, until);
     while trainer.step < until {
         let batch = source.next_batch()?;
         let stats = trainer.train_step(&batch)?;
@@ -344,7 +366,10 @@ pub fn run(
         if t.log_every > 0 && stats.step % t.log_every == 0 {
             let mut groups: BTreeMap<String, (f64, usize)> = BTreeMap::new();
             for (i, l) in stats.per_sample.iter().enumerate() {
-                let name = batch.embodiment.get(i).map_or("?".to_string(), |e| e.to_string());
+                let name = batch
+                    .embodiment
+                    .get(i)
+                    .map_or("?".to_string(), |e| e.to_string());
                 let g = groups.entry(name).or_default();
                 g.0 += *l as f64;
                 g.1 += 1;
@@ -357,14 +382,20 @@ pub fn run(
                     lr: stats.lr,
                     grad_norm: stats.grad_norm,
                     samples_per_s: sps,
-                    per_embodiment: groups.into_iter().map(|(k, (s, n))| (k, s / n as f64)).collect(),
+                    per_embodiment: groups
+                        .into_iter()
+                        .map(|(k, (s, n))| (k, s / n as f64))
+                        .collect(),
                 },
             )?;
             window = Instant::now();
             window_samples = 0;
         }
         let stop = observer.should_stop();
-        if stop || (t.checkpoint_every > 0 && stats.step % t.checkpoint_every == 0) || trainer.step == until {
+        if stop
+            || (t.checkpoint_every > 0 && stats.step % t.checkpoint_every == 0)
+            || trainer.step == until
+        {
             let dir = trainer.save(run_dir, source.state())?;
             observer.on_checkpoint(&dir);
             checkpoint = Some(dir);
@@ -381,7 +412,8 @@ pub fn run(
         steps_this_run: done,
         first_loss: first,
         last_loss: last,
-        samples_per_s: (done as f64 * t.batch_size as f64) / started.elapsed().as_secs_f64().max(1e-9),
+        samples_per_s: (done as f64 * t.batch_size as f64)
+            / started.elapsed().as_secs_f64().max(1e-9),
         interrupted,
         checkpoint,
     })

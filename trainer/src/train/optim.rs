@@ -63,8 +63,16 @@ impl AdamW {
 
     /// The global L2 norm of the gradients, and the gradients scaled so that it is at most `max_norm`
     /// (no clipping when `max_norm` is 0).
-    pub fn clip(&self, grads: &GradStore, max_norm: f64) -> Result<(f64, Vec<Option<Tensor>>), ModelError> {
-        let gs: Vec<Option<Tensor>> = self.vars.iter().map(|(_, v)| grads.get(v).cloned()).collect();
+    pub fn clip(
+        &self,
+        grads: &GradStore,
+        max_norm: f64,
+    ) -> Result<(f64, Vec<Option<Tensor>>), ModelError> {
+        let gs: Vec<Option<Tensor>> = self
+            .vars
+            .iter()
+            .map(|(_, v)| grads.get(v).cloned())
+            .collect();
         let mut sq = 0f64;
         for g in gs.iter().flatten() {
             sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;

@@ -39,7 +39,11 @@ pub struct SourceState {
 
 impl MemorySource {
     /// Batches of `batch_size` from single-sample batches.
-    pub fn new(samples: Vec<HostBatch>, batch_size: usize, seed: u64) -> Result<MemorySource, TrainError> {
+    pub fn new(
+        samples: Vec<HostBatch>,
+        batch_size: usize,
+        seed: u64,
+    ) -> Result<MemorySource, TrainError> {
         if samples.is_empty() {
             return Err(TrainError::EmptySource);
         }
@@ -48,7 +52,10 @@ impl MemorySource {
             samples,
             batch_size,
             seed,
-            pos: SourceState { epoch: 0, consumed: 0 },
+            pos: SourceState {
+                epoch: 0,
+                consumed: 0,
+            },
             order: Vec::new(),
         };
         s.shuffle();
@@ -91,10 +98,11 @@ impl BatchSource for MemorySource {
     }
 
     fn load_state(&mut self, state: &serde_json::Value) -> Result<(), TrainError> {
-        let pos: SourceState = serde_json::from_value(state.clone()).map_err(|e| TrainError::Checkpoint {
-            path: Default::default(),
-            message: format!("loader state {state}: {e}"),
-        })?;
+        let pos: SourceState =
+            serde_json::from_value(state.clone()).map_err(|e| TrainError::Checkpoint {
+                path: Default::default(),
+                message: format!("loader state {state}: {e}"),
+            })?;
         self.pos = pos;
         self.shuffle();
         Ok(())

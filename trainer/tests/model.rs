@@ -1,0 +1,255 @@
+//! The Structural Action Transformer: sizes against the paper, padding invariance, the attention mask,
+//! overfitting a fixed batch, and loading a T5 encoder.
+
+mod common;
+
+use std::path::PathBuf;
+
+use candle_core::{Device, Tensor};
+use satdata_trainer::model::batch::stack;
+use satdata_trainer::model::dit::attention_bias;
+use satdata_trainer::model::{ModelBatch, Rng, Sat};
+use satdata_trainer::train::source::BatchSource;
+use satdata_trainer::train::{MemorySource, RunConfig, Trainer};
+
+fn configs_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs")
+}
+
+/// Published parameter counts of SAT (paper, model-size table, excluding T5), by d_feat.
+const PAPER: [(usize, f64); 5] = [
+    (16, 4.71),
+    (32, 8.65),
+    (64, 19.36),
+    (128, 52.08),
+    (256, 162.74),
+];
+
+#[test]
+fn config_parameter_counts_are_within_15_percent_of_the_paper() {
+    for (d, paper) in PAPER {
+        let cfg = RunConfig::read(&configs_dir().join(format!("sat-d{d}.toml"))).unwrap();
+        assert_eq!(cfg.model.d_feat, d);
+        let model = Sat::build(&cfg.model, None, &Device::Cpu).unwrap();
+        let m = model.parameter_count() as f64 / 1e6;
+        let rel = m / paper - 1.0;
+        println!(
+            "d_feat {d}: {m:.2} M parameters, paper {paper} M ({:+.1}%)",
+            rel * 100.0
+        );
+        assert!(
+            rel.abs() < 0.15,
+            "d_feat {d}: {m:.2} M vs the paper's {paper} M"
+        );
+    }
+}
+
+#[test]
+fn padding_does_not_change_a_samples_loss() {
+    let cfg = common::tiny_config();
+    let dev = Device::Cpu;
+    let model = Sat::new(&cfg, None, &dev, 7).unwrap();
+    let mut rng = Rng::new(3);
+    let samples: Vec<_> = [12usize, 24, 38, 54]
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| common::sample(&mut rng, &cfg, d, (i == 2).then_some(1)))
+        .collect();
+    let refs: Vec<_> = samples.iter().collect();
+    let batch = stack(&refs).unwrap();
+    assert_eq!((batch.batch_size, batch.d_max), (4, 54));
+    let t = cfg.horizon;
+    let mut noise_rng = Rng::new(11);
+    let noise = noise_rng.normals(4 * 54 * t);
+    let tau = [0.1f32, 0.5, 0.8, 0.33];
+    let mb = ModelBatch::from_host(&batch, cfg.points, &dev).unwrap();
+    let mixed = model.flow_loss(&mb, &noise, &tau, None).unwrap();
+    let mixed = mixed.per_sample.to_vec1::<f32>().unwrap();
+    for (i, s) in samples.iter().enumerate() {
+        let d = s.d_max;
+        // The same noise on the real tokens; the padded rows had other values.
+        let own: Vec<f32> = noise[i * 54 * t..i * 54 * t + d * t].to_vec();
+        let one = ModelBatch::from_host(s, cfg.points, &dev).unwrap();
+        let alone = model.flow_loss(&one, &own, &tau[i..i + 1], None).unwrap();
+        let alone = alone.per_sample.to_vec1::<f32>().unwrap()[0];
+        assert!(
+            (alone - mixed[i]).abs() < 1e-5,
+            "D_a {d}: alone {alone}, padded in the batch {}",
+            mixed[i]
+        );
+    }
+    // Changing what sits in the padding changes nothing for the real tokens.
+    let mut noisy_pad = batch.clone();
+    for (k, v) in noisy_pad.actions.iter_mut().enumerate() {
+        if !noisy_pad.token_mask[k / t] {
+            *v = 5.0;
+        }
+    }
+    for (k, v) in noisy_pad.state.iter_mut().enumerate() {
+        if !noisy_pad.token_mask[k] {
+            *v = -3.0;
+        }
+    }
+    let mb2 = ModelBatch::from_host(&noisy_pad, cfg.points, &dev).unwrap();
+    let again = model.flow_loss(&mb2, &noise, &tau, None).unwrap();
+    let again = again.per_sample.to_vec1::<f32>().unwrap();
+    for i in 0..4 {
+        assert!((again[i] - mixed[i]).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn attention_mask_follows_the_structural_rules() {
+    // Rules from the paper (as issue 12 states them): observation tokens attend only to observation tokens;
+    // action tokens attend to every observation token and every real action token; padded tokens are masked.
+    // Layout: 3 observation tokens (the second one invalid: an empty cloud), then 3 action tokens, the last
+    // one padding.
+    let valid = [true, false, true, true, true, false];
+    let bias = attention_bias(&valid, 1, 6, 3, &Device::Cpu).unwrap();
+    let got: Vec<Vec<f32>> = bias
+        .squeeze(0)
+        .unwrap()
+        .squeeze(0)
+        .unwrap()
+        .to_vec2()
+        .unwrap();
+    let expected: [[u8; 6]; 6] = [
+        [1, 0, 1, 0, 0, 0],
+        [1, 0, 1, 0, 0, 0],
+        [1, 0, 1, 0, 0, 0],
+        [1, 0, 1, 1, 1, 0],
+        [1, 0, 1, 1, 1, 0],
+        [1, 0, 1, 1, 1, 0],
+    ];
+    for i in 0..6 {
+        for j in 0..6 {
+            let allowed = got[i][j] == 0.0;
+            assert_eq!(allowed, expected[i][j] == 1, "query {i}, key {j}");
+        }
+    }
+}
+
+#[test]
+fn empty_clouds_are_masked() {
+    // A frame with point_counts 0 contributes nothing: whatever its points hold, the loss is the same.
+    let cfg = common::tiny_config();
+    let dev = Device::Cpu;
+    let model = Sat::new(&cfg, None, &dev, 5).unwrap();
+    let mut rng = Rng::new(9);
+    let s = common::sample(&mut rng, &cfg, 12, Some(0));
+    let mut garbage = s.clone();
+    let m = cfg.points;
+    for v in &mut garbage.points[..m * 3] {
+        *v = 7.5;
+    }
+    let noise = Rng::new(2).normals(12 * cfg.horizon);
+    let a = model
+        .flow_loss(
+            &ModelBatch::from_host(&s, m, &dev).unwrap(),
+            &noise,
+            &[0.4],
+            None,
+        )
+        .unwrap();
+    let b = model
+        .flow_loss(
+            &ModelBatch::from_host(&garbage, m, &dev).unwrap(),
+            &noise,
+            &[0.4],
+            None,
+        )
+        .unwrap();
+    let (a, b) = (
+        a.loss.to_scalar::<f32>().unwrap(),
+        b.loss.to_scalar::<f32>().unwrap(),
+    );
+    assert_eq!(a, b);
+}
+
+fn mean_eval_loss(model: &Sat, batch: &ModelBatch, draws: usize) -> f32 {
+    let (b, d, t) = batch.actions.dims3().unwrap();
+    let mut rng = Rng::new(1234);
+    let mut sum = 0.0;
+    for _ in 0..draws {
+        let noise = rng.normals(b * d * t);
+        let tau: Vec<f32> = (0..b).map(|_| rng.uniform() as f32).collect();
+        sum += model
+            .flow_loss(batch, &noise, &tau, None)
+            .unwrap()
+            .loss
+            .to_scalar::<f32>()
+            .unwrap();
+    }
+    sum / draws as f32
+}
+
+#[test]
+fn overfits_a_fixed_batch_of_8() {
+    let mut cfg = RunConfig {
+        model: common::tiny_config(),
+        train: Default::default(),
+    };
+    cfg.train.lr = 2e-3;
+    cfg.train.min_lr = 1e-4;
+    cfg.train.warmup = 20;
+    cfg.train.steps = 1500;
+    cfg.train.batch_size = 8;
+    cfg.train.seed = 1;
+    let mut rng = Rng::new(21);
+    let samples: Vec<_> = [12usize, 24, 12, 38, 24, 12, 20, 16]
+        .iter()
+        .map(|&d| common::sample(&mut rng, &cfg.model, d, None))
+        .collect();
+    let mut source = MemorySource::new(samples, 8, 0).unwrap();
+    let fixed = source.next_batch().unwrap();
+    let dev = Device::Cpu;
+    let mut trainer = Trainer::new(cfg.clone(), None, &dev, "").unwrap();
+    let eval = ModelBatch::from_host(&fixed, cfg.model.points, &dev).unwrap();
+    let start = mean_eval_loss(&trainer.model, &eval, 4);
+    let mut reached = None;
+    for step in 1..=cfg.train.steps {
+        trainer.train_step(&fixed).unwrap();
+        if step % 100 == 0 {
+            let l = mean_eval_loss(&trainer.model, &eval, 8);
+            println!("step {step}: held-fixed flow loss {l:.4}");
+            if l < 0.05 {
+                reached = Some((step, l));
+                break;
+            }
+        }
+    }
+    let (step, loss) = reached.unwrap_or_else(|| {
+        panic!(
+            "flow loss did not fall below 0.05 in {} steps (start {start})",
+            cfg.train.steps
+        )
+    });
+    println!("overfit: {start:.3} -> {loss:.4} in {step} steps");
+}
+
+#[test]
+fn sampler_runs_with_one_and_ten_steps() {
+    let cfg = common::tiny_config();
+    let dev = Device::Cpu;
+    let model = Sat::new(&cfg, None, &dev, 4).unwrap();
+    let mut rng = Rng::new(5);
+    let a = common::sample(&mut rng, &cfg, 12, None);
+    let b = common::sample(&mut rng, &cfg, 24, None);
+    let batch = stack(&[&a, &b]).unwrap();
+    let mb = ModelBatch::from_host(&batch, cfg.points, &dev).unwrap();
+    for k in [1, 10] {
+        let out = model.sample(&mb, k, &mut Rng::new(1)).unwrap();
+        assert_eq!(out.dims(), &[2, 24, cfg.horizon]);
+        let v: Vec<Vec<Vec<f32>>> = out.to_vec3().unwrap();
+        assert!(
+            v[0][12..].iter().flatten().all(|&x| x == 0.0),
+            "padded tokens are zero"
+        );
+        assert!(v.iter().flatten().flatten().all(|x| x.is_finite()));
+    }
+    // Same generator seed, same samples.
+    let x = model.sample(&mb, 3, &mut Rng::new(8)).unwrap();
+    let y = model.sample(&mb, 3, &mut Rng::new(8)).unwrap();
+    assert_eq!(x.to_vec3::<f32>().unwrap(), y.to_vec3::<f32>().unwrap());
+    let _ = Tensor::zeros(1, candle_core::DType::F32, &dev);
+}
