@@ -209,7 +209,7 @@ fn overfits_a_fixed_batch_of_8() {
     let mut reached = None;
     for step in 1..=cfg.train.steps {
         trainer.train_step(&fixed).unwrap();
-        if step % 100 == 0 {
+        if step % 50 == 0 {
             let l = mean_eval_loss(&trainer.model, &eval, 8);
             println!("step {step}: held-fixed flow loss {l:.4}");
             if l < 0.05 {

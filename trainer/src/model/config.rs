@@ -79,13 +79,13 @@ impl SatConfig {
         if self.d_feat == 0 || self.width_mult == 0 || self.depth == 0 {
             return bad("d_feat/width_mult/depth", "positive values".into());
         }
-        if self.obs_horizon == 0 || self.d_feat % self.obs_horizon != 0 {
+        if self.obs_horizon == 0 || !self.d_feat.is_multiple_of(self.obs_horizon) {
             return bad(
                 "obs_horizon",
                 format!("a positive divisor of d_feat = {}", self.d_feat),
             );
         }
-        if self.heads == 0 || self.width() % self.heads != 0 {
+        if self.heads == 0 || !self.width().is_multiple_of(self.heads) {
             return bad(
                 "heads",
                 format!("a positive divisor of the width {}", self.width()),

@@ -10,8 +10,8 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder};
 use candle_transformers::models::t5;
 
 use super::ModelError;
-use super::nn::{embedding, linear};
 use super::config::SatConfig;
+use super::nn::{embedding, linear};
 
 /// The encoder of instructions.
 pub enum Language {

@@ -164,15 +164,15 @@ impl Split {
             .cloned()
             .collect();
         if fraction > 0.0 && episodes.len() >= 2 {
-            if heldout.is_empty() {
-                if let Some(k) = episodes.iter().min_by(|a, b| score(a).total_cmp(&score(b))) {
-                    heldout.insert(k.clone());
-                }
+            if heldout.is_empty()
+                && let Some(k) = episodes.iter().min_by(|a, b| score(a).total_cmp(&score(b)))
+            {
+                heldout.insert(k.clone());
             }
-            if heldout.len() == episodes.len() {
-                if let Some(k) = episodes.iter().max_by(|a, b| score(a).total_cmp(&score(b))) {
-                    heldout.remove(k);
-                }
+            if heldout.len() == episodes.len()
+                && let Some(k) = episodes.iter().max_by(|a, b| score(a).total_cmp(&score(b)))
+            {
+                heldout.remove(k);
             }
         }
         Split {

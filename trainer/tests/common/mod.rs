@@ -40,7 +40,7 @@ pub fn sample(rng: &mut Rng, cfg: &SatConfig, d: usize, empty_frame: Option<usiz
     for _ in 0..d {
         let (a, ph, f) = (
             0.3 + 0.6 * rng.uniform(),
-            rng.uniform() * 6.28,
+            rng.uniform() * std::f64::consts::TAU,
             0.5 + rng.uniform(),
         );
         for s in 0..t {
