@@ -5,15 +5,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
-<<<<<<< HEAD
 use clap::{Args, Parser, Subcommand};
-use satdata_trainer::loader::{LoaderOptions, Mixture, NormalizationMode, Remainder, ShardCheck};
-=======
-use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use satdata_trainer::loader::{LoaderOptions, Mixture, NormalizationMode, Remainder, ShardCheck};
 use satdata_trainer::train::session::{TrainRequest, eval_run, predict_run, train};
 use satdata_trainer::train::{StepStats, TrainObserver};
->>>>>>> policy
 
 /// Trains the Structural Action Transformer on satdata datasets.
 #[derive(Debug, Parser)]
@@ -23,11 +19,7 @@ struct Cli {
     #[arg(long, global = true)]
     json: bool,
     /// No progress bar.
-<<<<<<< HEAD
     #[arg(long, short, global = true)]
-=======
-    #[arg(long, global = true)]
->>>>>>> policy
     quiet: bool,
     #[command(subcommand)]
     command: Command,
@@ -41,10 +33,80 @@ enum Command {
         #[arg(required = true)]
         datasets: Vec<PathBuf>,
     },
-<<<<<<< HEAD
     /// Stream datasets through the loader into shuffled, padded (normalized) batches; print rows/s, MB/s,
     /// peak RSS and the shuffle quality.
     LoaderBench(BenchArgs),
+    /// Train (or resume, or fine-tune) a policy; writes checkpoints, metrics.jsonl and loss.svg to the run.
+    Train {
+        /// Dataset directories (each with stats/normalization.json).
+        #[arg(long = "data", required = true, num_args = 1..)]
+        datasets: Vec<PathBuf>,
+        /// Config file (trainer/configs/sat-d16.toml, ...); not needed with --resume.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Run directory to write.
+        #[arg(long, required_unless_present = "resume")]
+        out: Option<PathBuf>,
+        /// Continue this run exactly from its latest checkpoint.
+        #[arg(long, conflicts_with = "out")]
+        resume: Option<PathBuf>,
+        /// Start from this run's latest weights at the fine-tune learning rate.
+        #[arg(long)]
+        finetune: Option<PathBuf>,
+        /// T5 directory (config.json, model.safetensors, tokenizer.json); without it, a learned embedding per
+        /// instruction.
+        #[arg(long)]
+        t5: Option<PathBuf>,
+        /// Total steps to reach (default: the config's).
+        #[arg(long)]
+        steps: Option<u64>,
+    },
+    /// Evaluate a run on held-out episodes: flow loss and sampled-action MSE against two baselines.
+    Eval {
+        /// Run directory.
+        run: PathBuf,
+        /// Dataset directories.
+        #[arg(long = "data", required = true, num_args = 1..)]
+        datasets: Vec<PathBuf>,
+    },
+    /// Sample action chunks for dataset rows and write them as Parquet.
+    Predict {
+        /// Run directory.
+        run: PathBuf,
+        /// Dataset directories.
+        #[arg(long = "data", required = true, num_args = 1..)]
+        datasets: Vec<PathBuf>,
+        /// Sample ids of the first dataset (default: all), e.g. --rows 0,5,9.
+        #[arg(long, value_delimiter = ',')]
+        rows: Vec<u64>,
+        /// Output Parquet file.
+        #[arg(long, default_value = "predictions.parquet")]
+        out: PathBuf,
+    },
+}
+
+/// Progress bar and Ctrl-C for a training run.
+struct Progress {
+    bar: ProgressBar,
+    stop: Arc<AtomicBool>,
+}
+
+impl TrainObserver for Progress {
+    fn on_start(&mut self, done: u64, until: u64) {
+        self.bar.set_length(until);
+        self.bar.set_position(done);
+        self.bar.reset_eta();
+    }
+    fn on_step(&mut self, s: &StepStats, samples_per_s: f64) {
+        self.bar.set_position(s.step);
+        self.bar.set_message(format!(
+            "loss {:.4}  lr {:.2e}  {:.0} samples/s",
+            s.loss, s.lr, samples_per_s
+        ));
+    }
+    fn should_stop(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
 }
 
 #[derive(Debug, Args)]
@@ -185,90 +247,13 @@ fn bench(a: &BenchArgs, json: bool, quiet: bool) -> anyhow::Result<()> {
         }
     }
     Ok(())
-=======
-    /// Train (or resume, or fine-tune) a policy; writes checkpoints, metrics.jsonl and loss.svg to the run.
-    Train {
-        /// Dataset directories (each with stats/normalization.json).
-        #[arg(long = "data", required = true, num_args = 1..)]
-        datasets: Vec<PathBuf>,
-        /// Config file (trainer/configs/sat-d16.toml, ...); not needed with --resume.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Run directory to write.
-        #[arg(long, required_unless_present = "resume")]
-        out: Option<PathBuf>,
-        /// Continue this run exactly from its latest checkpoint.
-        #[arg(long, conflicts_with = "out")]
-        resume: Option<PathBuf>,
-        /// Start from this run's latest weights at the fine-tune learning rate.
-        #[arg(long)]
-        finetune: Option<PathBuf>,
-        /// T5 directory (config.json, model.safetensors, tokenizer.json); without it, a learned embedding per
-        /// instruction.
-        #[arg(long)]
-        t5: Option<PathBuf>,
-        /// Total steps to reach (default: the config's).
-        #[arg(long)]
-        steps: Option<u64>,
-    },
-    /// Evaluate a run on held-out episodes: flow loss and sampled-action MSE against two baselines.
-    Eval {
-        /// Run directory.
-        run: PathBuf,
-        /// Dataset directories.
-        #[arg(long = "data", required = true, num_args = 1..)]
-        datasets: Vec<PathBuf>,
-    },
-    /// Sample action chunks for dataset rows and write them as Parquet.
-    Predict {
-        /// Run directory.
-        run: PathBuf,
-        /// Dataset directories.
-        #[arg(long = "data", required = true, num_args = 1..)]
-        datasets: Vec<PathBuf>,
-        /// Sample ids of the first dataset (default: all), e.g. --rows 0,5,9.
-        #[arg(long, value_delimiter = ',')]
-        rows: Vec<u64>,
-        /// Output Parquet file.
-        #[arg(long, default_value = "predictions.parquet")]
-        out: PathBuf,
-    },
-}
-
-/// Progress bar and Ctrl-C for a training run.
-struct Progress {
-    bar: ProgressBar,
-    stop: Arc<AtomicBool>,
-}
-
-impl TrainObserver for Progress {
-    fn on_start(&mut self, done: u64, until: u64) {
-        self.bar.set_length(until);
-        self.bar.set_position(done);
-        self.bar.reset_eta();
-    }
-    fn on_step(&mut self, s: &StepStats, samples_per_s: f64) {
-        self.bar.set_position(s.step);
-        self.bar.set_message(format!(
-            "loss {:.4}  lr {:.2e}  {:.0} samples/s",
-            s.loss, s.lr, samples_per_s
-        ));
-    }
-    fn should_stop(&self) -> bool {
-        self.stop.load(Ordering::SeqCst)
-    }
->>>>>>> policy
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-<<<<<<< HEAD
-    match &cli.command {
-=======
     // CPU in the default build; GPU 0 in the CUDA build (trainer/cuda), where candle has its CUDA backend.
     let device = candle_core::Device::cuda_if_available(0).context("opening the CUDA device")?;
     match cli.command {
->>>>>>> policy
         Command::Info { datasets } => {
             for d in datasets {
                 let info = satdata_trainer::dataset_info(d)?;
@@ -295,9 +280,7 @@ fn main() -> anyhow::Result<()> {
                 }
             }
         }
-<<<<<<< HEAD
-        Command::LoaderBench(a) => bench(a, cli.json, cli.quiet)?,
-=======
+        Command::LoaderBench(a) => bench(&a, cli.json, cli.quiet)?,
         Command::Train {
             datasets,
             config,
@@ -401,7 +384,6 @@ fn main() -> anyhow::Result<()> {
                 println!("{n} chunk(s) written to {}", out.display());
             }
         }
->>>>>>> policy
     }
     Ok(())
 }
