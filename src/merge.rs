@@ -292,10 +292,12 @@ pub fn merge(
         }
     }
 
-    manifest::prepare_dataset_dir(out, options.overwrite)?;
+    // Built beside `out` under its lock and swapped in only when complete, as an ingest is.
+    let (build, _) = crate::shard::build::BuildDir::begin(out, options.overwrite, false, "satdata merge")?;
+    let staging = build.dir().to_path_buf();
     let params = &reference.manifest.params;
     let mut writer = ShardWriter::create(
-        out,
+        &staging,
         ShapeParams {
             horizon: params.horizon,
             obs_horizon: params.obs_horizon,
@@ -400,7 +402,8 @@ pub fn merge(
     merged.shards = shards.clone();
     merged.skipped = skipped.clone();
     merged.limits = limits;
-    merged.write(out)?;
+    merged.write(&staging)?;
+    build.commit()?;
     Ok(MergeSummary {
         dataset: out.to_path_buf(),
         parts: parts.len(),

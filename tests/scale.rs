@@ -203,6 +203,7 @@ fn estimates_match_the_frames_the_sources_load() {
                 min_success_steps: 1,
                 min_return: None,
             },
+            keep_origin_points: false,
         },
         &cb,
     )
