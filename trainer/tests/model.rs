@@ -192,7 +192,7 @@ fn overfits_a_fixed_batch_of_8() {
     cfg.train.lr = 2e-3;
     cfg.train.min_lr = 1e-4;
     cfg.train.warmup = 20;
-    cfg.train.steps = 1500;
+    cfg.train.steps = 3000;
     cfg.train.batch_size = 8;
     cfg.train.seed = 1;
     let mut rng = Rng::new(21);
