@@ -293,7 +293,8 @@ pub fn merge(
     }
 
     // Built beside `out` under its lock and swapped in only when complete, as an ingest is.
-    let (build, _) = crate::shard::build::BuildDir::begin(out, options.overwrite, false, "satdata merge")?;
+    let (build, _) =
+        crate::shard::build::BuildDir::begin(out, options.overwrite, false, "satdata merge")?;
     let staging = build.dir().to_path_buf();
     let params = &reference.manifest.params;
     let mut writer = ShardWriter::create(

@@ -218,7 +218,11 @@ pub fn ingest_units(
             c.apply(record.source, outcome.clone());
         }
         if selection.is_some() {
-            c.log.push(unit_log(units[record.item], record.source, &record.outcomes));
+            c.log.push(unit_log(
+                units[record.item],
+                record.source,
+                &record.outcomes,
+            ));
         }
     }
     let first = resume.items.len();

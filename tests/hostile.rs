@@ -186,9 +186,18 @@ fn pickles_that_expand_by_memo_copies_are_refused() {
         ),
     )
     .unwrap();
-    let e = satdata::sources::human::mano::read_arctic(&p, 30.0, &Default::default())
-        .unwrap_err()
-        .to_string();
+    let e = satdata::sources::human::mano::read_arctic(
+        &p,
+        30.0,
+        &Default::default(),
+        true,
+        &[
+            satdata::sources::human::hand_model::Side::Right,
+            satdata::sources::human::hand_model::Side::Left,
+        ],
+    )
+    .unwrap_err()
+    .to_string();
     assert!(
         e.contains("s01_box.mano.npy") && e.contains("more than"),
         "{e}"

@@ -331,6 +331,7 @@ fn mutated_zarr_stores() {
                     inputs: vec![p.to_path_buf()],
                     preset: None,
                     success: Default::default(),
+                    keep_origin_points: false,
                 },
                 &cb,
             )

@@ -207,7 +207,7 @@ pub(super) enum SourceCommand {
 
 /// Dataset-shaping flags shared by all sources.
 #[derive(Debug, Args)]
-struct CommonArgs {
+pub(super) struct CommonArgs {
     /// Output dataset directory.
     #[arg(long, short)]
     out: PathBuf,
@@ -337,7 +337,10 @@ pub(super) struct OpenedSource<'a> {
 }
 
 /// Builds the source that `cmd` names.
-pub(super) fn open_source<'a>(cli: &Cli, cmd: &'a IngestCommand) -> anyhow::Result<OpenedSource<'a>> {
+pub(super) fn open_source<'a>(
+    cli: &Cli,
+    cmd: &'a IngestCommand,
+) -> anyhow::Result<OpenedSource<'a>> {
     let mut codebook = cli.codebook()?;
     let mut interop: Option<super::interop::Built> = None;
     let mut robot: Option<Arc<RobotSource>> = None;

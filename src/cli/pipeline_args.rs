@@ -2,8 +2,8 @@
 //! --dataset`), with their defaults taken from the library's [`IngestOptions::default`].
 
 use clap::{Args, ValueEnum};
-use satdata::joint_limits::LimitPolicy;
 use satdata::chunk::ChunkOptions;
+use satdata::joint_limits::LimitPolicy;
 use satdata::pipeline::IngestOptions;
 use satdata::pointcloud::{CloudOptions, CropBox};
 use satdata::resample::ResampleOptions;

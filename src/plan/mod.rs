@@ -287,10 +287,9 @@ pub fn ingest_part(
 ) -> Result<(RunSummary, Plan), PlanError> {
     let plan = Plan::build(sources, part.count)?;
     let units: BTreeSet<usize> = plan.part(part)?.units.iter().copied().collect();
-    let record =
-        |dir: &Path, log: &[UnitLog]| {
-            PartRecord::new(&plan, part, codebook, options, log.to_vec()).write(dir)
-        };
+    let record = |dir: &Path, log: &[UnitLog]| {
+        PartRecord::new(&plan, part, codebook, options, log.to_vec()).write(dir)
+    };
     let summary = pipeline::ingest_units(
         sources,
         codebook,

@@ -256,7 +256,7 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Info { datasets } => {
             for d in datasets {
-                let info = satdata_trainer::dataset_info(d)?;
+                let info = satdata_trainer::dataset_info(&d)?;
                 if cli.json {
                     println!("{}", serde_json::to_string_pretty(&info)?);
                     continue;

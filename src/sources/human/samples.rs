@@ -494,14 +494,16 @@ pub fn write_dexcap(dir: &Path, frames: usize) -> Result<(), SourceError> {
             let path = d.join(format!("{s}_hand_joint.txt"));
             crate::fsio::write_atomic(&path, text).map_err(SourceError::io(&path))?;
             let path = d.join(format!("{s}_hand_joint_ori.txt"));
-            crate::fsio::write_atomic(&path, "0 0 0 1\n".repeat(21)).map_err(SourceError::io(&path))?;
+            crate::fsio::write_atomic(&path, "0 0 0 1\n".repeat(21))
+                .map_err(SourceError::io(&path))?;
             let name = if side == Side::Left {
                 "pose_2.txt"
             } else {
                 "pose_3.txt"
             };
             let path = d.join(name);
-            crate::fsio::write_atomic(&path, format_matrix_rows(&camera)).map_err(SourceError::io(&path))?;
+            crate::fsio::write_atomic(&path, format_matrix_rows(&camera))
+                .map_err(SourceError::io(&path))?;
         }
         // Depth only in a band of the image (the rest has no return), so the PNG stays small.
         let mut image = DepthImage {
