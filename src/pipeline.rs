@@ -133,13 +133,16 @@ type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
 /// The reason given for an episode whose id an earlier episode of the same source has.
 pub const DUPLICATE_REASON: &str = "duplicate episode id: an earlier episode of this source has it";
 
+/// Records what each converted unit gave (into the directory being built), for a part of a split run.
+pub type RecordUnits<'a> = dyn Fn(&Path, &[UnitLog]) -> Result<(), ShardError> + Sync + 'a;
+
 /// Some of the units of work of a run (one part of a split run, see [`crate::plan`]).
 pub struct UnitSelection<'a> {
     /// Units to convert, by position in the concatenated [`Source::list`]s of all sources.
     pub units: &'a BTreeSet<usize>,
     /// Called with the directory being built and what each converted unit gave, after the shards and
     /// before the manifest.
-    pub record: &'a (dyn Fn(&Path, &[UnitLog]) -> Result<(), ShardError> + Sync),
+    pub record: &'a RecordUnits<'a>,
 }
 
 /// Builds a dataset in `out` from `sources`.
