@@ -92,6 +92,8 @@ fn actionnet_gr1_and_gr2_onto_the_fourier_embodiments() {
     let o = common::satdata(&[
         "ingest",
         "actionnet",
+        "--limits",
+        "keep",
         raw.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
@@ -114,6 +116,8 @@ fn actionnet_gr1_and_gr2_onto_the_fourier_embodiments() {
     let o = common::satdata(&[
         "ingest",
         "actionnet",
+        "--limits",
+        "keep",
         raw.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),

@@ -87,6 +87,8 @@ fn dexcap_hdf5_onto_the_dexcap_embodiment() {
     let o = common::satdata(&[
         "ingest",
         "dexcap",
+        "--limits",
+        "keep",
         file.to_str().unwrap(),
         "--rate",
         "10",
@@ -174,6 +176,8 @@ fn dexcap_hdf5_onto_the_dexcap_embodiment() {
     let o = common::satdata(&[
         "ingest",
         "dexcap",
+        "--limits",
+        "keep",
         junk.to_str().unwrap(),
         "--out",
         tmp.path().join("j").to_str().unwrap(),

@@ -167,6 +167,8 @@ fn real_v3_sample_matches_pyarrow() {
     let o = common::satdata(&[
         "ingest",
         "lerobot",
+        "--limits",
+        "keep",
         root.to_str().unwrap(),
         "-m",
         mapping.to_str().unwrap(),
@@ -191,6 +193,8 @@ fn real_v3_sample_matches_pyarrow() {
     let o = common::satdata(&[
         "ingest",
         "lerobot",
+        "--limits",
+        "keep",
         root.to_str().unwrap(),
         "-m",
         mapping.to_str().unwrap(),
@@ -303,6 +307,8 @@ fn v21_layout_from_the_spec() {
     let o = common::satdata(&[
         "ingest",
         "lerobot",
+        "--limits",
+        "keep",
         root.to_str().unwrap(),
         "-m",
         mapping.to_str().unwrap(),
@@ -329,6 +335,8 @@ fn v21_layout_from_the_spec() {
     let o = common::satdata(&[
         "ingest",
         "lerobot",
+        "--limits",
+        "keep",
         root.to_str().unwrap(),
         "-m",
         mapping.to_str().unwrap(),
@@ -350,6 +358,8 @@ fn v21_layout_from_the_spec() {
     let o = common::satdata(&[
         "ingest",
         "lerobot",
+        "--limits",
+        "keep",
         root.to_str().unwrap(),
         "-m",
         bad.to_str().unwrap(),
@@ -567,6 +577,8 @@ fn export_follows_lerobot_rules_and_round_trips() {
     common::ok(&common::satdata(&[
         "ingest",
         "lerobot",
+        "--limits",
+        "keep",
         l.to_str().unwrap(),
         "-m",
         l.join("meta/satdata_mapping.toml").to_str().unwrap(),
