@@ -225,6 +225,50 @@ fn check_chunk_sizes(path: &Path, buf: &[u8]) -> Result<(), SourceError> {
     Ok(())
 }
 
+/// Every record of a file, chunks unpacked (what `mcap::read::ChunkFlattener` yields), with the record and
+/// chunk sizes limited to the memory budget: the flattener sizes its buffers from lengths in the file
+/// without a limit.
+struct BoundedRecords<'a> {
+    buf: &'a [u8],
+    reader: mcap::sans_io::LinearReader,
+}
+
+impl<'a> BoundedRecords<'a> {
+    fn new(buf: &'a [u8], skip_end_magic: bool) -> Self {
+        let limit = usize::try_from(crate::limits::memory_budget()).unwrap_or(usize::MAX);
+        BoundedRecords {
+            buf,
+            reader: mcap::sans_io::LinearReader::new_with_options(
+                mcap::sans_io::LinearReaderOptions::default()
+                    .with_record_length_limit(limit)
+                    .with_skip_end_magic(skip_end_magic),
+            ),
+        }
+    }
+}
+
+impl Iterator for BoundedRecords<'_> {
+    type Item = Result<Record<'static>, mcap::McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.buf.len());
+                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
+                    self.reader.notify_read(len);
+                    self.buf = &self.buf[len..];
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(|r| r.into_owned()));
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
 /// Reads every record (inside chunks too), calling `on_message(channels so far, channel, log_time, data)`
 /// for each message; returns the channels. A file without its end (see [`damage`]) is read up to its last
 /// complete record; a corrupt record before that is an error that says how far it got.
@@ -237,12 +281,9 @@ fn scan(
     let mut channels: Channels = HashMap::new();
     let mut seen = 0u64;
     let damaged = damage(buf);
-    let (whole, options) = match &damaged {
-        Some(d) => (
-            &buf[..d.readable],
-            enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic),
-        ),
-        None => (buf, enumset::EnumSet::empty()),
+    let whole = match &damaged {
+        Some(d) => &buf[..d.readable],
+        None => buf,
     };
     check_chunk_sizes(path, whole)?;
     let mut handle = |record: Record<'_>, seen: &mut u64| -> Result<(), SourceError> {
@@ -266,9 +307,9 @@ fn scan(
         }
         Ok(())
     };
-    let reader = mcap::read::ChunkFlattener::new_with_options(whole, options)
-        .map_err(|e| mcap_error(path, "header", e))?;
-    for record in reader {
+    // Chunk and record sizes are bounded by the memory budget (the crate's own flattener sizes its buffers
+    // from lengths in the file without a limit).
+    for record in BoundedRecords::new(whole, damaged.is_some()) {
         let record = record.map_err(|e| {
             SourceError::format(
                 path,
