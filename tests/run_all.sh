@@ -46,7 +46,8 @@ echo "== cargo test --workspace --all-features"
 cargo test --workspace --all-features
 echo "== Python package: build python/ into .venv, pytest python/tests (loader; Ray driver on a local Ray cluster)"
 # The dev profile reuses what `cargo test` built (pyproject.toml's own profile, `fast`, is for users' installs).
-MATURIN_PEP517_ARGS="--profile dev" \
+# maturin's build backend runs the `maturin` executable, so the venv's bin goes first on PATH.
+PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
   .venv/bin/python -m pip install -q --no-build-isolation --force-reinstall --no-deps ./python
 # The satdata binary that `cargo test --all-features` just built (with the stats feature).
 TARGET_DIR="$(cargo metadata --format-version 1 --no-deps | .venv/bin/python -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')"
