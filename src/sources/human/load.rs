@@ -54,6 +54,32 @@ impl HumanSource {
         HandTrack::Mano(track)
     }
 
+    /// One episode without clouds per MANO track, its metadata `base` plus the coordinate `frame`.
+    fn cloudless_mano_episodes(
+        &self,
+        unit: &Unit,
+        tracks: Vec<ManoTrack>,
+        base: &BTreeMap<String, String>,
+        frame: &str,
+    ) -> Result<Vec<Episode>, SourceError> {
+        tracks
+            .into_iter()
+            .map(|t| {
+                let mut meta = base.clone();
+                meta.insert("frame".into(), frame.into());
+                hand_episode(
+                    unit,
+                    self.mano_track(t),
+                    Vec::new(),
+                    None,
+                    meta,
+                    &unit.path,
+                    self.options.distal_splay,
+                )
+            })
+            .collect()
+    }
+
     pub(super) fn rate(&self, format: HumanFormat) -> f64 {
         self.options.rate.unwrap_or_else(|| default_rate(format))
     }
@@ -73,40 +99,28 @@ impl HumanSource {
                 episodes.push(self.load_hoi4d(&root, &unit.id, side, path)?);
             }
             HumanFormat::Arctic => {
-                for t in mano::read_arctic(
+                let tracks = mano::read_arctic(
                     path,
                     self.rate(unit.format),
                     &self.models,
                     self.options.arctic_without_mean,
                     &self.options.hands,
-                )? {
-                    let mut meta = base.clone();
-                    meta.insert("frame".into(), "ARCTIC world frame (m)".into());
-                    episodes.push(hand_episode(
-                        unit,
-                        self.mano_track(t),
-                        Vec::new(),
-                        None,
-                        meta,
-                        path,
-                        self.options.distal_splay,
-                    )?);
-                }
+                )?;
+                episodes.extend(self.cloudless_mano_episodes(
+                    unit,
+                    tracks,
+                    &base,
+                    "ARCTIC world frame (m)",
+                )?);
             }
             HumanFormat::ManoNpz => {
-                for t in mano::read_mano_npz(path, &self.models)? {
-                    let mut meta = base.clone();
-                    meta.insert("frame".into(), "as recorded (m)".into());
-                    episodes.push(hand_episode(
-                        unit,
-                        self.mano_track(t),
-                        Vec::new(),
-                        None,
-                        meta,
-                        path,
-                        self.options.distal_splay,
-                    )?);
-                }
+                let tracks = mano::read_mano_npz(path, &self.models)?;
+                episodes.extend(self.cloudless_mano_episodes(
+                    unit,
+                    tracks,
+                    &base,
+                    "as recorded (m)",
+                )?);
             }
             HumanFormat::Dexycb => {
                 let mut files: Vec<(usize, PathBuf)> = sorted_entries(path)?
