@@ -1,5 +1,5 @@
-//! Embeds the codebook data files (`codebook/`), the built-in simulation presets (`presets/sim/`) and the
-//! retargeting configs and robot models (`retarget/`) into the library, so the binary works from any
+//! Embeds the built-in simulation presets (`presets/sim/`) and the retargeting configs and robot models
+//! (`retarget/`) into the library (the codebook is embedded by `format/build.rs`), so the binary works from any
 //! directory while the data stays in data files; with the `rosbags` feature, links the embedded Python.
 
 use std::fmt::Write as _;
@@ -14,16 +14,6 @@ fn main() {
     let root = Path::new(&root);
     let out_dir = std::env::var("OUT_DIR").expect("cargo sets OUT_DIR");
     let out_dir = Path::new(&out_dir);
-    println!("cargo:rerun-if-changed=codebook");
-    println!("cargo:rerun-if-changed=schemas");
-    embed_dir(
-        root,
-        "codebook/embodiments",
-        "toml",
-        "BUILTIN_EMBODIMENTS",
-        "Built-in embodiment files",
-        &out_dir.join("builtin_codebook.rs"),
-    );
     embed_dir(
         root,
         "presets/sim",

@@ -51,29 +51,23 @@
 
 #![warn(missing_docs)]
 
-pub mod chunk;
-pub mod codebook;
-pub mod episode;
 pub mod export;
 #[cfg(feature = "samples")]
 pub mod fixtures;
-pub mod fsio;
-pub mod joint_limits;
 pub mod limits;
 pub mod merge;
 pub mod npy_format;
-mod parse_error;
 pub mod pipeline;
 pub mod plan;
-pub mod pointcloud;
 pub mod progress;
-pub mod resample;
 pub mod retarget;
-pub mod shard;
 pub mod sources;
 pub mod stats;
 
-pub use parse_error::{InvalidOption, UnknownValue};
+// The dataset format lives in the `satdata-format` crate (which the trainer uses alone); its modules keep
+// their paths here.
+pub use satdata_format::{InvalidOption, UnknownValue};
+pub use satdata_format::{chunk, codebook, episode, fsio, joint_limits, pointcloud, resample, shard};
 pub use pipeline::{IngestOptions, RunSummary, ingest};
 pub use shard::{Dataset, ShardWriter};
 pub use sources::Source;

@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use satdata::shard::SampleView;
+use satdata_format::shard::SampleView;
 use serde::Serialize;
 
 use crate::loader::{Batch, Loader, LoaderError, LoaderOptions, LoaderStats, Mixture};

@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use arrow_array::types::UInt16Type;
-use satdata::shard::{Dataset, SampleView, ShardError};
+use satdata_format::shard::{Dataset, SampleView, ShardError};
 use serde::Serialize;
 
 /// Rows and joint counts of one embodiment in a dataset.

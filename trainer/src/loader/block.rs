@@ -10,7 +10,7 @@ use arrow_array::types::{Float32Type, Int32Type, UInt16Type, UInt32Type, UInt64T
 use arrow_array::{Array, FixedSizeBinaryArray};
 use arrow_buffer::{BooleanBuffer, NullBuffer, ScalarBuffer};
 use arrow_schema::DataType;
-use satdata::shard::{SampleView, ShardReader};
+use satdata_format::shard::{SampleView, ShardReader};
 
 use super::error::LoaderError;
 

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeSet;
 
-use satdata::shard::SampleView;
+use satdata_format::shard::SampleView;
 
 use super::error::LoaderError;
 use super::inputs::OpenDataset;

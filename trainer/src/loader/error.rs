@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use satdata::shard::ShardError;
+use satdata_format::shard::ShardError;
 
 /// What can go wrong while opening or streaming datasets.
 #[derive(Debug, thiserror::Error)]

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use rayon::prelude::*;
-use satdata::shard::{Dataset, Manifest, ShardReader};
+use satdata_format::shard::{Dataset, Manifest, ShardReader};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
@@ -195,7 +195,7 @@ pub(crate) fn sha256_file(path: &Path) -> Result<String, std::io::Error> {
 
 fn check_shard(
     dir: &Path,
-    entry: &satdata::shard::ShardEntry,
+    entry: &satdata_format::shard::ShardEntry,
     check: ShardCheck,
 ) -> Result<OpenShard, LoaderError> {
     let path = dir.join(&entry.file);

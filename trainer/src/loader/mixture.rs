@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use satdata::shard::SampleView;
+use satdata_format::shard::SampleView;
 
 use super::episodes::{EpisodeFilter, row_group_episodes};
 use super::error::LoaderError;

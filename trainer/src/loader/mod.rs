@@ -35,7 +35,7 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, sync_channel};
 
 use rayon::prelude::*;
-use satdata::shard::ShardReader;
+use satdata_format::shard::ShardReader;
 use sha2::{Digest, Sha256};
 
 pub use batch::Batch;

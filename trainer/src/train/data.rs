@@ -17,7 +17,7 @@ use crate::loader::{
     Batch, EpisodeFilter, Loader, LoaderOptions, LoaderState, Mixture, NormalizationMode,
 };
 use crate::model::{HostBatch, Rng};
-use satdata::shard::Manifest;
+use satdata_format::shard::Manifest;
 
 /// The domain name of a loader domain code.
 pub fn domain_name(code: u8) -> &'static str {

@@ -87,7 +87,7 @@ pub enum TrainError {
     },
     /// Reading shards failed.
     #[error(transparent)]
-    Shard(#[from] satdata::shard::ShardError),
+    Shard(#[from] satdata_format::shard::ShardError),
     /// The streaming loader failed.
     #[error(transparent)]
     Loader(#[from] crate::loader::LoaderError),

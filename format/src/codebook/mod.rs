@@ -18,9 +18,9 @@ pub use load::{CodebookError, Location};
 pub const EMBODIMENTS_ENV: &str = "SATDATA_EMBODIMENTS";
 
 /// The compiled-in vocabulary file.
-pub(crate) const BUILTIN_VOCABULARY: &str = include_str!("../../codebook/vocabulary.toml");
+pub(crate) const BUILTIN_VOCABULARY: &str = include_str!("../../../codebook/vocabulary.toml");
 /// The compiled-in collections file.
-pub(crate) const BUILTIN_COLLECTIONS: &str = include_str!("../../codebook/collections.toml");
+pub(crate) const BUILTIN_COLLECTIONS: &str = include_str!("../../../codebook/collections.toml");
 include!(concat!(env!("OUT_DIR"), "/builtin_codebook.rs"));
 
 /// A functional category (the `f` of the triplet), e.g. `index_MCP`.
@@ -349,7 +349,7 @@ pub fn rot6d_groups(rotations: &[u16], vocabulary: &Vocabulary) -> Vec<[usize; 6
 }
 
 /// Lower-case hex of bytes.
-pub(crate) fn hex(bytes: &[u8]) -> String {
+pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 

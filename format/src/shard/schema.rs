@@ -14,7 +14,7 @@ pub const FORMAT: &str = "satdata-shard";
 /// Current format version.
 pub const FORMAT_VERSION: u32 = 1;
 /// The machine-readable schema definition.
-pub const SCHEMA_JSON: &str = include_str!("../../schemas/shard-v1.json");
+pub const SCHEMA_JSON: &str = include_str!("../../../schemas/shard-v1.json");
 
 /// Chunking parameters that size the fixed-width columns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, Deserialize)]

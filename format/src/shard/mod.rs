@@ -168,7 +168,8 @@ pub enum ShardError {
 }
 
 impl ShardError {
-    pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> ShardError {
+    /// A closure wrapping an I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> ShardError {
         let path = path.into();
         move |source| ShardError::Io { path, source }
     }
