@@ -19,7 +19,7 @@ use super::values::{JointValues, ShardFile, Tally, tally};
 pub use super::{Health, StatsError, Summary};
 
 use crate::codebook::{CodebookSnapshot, Embodiment, Vocabulary};
-use crate::shard::{Dataset, ShardReader};
+use crate::shard::{Dataset, ShardReader, columns};
 
 /// What composition rows group by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -36,9 +36,9 @@ pub enum GroupBy {
 impl GroupBy {
     fn column(self) -> &'static str {
         match self {
-            GroupBy::Source => "source",
-            GroupBy::Domain => "domain",
-            GroupBy::Embodiment => "embodiment",
+            GroupBy::Source => columns::SOURCE,
+            GroupBy::Domain => columns::DOMAIN,
+            GroupBy::Embodiment => columns::EMBODIMENT,
         }
     }
 }
@@ -418,12 +418,12 @@ fn composition(opened: &[Opened], by: GroupBy) -> Result<Vec<CompositionRow>, St
             lf.group_by([col(key)]).agg([len().alias("samples")])
         })?;
         let segments = run(o, |lf| {
-            lf.group_by([col("episode_id")])
-                .agg([col(key).first(), col("segment_frames").first()])
+            lf.group_by([col(columns::EPISODE_ID)])
+                .agg([col(key).first(), col(columns::SEGMENT_FRAMES).first()])
                 .group_by([col(key)])
                 .agg([
                     len().alias("episodes"),
-                    col("segment_frames")
+                    col(columns::SEGMENT_FRAMES)
                         .cast(DataType::UInt64)
                         .sum()
                         .alias("frames"),
@@ -485,21 +485,21 @@ fn frequency(opened: &[Opened]) -> Result<Vec<DataFrequencyRow>, StatsError> {
     for o in opened {
         let df = run(o, |lf| {
             lf.select([
-                col("embodiment_id"),
-                col("joint_function"),
-                col("joint_rotation"),
+                col(columns::EMBODIMENT_ID),
+                col(columns::JOINT_FUNCTION),
+                col(columns::JOINT_ROTATION),
             ])
-            .explode(names(&["joint_function", "joint_rotation"]), EXPLODE)
+            .explode(names(&[columns::JOINT_FUNCTION, columns::JOINT_ROTATION]), EXPLODE)
             .group_by([
-                col("embodiment_id"),
-                col("joint_function"),
-                col("joint_rotation"),
+                col(columns::EMBODIMENT_ID),
+                col(columns::JOINT_FUNCTION),
+                col(columns::JOINT_ROTATION),
             ])
             .agg([len().alias("tokens")])
         })?;
-        let e = numbers(&df, "embodiment_id", &o.dir)?;
-        let f = numbers(&df, "joint_function", &o.dir)?;
-        let r = numbers(&df, "joint_rotation", &o.dir)?;
+        let e = numbers(&df, columns::EMBODIMENT_ID, &o.dir)?;
+        let f = numbers(&df, columns::JOINT_FUNCTION, &o.dir)?;
+        let r = numbers(&df, columns::JOINT_ROTATION, &o.dir)?;
         let n = numbers(&df, "tokens", &o.dir)?;
         for i in 0..df.height() {
             let function = v

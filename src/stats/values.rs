@@ -16,17 +16,17 @@ use rayon::prelude::*;
 
 use super::sketch::Sketch;
 use super::{Health, StatsError, Summary};
-use crate::shard::{SampleView, ShardReader};
+use crate::shard::{SampleView, ShardReader, columns};
 
 /// Columns the pass reads.
 const COLUMNS: [&str; 7] = [
-    "embodiment_id",
-    "joint_index",
-    "state",
-    "actions",
-    "action_mask",
-    "point_counts",
-    "instruction",
+    columns::EMBODIMENT_ID,
+    columns::JOINT_INDEX,
+    columns::STATE,
+    columns::ACTIONS,
+    columns::ACTION_MASK,
+    columns::POINT_COUNTS,
+    columns::INSTRUCTION,
 ];
 
 /// Values per stream up to which quantiles are exact by default (4 MiB of f32 per stream).
@@ -186,13 +186,13 @@ pub(super) fn row_group(
 ) -> Result<Tally, StatsError> {
     let batch = reader.read_row_group(index, Some(&COLUMNS))?;
     let view = SampleView::new(&batch, reader.path());
-    let embodiment = view.primitive::<UInt16Type>("embodiment_id")?;
-    let joints = view.tags("joint_index")?;
-    let state = view.list::<arrow_array::types::Float32Type>("state")?;
+    let embodiment = view.primitive::<UInt16Type>(columns::EMBODIMENT_ID)?;
+    let joints = view.tags(columns::JOINT_INDEX)?;
+    let state = view.list::<arrow_array::types::Float32Type>(columns::STATE)?;
     let actions = view.actions()?;
     let masks = view.action_mask()?;
     let counts = view.point_counts()?;
-    let instructions = view.strings("instruction")?;
+    let instructions = view.strings(columns::INSTRUCTION)?;
     let mut t = Tally::default();
     for i in 0..view.rows() {
         let e = embodiment.value(i);

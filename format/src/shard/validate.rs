@@ -9,7 +9,7 @@ use arrow_array::Array;
 use arrow_array::types::{UInt16Type, UInt64Type};
 use sha2::{Digest, Sha256};
 
-use super::ShardError;
+use super::{ShardError, columns};
 use super::manifest::Manifest;
 use super::reader::ShardReader;
 use super::schema::{SchemaDef, ShapeParams};
@@ -302,19 +302,19 @@ fn check_rows(
     report: &mut Report,
 ) -> Result<(), ShardError> {
     let t = params.horizon;
-    let ids = view.primitive::<UInt64Type>("sample_id")?;
-    let emb_ids = view.primitive::<UInt16Type>("embodiment_id")?;
-    let num_joints = view.primitive::<UInt16Type>("num_joints")?;
+    let ids = view.primitive::<UInt64Type>(columns::SAMPLE_ID)?;
+    let emb_ids = view.primitive::<UInt16Type>(columns::EMBODIMENT_ID)?;
+    let num_joints = view.primitive::<UInt16Type>(columns::NUM_JOINTS)?;
     let actions = view.actions()?;
-    let state = view.list::<arrow_array::types::Float32Type>("state")?;
-    let index = view.tags("joint_index")?;
-    let e_col = view.tags("joint_embodiment")?;
-    let f_col = view.tags("joint_function")?;
-    let r_col = view.tags("joint_rotation")?;
+    let state = view.list::<arrow_array::types::Float32Type>(columns::STATE)?;
+    let index = view.tags(columns::JOINT_INDEX)?;
+    let e_col = view.tags(columns::JOINT_EMBODIMENT)?;
+    let f_col = view.tags(columns::JOINT_FUNCTION)?;
+    let r_col = view.tags(columns::JOINT_ROTATION)?;
     let side = view.sides()?;
     let masks = view.action_mask()?;
     let counts = view.point_counts()?;
-    let points = view.binary("points")?;
+    let points = view.binary(columns::POINTS)?;
 
     for (row, mask) in masks.iter().enumerate() {
         let id = ids.value(row);
@@ -323,20 +323,20 @@ fn check_rows(
             report.add(
                 path,
                 "sample_id",
-                at("sample_id"),
+                at(columns::SAMPLE_ID),
                 format!("expected {next_id} (ids run 0, 1, 2, ... across shards)"),
             );
         }
         *next_id = id + 1;
         let d = usize::from(num_joints.value(row));
         for (name, len) in [
-            ("actions", actions.len_of(row)),
-            ("state", state.len_of(row)),
-            ("joint_index", index.len_of(row)),
-            ("joint_embodiment", e_col.len_of(row)),
-            ("joint_function", f_col.len_of(row)),
-            ("joint_rotation", r_col.len_of(row)),
-            ("joint_side", side.len_of(row)),
+            (columns::ACTIONS, actions.len_of(row)),
+            (columns::STATE, state.len_of(row)),
+            (columns::JOINT_INDEX, index.len_of(row)),
+            (columns::JOINT_EMBODIMENT, e_col.len_of(row)),
+            (columns::JOINT_FUNCTION, f_col.len_of(row)),
+            (columns::JOINT_ROTATION, r_col.len_of(row)),
+            (columns::JOINT_SIDE, side.len_of(row)),
         ] {
             if len != d {
                 report.add(
@@ -356,7 +356,7 @@ fn check_rows(
             report.add(
                 path,
                 "finite",
-                at("actions"),
+                at(columns::ACTIONS),
                 format!("joint token {} step {} is {}", j / t, j % t, a[j]),
             );
         }
@@ -364,7 +364,7 @@ fn check_rows(
             report.add(
                 path,
                 "finite",
-                at("state"),
+                at(columns::STATE),
                 format!("joint token {j} is {}", s[j]),
             );
         }
@@ -374,7 +374,7 @@ fn check_rows(
             report.add(
                 path,
                 "mask",
-                at("action_mask"),
+                at(columns::ACTION_MASK),
                 format!("expected true steps then false steps, found {mask:?}"),
             );
         } else {
@@ -387,7 +387,7 @@ fn check_rows(
                     report.add(
                         path,
                         "mask",
-                        at("actions"),
+                        at(columns::ACTIONS),
                         format!("joint token {j}: padded steps do not repeat the last valid value"),
                     );
                     break;
@@ -400,7 +400,7 @@ fn check_rows(
             None => report.add(
                 path,
                 "codebook",
-                at("embodiment_id"),
+                at(columns::EMBODIMENT_ID),
                 format!("embodiment id {e} is not in the manifest's codebook"),
             ),
             Some(emb) => {
@@ -410,7 +410,7 @@ fn check_rows(
                         report.add(
                             path,
                             "codebook",
-                            at("joint_index"),
+                            at(columns::JOINT_INDEX),
                             format!(
                                 "joint index {ji} out of range for `{}` ({} joints)",
                                 emb.name,
@@ -444,7 +444,7 @@ fn check_rows(
                         report.add(
                             path,
                             "limits",
-                            at("actions"),
+                            at(columns::ACTIONS),
                             format!(
                                 "joint `{}` = {v:.5} outside its limits [{}, {}] (manifest: policy {:?}, {} value(s) of this joint counted beyond its limits)",
                                 joint.name,
@@ -471,7 +471,7 @@ fn check_rows(
                     report.add(
                         path,
                         "points",
-                        at("point_counts"),
+                        at(columns::POINT_COUNTS),
                         format!("{bad} points, more than N={}", params.points),
                     );
                 }
@@ -482,7 +482,7 @@ fn check_rows(
                     report.add(
                         path,
                         "finite",
-                        at("points"),
+                        at(columns::POINTS),
                         "holds a NaN or infinite coordinate".into(),
                     );
                 }
@@ -490,7 +490,7 @@ fn check_rows(
             _ => report.add(
                 path,
                 "points",
-                at("points"),
+                at(columns::POINTS),
                 "points and point_counts must be null together".into(),
             ),
         }

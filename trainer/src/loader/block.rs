@@ -10,27 +10,27 @@ use arrow_array::types::{Float32Type, Int32Type, UInt16Type, UInt32Type, UInt64T
 use arrow_array::{Array, FixedSizeBinaryArray};
 use arrow_buffer::{BooleanBuffer, NullBuffer, ScalarBuffer};
 use arrow_schema::DataType;
-use satdata_format::shard::{SampleView, ShardReader};
+use satdata_format::shard::{SampleView, ShardReader, columns};
 
 use super::error::LoaderError;
 
 /// The columns the loader reads.
 pub const COLUMNS: [&str; 15] = [
-    "sample_id",
-    "domain",
-    "embodiment_id",
-    "num_joints",
-    "actions",
-    "action_mask",
-    "state",
-    "joint_index",
-    "joint_embodiment",
-    "joint_function",
-    "joint_rotation",
-    "point_counts",
-    "points",
-    "colors",
-    "instruction",
+    columns::SAMPLE_ID,
+    columns::DOMAIN,
+    columns::EMBODIMENT_ID,
+    columns::NUM_JOINTS,
+    columns::ACTIONS,
+    columns::ACTION_MASK,
+    columns::STATE,
+    columns::JOINT_INDEX,
+    columns::JOINT_EMBODIMENT,
+    columns::JOINT_FUNCTION,
+    columns::JOINT_ROTATION,
+    columns::POINT_COUNTS,
+    columns::POINTS,
+    columns::COLORS,
+    columns::INSTRUCTION,
 ];
 
 /// The shape every row must have.
@@ -227,14 +227,14 @@ pub fn decode(
             reader.row_group_rows(group)
         )));
     }
-    let sample_id = view.primitive::<UInt64Type>("sample_id")?.values().clone();
+    let sample_id = view.primitive::<UInt64Type>(columns::SAMPLE_ID)?.values().clone();
     let embodiment = view
-        .primitive::<UInt16Type>("embodiment_id")?
+        .primitive::<UInt16Type>(columns::EMBODIMENT_ID)?
         .values()
         .clone();
-    let joints = view.primitive::<UInt16Type>("num_joints")?.values().clone();
+    let joints = view.primitive::<UInt16Type>(columns::NUM_JOINTS)?.values().clone();
     let domain = view
-        .strings("domain")?
+        .strings(columns::DOMAIN)?
         .iter()
         .enumerate()
         .map(|(i, d)| {
@@ -245,13 +245,13 @@ pub fn decode(
             })
         })
         .collect::<Result<Vec<u8>, _>>()?;
-    let actions = lists::<Float32Type>(&view, "actions", path)?;
-    let state = lists::<Float32Type>(&view, "state", path)?;
-    let joint_index = lists::<UInt16Type>(&view, "joint_index", path)?;
-    let joint_embodiment = lists::<UInt16Type>(&view, "joint_embodiment", path)?;
-    let function = lists::<UInt16Type>(&view, "joint_function", path)?;
-    let rotation = lists::<UInt16Type>(&view, "joint_rotation", path)?;
-    let mask_col = view.column("action_mask")?;
+    let actions = lists::<Float32Type>(&view, columns::ACTIONS, path)?;
+    let state = lists::<Float32Type>(&view, columns::STATE, path)?;
+    let joint_index = lists::<UInt16Type>(&view, columns::JOINT_INDEX, path)?;
+    let joint_embodiment = lists::<UInt16Type>(&view, columns::JOINT_EMBODIMENT, path)?;
+    let function = lists::<UInt16Type>(&view, columns::JOINT_FUNCTION, path)?;
+    let rotation = lists::<UInt16Type>(&view, columns::JOINT_ROTATION, path)?;
+    let mask_col = view.column(columns::ACTION_MASK)?;
     let mask = mask_col
         .as_fixed_size_list_opt()
         .filter(|f| f.value_length() as usize == shape.horizon)
@@ -271,7 +271,7 @@ pub fn decode(
             actions.width, shape.horizon
         )));
     }
-    let counts_col = view.column("point_counts")?;
+    let counts_col = view.column(columns::POINT_COUNTS)?;
     let point_counts = match counts_col.as_fixed_size_list_opt() {
         Some(f) if f.value_length() as usize == shape.obs_horizon => {
             let v = f
@@ -290,8 +290,8 @@ pub fn decode(
             )));
         }
     };
-    let points = view.binary("points")?.clone();
-    let colors = view.binary("colors")?.clone();
+    let points = view.binary(columns::POINTS)?.clone();
+    let colors = view.binary(columns::COLORS)?.clone();
     let frame = shape.obs_horizon * shape.points;
     if points.value_length() as usize != frame * 12 || colors.value_length() as usize != frame * 3 {
         return Err(at(format!(
@@ -305,7 +305,7 @@ pub fn decode(
         )));
     }
     // Instructions: dictionary keys resolved once per block.
-    let instr_col = view.column("instruction")?;
+    let instr_col = view.column(columns::INSTRUCTION)?;
     let (instruction, instructions) = match instr_col.data_type() {
         DataType::Dictionary(_, v) if **v == DataType::Utf8 => {
             let d = instr_col
@@ -331,7 +331,7 @@ pub fn decode(
             (keys, dict)
         }
         _ => {
-            let strings = view.strings("instruction")?;
+            let strings = view.strings(columns::INSTRUCTION)?;
             let mut dict: Vec<(Arc<str>, i64)> = Vec::new();
             let keys = strings
                 .iter()
@@ -385,12 +385,12 @@ fn check_row(
         return Err("has no joint tokens".to_string());
     }
     for (name, n) in [
-        ("actions", b.actions.count(i)),
-        ("state", b.state.count(i)),
-        ("joint_index", b.joint_index.count(i)),
-        ("joint_embodiment", joint_embodiment.count(i)),
-        ("joint_function", b.function.count(i)),
-        ("joint_rotation", b.rotation.count(i)),
+        (columns::ACTIONS, b.actions.count(i)),
+        (columns::STATE, b.state.count(i)),
+        (columns::JOINT_INDEX, b.joint_index.count(i)),
+        (columns::JOINT_EMBODIMENT, joint_embodiment.count(i)),
+        (columns::JOINT_FUNCTION, b.function.count(i)),
+        (columns::JOINT_ROTATION, b.rotation.count(i)),
     ] {
         if n != d {
             return Err(format!("{name} has {n} tokens, num_joints is {d}"));

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeSet;
 
-use satdata_format::shard::SampleView;
+use satdata_format::shard::{SampleView, columns};
 
 use super::error::LoaderError;
 use super::inputs::OpenDataset;
@@ -72,8 +72,8 @@ pub(crate) fn row_group_episodes(
     group: usize,
 ) -> Result<Vec<Option<String>>, LoaderError> {
     let reader = &ds.shards[shard].1.reader;
-    let batch = reader.read_row_group(group, Some(&["episode_id"]))?;
-    Ok(SampleView::new(&batch, reader.path()).strings("episode_id")?)
+    let batch = reader.read_row_group(group, Some(&[columns::EPISODE_ID]))?;
+    Ok(SampleView::new(&batch, reader.path()).strings(columns::EPISODE_ID)?)
 }
 
 /// The episode keys of every dataset, in input order (reads only the `episode_id` column).

@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use satdata_format::shard::SampleView;
+use satdata_format::shard::{SampleView, columns};
 
 use super::episodes::{EpisodeFilter, row_group_episodes};
 use super::error::LoaderError;
@@ -199,9 +199,9 @@ pub fn streams(
                 for b in base[d].iter().cloned() {
                     let reader = &ds.shards[b.shard as usize].1.reader;
                     let cols: &[&str] = if by_domain {
-                        &["domain"]
+                        &[columns::DOMAIN]
                     } else {
-                        &["embodiment"]
+                        &[columns::EMBODIMENT]
                     };
                     let batch = reader.read_row_group(b.group as usize, Some(cols))?;
                     let view = SampleView::new(&batch, reader.path());
