@@ -1281,6 +1281,28 @@ fn mano_npz_sample_and_pca_poses_need_the_users_model() {
         err.contains("MANO PCA coefficients") && err.contains("--mano-model"),
         "{err}"
     );
+    // Beside an input that ingests, the PCA file is a skipped episode: `--json` words its reason with the
+    // CLI's flag, as the human output does, not with the library's option name.
+    let both = satdata_json(&[
+        "--json",
+        "ingest",
+        "human",
+        npz.to_str().unwrap(),
+        samples_dir().join("mano_npz").to_str().unwrap(),
+        "--out",
+        dir.path().join("o2").to_str().unwrap(),
+        "-N",
+        "128",
+    ]);
+    let skipped = both["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{both}");
+    let reason = skipped[0]["reason"].as_str().unwrap();
+    assert!(
+        reason.contains("MANO PCA coefficients")
+            && reason.contains("pass your own model file as --mano-model")
+            && !reason.contains("HumanOptions"),
+        "{reason}"
+    );
     // With it: the angles come back.
     let model = dir.path().join("MANO_RIGHT.pkl");
     write_model(&model, &comps, 0.05);

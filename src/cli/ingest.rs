@@ -511,6 +511,7 @@ fn report(
 ) -> anyhow::Result<()> {
     if out.json {
         let mut v = serde_json::to_value(s)?;
+        v["skipped"] = super::skips_in_flag_words(&s.skipped)?;
         if let (Some(f), Some(obj)) = (filter, v.as_object_mut()) {
             obj.insert("success_filter".into(), serde_json::to_value(f)?);
         }

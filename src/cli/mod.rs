@@ -194,6 +194,21 @@ pub(crate) fn in_flag_words(text: &str) -> String {
     out
 }
 
+/// The skipped episodes of a run for `--json`, each reason in the CLI's words ([`in_flag_words`]); the human
+/// output words them the same way.
+pub(crate) fn skips_in_flag_words(
+    skipped: &[satdata::shard::manifest::SkippedEpisode],
+) -> anyhow::Result<serde_json::Value> {
+    let worded: Vec<_> = skipped
+        .iter()
+        .map(|s| satdata::shard::manifest::SkippedEpisode {
+            reason: in_flag_words(&s.reason),
+            ..s.clone()
+        })
+        .collect();
+    Ok(serde_json::to_value(worded)?)
+}
+
 /// An invalid option in the CLI's words: `--fps must be positive, got 0`, `pass --overwrite to replace it`.
 fn flag_wording(o: &satdata::InvalidOption) -> String {
     let Some(flag) = flag(o.option) else {

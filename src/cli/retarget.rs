@@ -166,7 +166,11 @@ pub fn run(cli: &Cli, cmd: &RetargetCommand, out: &Output) -> anyhow::Result<Exi
 
 fn print_report(r: &BatchReport, out: &Output) -> anyhow::Result<()> {
     if out.json {
-        return out.json(r);
+        let mut v = serde_json::to_value(r)?;
+        if let Some(d) = &r.dataset {
+            v["dataset"]["skipped"] = super::skips_in_flag_words(&d.skipped)?;
+        }
+        return out.json(&v);
     }
     for f in &r.failed {
         let hint = if f.needs_rate {
@@ -208,7 +212,9 @@ fn print_report(r: &BatchReport, out: &Output) -> anyhow::Result<()> {
         for skip in &d.skipped {
             eprintln!(
                 "satdata: skipped {} episode {}: {}",
-                skip.source, skip.episode, skip.reason
+                skip.source,
+                skip.episode,
+                super::in_flag_words(&skip.reason)
             );
         }
         out.say(format!(
