@@ -111,12 +111,13 @@ pub enum ShardError {
         message: String,
     },
     /// The schema definition has a bad field.
-    #[error("schema field `{field}`: {message}")]
+    #[error("schema field `{field}`: {source}")]
     Schema {
         /// The field.
         field: String,
-        /// What is wrong.
-        message: String,
+        /// What is wrong with its type expression.
+        #[source]
+        source: schema::TypeExprError,
     },
     /// A column is missing or has the wrong type.
     #[error("{path}: column `{column}`: {message}")]

@@ -67,11 +67,10 @@ impl SchemaDef {
             .fields
             .iter()
             .map(|f| {
-                let dt =
-                    parse_type(&f.type_expr, params).map_err(|message| ShardError::Schema {
-                        field: f.name.clone(),
-                        message,
-                    })?;
+                let dt = parse_type(&f.type_expr, params).map_err(|source| ShardError::Schema {
+                    field: f.name.clone(),
+                    source,
+                })?;
                 Ok(Field::new(&f.name, dt, f.nullable))
             })
             .collect::<Result<Vec<_>, ShardError>>()?;
@@ -89,12 +88,46 @@ impl SchemaDef {
     }
 }
 
+/// Why a type expression of the schema definition (`list<fixed_size_list<float32,T>>`) does not parse.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TypeExprError {
+    /// A `<` without its closing `>`.
+    #[error("unbalanced `<` in type `{0}`")]
+    Unbalanced(String),
+    /// Not one of the known type names, or a known name with the wrong arguments.
+    #[error("unknown type `{0}`")]
+    UnknownType(String),
+    /// A two-argument type (`fixed_size_list`, `dictionary`) with one argument.
+    #[error("expected two type arguments in `{0}`")]
+    TwoArguments(String),
+    /// A size term that is neither an integer nor `T`, `T_o` or `N`.
+    #[error("unknown size term `{term}` in `{expr}`")]
+    UnknownSizeTerm {
+        /// The term.
+        term: String,
+        /// The whole size expression.
+        expr: String,
+    },
+    /// The product overflows 64 bits.
+    #[error("size `{0}` overflows")]
+    Overflow(String),
+    /// The product does not fit an Arrow fixed size (i32).
+    #[error("size `{expr}` = {value} is too large for an Arrow fixed size")]
+    TooLarge {
+        /// The size expression.
+        expr: String,
+        /// Its value.
+        value: i64,
+    },
+}
+
 /// Parses a type expression of the definition file.
-fn parse_type(expr: &str, p: &ShapeParams) -> Result<DataType, String> {
+fn parse_type(expr: &str, p: &ShapeParams) -> Result<DataType, TypeExprError> {
     let s = expr.replace(' ', "");
     let (head, args) = match s.find('<') {
         Some(i) if s.ends_with('>') => (&s[..i], Some(&s[i + 1..s.len() - 1])),
-        Some(_) => return Err(format!("unbalanced `<` in type `{expr}`")),
+        Some(_) => return Err(TypeExprError::Unbalanced(expr.to_string())),
         None => (s.as_str(), None),
     };
     let item = |dt: DataType| Arc::new(Field::new("item", dt, false));
@@ -118,12 +151,12 @@ fn parse_type(expr: &str, p: &ShapeParams) -> Result<DataType, String> {
             let (k, v) = split_last_arg(a)?;
             DataType::Dictionary(Box::new(parse_type(k, p)?), Box::new(parse_type(v, p)?))
         }
-        _ => return Err(format!("unknown type `{expr}`")),
+        _ => return Err(TypeExprError::UnknownType(expr.to_string())),
     })
 }
 
 /// Splits `a,b` at the last top-level comma.
-fn split_last_arg(a: &str) -> Result<(&str, &str), String> {
+fn split_last_arg(a: &str) -> Result<(&str, &str), TypeExprError> {
     let mut depth = 0i32;
     let mut at = None;
     for (i, c) in a.char_indices() {
@@ -135,26 +168,30 @@ fn split_last_arg(a: &str) -> Result<(&str, &str), String> {
         }
     }
     at.map(|i| (&a[..i], &a[i + 1..]))
-        .ok_or_else(|| format!("expected two type arguments in `{a}`"))
+        .ok_or_else(|| TypeExprError::TwoArguments(a.to_string()))
 }
 
 /// Evaluates a product of integers and parameters, e.g. `T_o*N*12`.
-fn size_expr(e: &str, p: &ShapeParams) -> Result<i32, String> {
+fn size_expr(e: &str, p: &ShapeParams) -> Result<i32, TypeExprError> {
     let mut v: i64 = 1;
     for term in e.split('*') {
         let t: i64 = match term {
             "T" => p.horizon as i64,
             "T_o" => p.obs_horizon as i64,
             "N" => p.points as i64,
-            n => n
-                .parse()
-                .map_err(|_| format!("unknown size term `{n}` in `{e}`"))?,
+            n => n.parse().map_err(|_| TypeExprError::UnknownSizeTerm {
+                term: n.to_string(),
+                expr: e.to_string(),
+            })?,
         };
         v = v
             .checked_mul(t)
-            .ok_or_else(|| format!("size `{e}` overflows"))?;
+            .ok_or_else(|| TypeExprError::Overflow(e.to_string()))?;
     }
-    i32::try_from(v).map_err(|_| format!("size `{e}` = {v} is too large for an Arrow fixed size"))
+    i32::try_from(v).map_err(|_| TypeExprError::TooLarge {
+        expr: e.to_string(),
+        value: v,
+    })
 }
 
 #[cfg(test)]

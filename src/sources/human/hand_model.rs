@@ -176,6 +176,35 @@ pub enum KeypointError {
     NotFinite(usize),
 }
 
+/// Why a rest geometry (or a skeleton data file) gives no joint frames.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SkeletonError {
+    /// The skeleton file is not valid TOML of the expected shape.
+    #[error("{source}")]
+    Parse {
+        /// The TOML error.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A rest keypoint is NaN or infinite.
+    #[error("rest keypoint {0} is not finite")]
+    NotFinite(usize),
+    /// The rest keypoints give no wrist frame.
+    #[error("{0}")]
+    WristFrame(#[source] KeypointError),
+    /// A finger bone has no frame.
+    #[error("{finger} bone {bone}: a zero-length bone, or one along the {reference}")]
+    DegenerateBone {
+        /// The finger.
+        finger: &'static str,
+        /// The bone, 1-3 from the palm.
+        bone: usize,
+        /// The reference direction it lies along (the palm normal, or the palm's long axis for the thumb).
+        reference: &'static str,
+    },
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SkeletonFile {
@@ -264,8 +293,9 @@ impl HandSkeleton {
     }
 
     /// Parses a skeleton data file (the format of `human/hand_skeleton.toml`) and builds its frames.
-    pub fn from_toml(text: &str) -> Result<HandSkeleton, String> {
-        let file: SkeletonFile = toml::from_str(text).map_err(|e| e.to_string())?;
+    pub fn from_toml(text: &str) -> Result<HandSkeleton, SkeletonError> {
+        let file: SkeletonFile =
+            toml::from_str(text).map_err(|source| SkeletonError::Parse { source })?;
         HandSkeleton::from_rest(&RestGeometry {
             joints: file.joints.map(DVec3::from),
             tips: file.tips.map(DVec3::from),
@@ -273,12 +303,13 @@ impl HandSkeleton {
     }
 
     /// Builds the joint frames of a right-hand rest geometry (the rules are in `human/hand_skeleton.toml`).
-    pub fn from_rest(geometry: &RestGeometry) -> Result<HandSkeleton, String> {
+    pub fn from_rest(geometry: &RestGeometry) -> Result<HandSkeleton, SkeletonError> {
         let rest = geometry.keypoints();
         if let Some(i) = rest.iter().position(|p| !p.is_finite()) {
-            return Err(format!("rest keypoint {i} is not finite"));
+            return Err(SkeletonError::NotFinite(i));
         }
-        let rest_wrist_frame = wrist_frame(&rest, Side::Right).map_err(|e| e.to_string())?;
+        let rest_wrist_frame =
+            wrist_frame(&rest, Side::Right).map_err(SkeletonError::WristFrame)?;
         let palm_normal = rest_wrist_frame.z_axis;
         let long_axis = rest_wrist_frame.x_axis;
         let mut frames = [DMat3::IDENTITY; JOINTS];
@@ -289,16 +320,15 @@ impl HandSkeleton {
                 let reference = if fi == THUMB { -long_axis } else { palm_normal };
                 let z = (reference - x * reference.dot(x)).normalize_or_zero();
                 if x == DVec3::ZERO || z == DVec3::ZERO || bone.length() < 1e-4 {
-                    return Err(format!(
-                        "{} bone {}: a zero-length bone, or one along the {}",
-                        FINGERS[fi],
-                        k + 1,
-                        if fi == THUMB {
+                    return Err(SkeletonError::DegenerateBone {
+                        finger: FINGERS[fi],
+                        bone: k + 1,
+                        reference: if fi == THUMB {
                             "palm's long axis"
                         } else {
                             "palm normal"
-                        }
-                    ));
+                        },
+                    });
                 }
                 frames[fi * 3 + k] = DMat3::from_cols(x, z.cross(x), z);
             }
