@@ -2,8 +2,12 @@
 //! (`retarget/`) into the library (the codebook is embedded by `format/build.rs`), so the binary works from any
 //! directory while the data stays in data files; with the `rosbags` feature, links the embedded Python.
 
-use std::fmt::Write as _;
 use std::path::Path;
+
+// The one embedding helper, shared with the format crate's build script.
+#[path = "format/embed.rs"]
+mod embed;
+use embed::embed_dir;
 
 fn main() {
     // With the `rosbags` feature the binary embeds CPython: link it with an rpath to the libpython that
@@ -38,33 +42,4 @@ fn main() {
         "Built-in robot models (kinematics-only URDFs)",
         &out_dir.join("builtin_robot_models.rs"),
     );
-}
-
-/// Writes `out`: a constant `name` listing every `*.{ext}` file of `root/dir` (sorted) as (path relative to the
-/// repository, contents), and asks cargo to rerun when any of them changes.
-fn embed_dir(root: &Path, dir: &str, ext: &str, name: &str, doc: &str, out: &Path) {
-    let path = root.join(dir);
-    println!("cargo:rerun-if-changed={}", path.display());
-    let mut files: Vec<_> = std::fs::read_dir(&path)
-        .unwrap_or_else(|e| panic!("{dir}: {e}"))
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == ext))
-        .collect();
-    files.sort();
-    let mut text = format!(
-        "/// {doc}: (file name relative to the repository, contents).\npub const {name}: &[(&str, &str)] = &[\n"
-    );
-    for f in &files {
-        println!("cargo:rerun-if-changed={}", f.display());
-        let file = f.file_name().expect("file name").to_string_lossy();
-        writeln!(
-            text,
-            "    (\"{dir}/{file}\", include_str!({:?})),",
-            f.display().to_string()
-        )
-        .expect("write to string");
-    }
-    text.push_str("];\n");
-    std::fs::write(out, text).expect("write generated file");
 }

@@ -66,8 +66,10 @@ pub mod stats;
 
 // The dataset format lives in the `satdata-format` crate (which the trainer uses alone); its modules keep
 // their paths here.
-pub use satdata_format::{InvalidOption, UnknownValue};
-pub use satdata_format::{chunk, codebook, episode, fsio, joint_limits, pointcloud, resample, shard};
 pub use pipeline::{IngestOptions, RunSummary, ingest};
+pub use satdata_format::{InvalidOption, UnknownValue};
+pub use satdata_format::{
+    chunk, codebook, episode, fsio, joint_limits, pointcloud, resample, shard,
+};
 pub use shard::{Dataset, ShardWriter};
 pub use sources::Source;

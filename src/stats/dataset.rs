@@ -489,7 +489,10 @@ fn frequency(opened: &[Opened]) -> Result<Vec<DataFrequencyRow>, StatsError> {
                 col(columns::JOINT_FUNCTION),
                 col(columns::JOINT_ROTATION),
             ])
-            .explode(names(&[columns::JOINT_FUNCTION, columns::JOINT_ROTATION]), EXPLODE)
+            .explode(
+                names(&[columns::JOINT_FUNCTION, columns::JOINT_ROTATION]),
+                EXPLODE,
+            )
             .group_by([
                 col(columns::EMBODIMENT_ID),
                 col(columns::JOINT_FUNCTION),

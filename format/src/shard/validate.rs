@@ -9,11 +9,11 @@ use arrow_array::Array;
 use arrow_array::types::{UInt16Type, UInt64Type};
 use sha2::{Digest, Sha256};
 
-use super::{ShardError, columns};
 use super::manifest::Manifest;
 use super::reader::ShardReader;
 use super::schema::{SchemaDef, ShapeParams};
 use super::view::SampleView;
+use super::{ShardError, columns};
 
 /// Tolerance on joint limits (radians or metres).
 pub const LIMIT_TOLERANCE: f64 = 1e-4;

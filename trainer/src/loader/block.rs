@@ -227,12 +227,18 @@ pub fn decode(
             reader.row_group_rows(group)
         )));
     }
-    let sample_id = view.primitive::<UInt64Type>(columns::SAMPLE_ID)?.values().clone();
+    let sample_id = view
+        .primitive::<UInt64Type>(columns::SAMPLE_ID)?
+        .values()
+        .clone();
     let embodiment = view
         .primitive::<UInt16Type>(columns::EMBODIMENT_ID)?
         .values()
         .clone();
-    let joints = view.primitive::<UInt16Type>(columns::NUM_JOINTS)?.values().clone();
+    let joints = view
+        .primitive::<UInt16Type>(columns::NUM_JOINTS)?
+        .values()
+        .clone();
     let domain = view
         .strings(columns::DOMAIN)?
         .iter()
