@@ -17,11 +17,11 @@ use serde::Serialize;
 use crate::chunk::{self, ChunkOptions};
 use crate::codebook::Codebook;
 use crate::episode::{Episode, JointMatrix};
-use crate::plan::{EpisodeLog, UnitLog, UnitOutcome};
+use crate::plan::{UnitLog, UnitOutcome};
 use crate::pointcloud::{self, CloudOptions, PreparedCloud};
 use crate::progress::Progress;
 use crate::resample::{self, Interp, ResampleOptions};
-use crate::shard::build::{BuildDir, ItemRecord, Outcome};
+use crate::shard::build::{BuildDir, ItemRecord, Outcome, WrittenEpisode};
 use crate::shard::manifest::{DatasetParams, Manifest, SkippedEpisode, SourceEntry, Totals};
 use crate::shard::{JointTokens, Sample, ShapeParams, ShardError, ShardWriter, ShardWriterOptions};
 use crate::sources::{EpisodeKey, Source, SourceError};
@@ -115,17 +115,10 @@ pub struct RunSummary {
     pub limits: crate::joint_limits::LimitReport,
 }
 
-/// An episode turned into samples.
+/// An episode turned into samples, with the counts the journal keeps of it.
 struct PreparedEpisode {
-    id: String,
-    embodiment_id: u16,
+    counts: WrittenEpisode,
     samples: Vec<Sample>,
-    segments: u64,
-    frames: u64,
-    gaps: u64,
-    frames_without_cloud: u64,
-    embodiment: String,
-    beyond_limits: crate::joint_limits::LimitCounts,
 }
 
 type Prepared = Vec<Result<PreparedEpisode, SkippedEpisode>>;
@@ -235,7 +228,7 @@ pub fn ingest_units(
         .iter()
         .flat_map(|r| &r.outcomes)
         .map(|o| match o {
-            Outcome::Written { samples, .. } => *samples,
+            Outcome::Written(e) => e.samples,
             Outcome::Skipped(_) => 0,
         })
         .sum();
@@ -253,27 +246,16 @@ pub fn ingest_units(
                     let mut to_write = Vec::new();
                     for r in results {
                         let outcome = match r {
-                            Ok(ep) if c.seen.contains(&(s, ep.id.clone())) => {
+                            Ok(ep) if c.seen.contains(&(s, ep.counts.id.clone())) => {
                                 Outcome::Skipped(SkippedEpisode {
                                     source: names[s].clone(),
-                                    episode: ep.id,
+                                    episode: ep.counts.id,
                                     reason: DUPLICATE_REASON.into(),
                                 })
                             }
                             Ok(ep) => {
-                                let o = Outcome::Written {
-                                    id: ep.id.clone(),
-                                    embodiment_id: ep.embodiment_id,
-                                    samples: ep.samples.len() as u64,
-                                    segments: ep.segments,
-                                    frames: ep.frames,
-                                    gaps: ep.gaps,
-                                    frames_without_cloud: ep.frames_without_cloud,
-                                    embodiment: ep.embodiment.clone(),
-                                    beyond_limits: ep.beyond_limits.clone(),
-                                };
                                 to_write.extend(ep.samples);
-                                o
+                                Outcome::Written(ep.counts)
                             }
                             Err(skip) => Outcome::Skipped(skip),
                         };
@@ -400,27 +382,7 @@ fn unit_log(unit: usize, source: usize, outcomes: &[Outcome]) -> UnitLog {
         outcomes: outcomes
             .iter()
             .map(|o| match o {
-                Outcome::Written {
-                    id,
-                    embodiment_id,
-                    samples,
-                    segments,
-                    frames,
-                    gaps,
-                    frames_without_cloud,
-                    embodiment,
-                    beyond_limits,
-                } => UnitOutcome::Episode(EpisodeLog {
-                    id: id.clone(),
-                    embodiment_id: *embodiment_id,
-                    samples: *samples,
-                    segments: *segments,
-                    frames: *frames,
-                    gaps: *gaps,
-                    frames_without_cloud: *frames_without_cloud,
-                    embodiment: embodiment.clone(),
-                    beyond_limits: beyond_limits.clone(),
-                }),
+                Outcome::Written(e) => UnitOutcome::Episode(e.clone()),
                 Outcome::Skipped(skip) => UnitOutcome::Skipped(skip.clone()),
             })
             .collect(),
@@ -431,7 +393,7 @@ impl Collected {
     /// Counts one episode's outcome (live or replayed from the journal).
     fn apply(&mut self, s: usize, outcome: Outcome) {
         match outcome {
-            Outcome::Written {
+            Outcome::Written(WrittenEpisode {
                 id,
                 embodiment_id,
                 samples,
@@ -441,7 +403,7 @@ impl Collected {
                 frames_without_cloud,
                 embodiment,
                 beyond_limits,
-            } => {
+            }) => {
                 self.limits.add(&embodiment, &beyond_limits);
                 self.seen.insert((s, id));
                 self.per_source[s].0 += 1;
@@ -783,14 +745,17 @@ fn prepare_episode(
         });
     }
     Ok(PreparedEpisode {
-        id: ordered.id,
-        embodiment_id: emb.id,
+        counts: WrittenEpisode {
+            id: ordered.id,
+            embodiment_id: emb.id,
+            samples: samples.len() as u64,
+            segments: resampled.segments.len() as u64,
+            frames,
+            gaps: resampled.gaps.len() as u64,
+            frames_without_cloud: resampled.frames_without_cloud as u64,
+            embodiment: emb.name.clone(),
+            beyond_limits,
+        },
         samples,
-        segments: resampled.segments.len() as u64,
-        frames,
-        gaps: resampled.gaps.len() as u64,
-        frames_without_cloud: resampled.frames_without_cloud as u64,
-        embodiment: emb.name.clone(),
-        beyond_limits,
     })
 }

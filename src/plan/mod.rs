@@ -25,7 +25,7 @@ use crate::codebook::Codebook;
 use crate::pipeline::{self, IngestOptions, PipelineError, RunSummary, UnitSelection};
 use crate::sources::{Source, SourceError};
 
-pub use part::{EpisodeLog, PART_FILE, PartRecord, UnitLog, UnitOutcome};
+pub use part::{PART_FILE, PartRecord, UnitLog, UnitOutcome};
 
 /// Most entries read while summing a directory's size for an estimate (a bound on hostile trees).
 const MAX_SIZE_ENTRIES: usize = 100_000;

@@ -11,6 +11,7 @@ use crate::codebook::Codebook;
 use crate::pipeline::IngestOptions;
 use crate::shard::ShardError;
 use crate::shard::ShardWriterOptions;
+use crate::shard::build::WrittenEpisode;
 use crate::shard::manifest::SkippedEpisode;
 
 /// File name of the part record inside a partial dataset.
@@ -22,37 +23,12 @@ pub const PART_VERSION: u32 = 1;
 /// Largest part record read (a bound on hostile files).
 const MAX_PART_FILE_BYTES: u64 = 1 << 30;
 
-/// An episode a unit gave, as the dataset counts it.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct EpisodeLog {
-    /// Episode id (without `#segK`).
-    pub id: String,
-    /// Codebook embodiment id.
-    pub embodiment_id: u16,
-    /// Rows written, in order, for this episode.
-    pub samples: u64,
-    /// Gap-free segments.
-    pub segments: u64,
-    /// Resampled frames.
-    pub frames: u64,
-    /// Gaps.
-    pub gaps: u64,
-    /// Frames without a fresh cloud.
-    pub frames_without_cloud: u64,
-    /// Embodiment name (keys the joint-limit counts).
-    #[serde(default)]
-    pub embodiment: String,
-    /// Values beyond the codebook limits, per joint.
-    #[serde(default)]
-    pub beyond_limits: std::collections::BTreeMap<String, u64>,
-}
-
 /// One outcome of a unit, in the order the writer saw it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum UnitOutcome {
-    /// An episode was written.
-    Episode(EpisodeLog),
+    /// An episode was written (the counts the item journal keeps too).
+    Episode(WrittenEpisode),
     /// An episode (or the whole unit) was skipped.
     Skipped(SkippedEpisode),
 }

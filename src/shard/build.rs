@@ -30,32 +30,37 @@ const RUN_FILE: &str = "run.txt";
 const ITEMS_FILE: &str = "items.jsonl";
 const SHARDS_FILE: &str = "shards.jsonl";
 
+/// The counts of one written episode: a line of the item journal, and of a split run's part record
+/// ([`crate::plan::UnitOutcome::Episode`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WrittenEpisode {
+    /// Episode id (without `#segK`).
+    pub id: String,
+    /// Codebook embodiment id.
+    pub embodiment_id: u16,
+    /// Rows written, in order, for this episode.
+    pub samples: u64,
+    /// Gap-free segments.
+    pub segments: u64,
+    /// Resampled frames.
+    pub frames: u64,
+    /// Gaps.
+    pub gaps: u64,
+    /// Frames without a fresh cloud.
+    pub frames_without_cloud: u64,
+    /// Embodiment name (keys the joint-limit counts).
+    #[serde(default)]
+    pub embodiment: String,
+    /// Values beyond the codebook limits, per joint.
+    #[serde(default)]
+    pub beyond_limits: std::collections::BTreeMap<String, u64>,
+}
+
 /// What became of one episode of an input (one line of the item journal holds all of an input's).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Outcome {
     /// Written: its counts.
-    Written {
-        /// Episode id.
-        id: String,
-        /// Codebook embodiment id.
-        embodiment_id: u16,
-        /// Samples.
-        samples: u64,
-        /// Gap-free segments.
-        segments: u64,
-        /// Resampled frames.
-        frames: u64,
-        /// Gaps.
-        gaps: u64,
-        /// Frames without a fresh cloud.
-        frames_without_cloud: u64,
-        /// Embodiment name (keys the joint-limit counts).
-        #[serde(default)]
-        embodiment: String,
-        /// Values beyond the codebook limits, per joint.
-        #[serde(default)]
-        beyond_limits: std::collections::BTreeMap<String, u64>,
-    },
+    Written(WrittenEpisode),
     /// Skipped, with the reason.
     Skipped(SkippedEpisode),
 }
@@ -282,7 +287,7 @@ impl BuildDir {
                 .outcomes
                 .iter()
                 .map(|o| match o {
-                    Outcome::Written { samples, .. } => *samples,
+                    Outcome::Written(e) => e.samples,
                     Outcome::Skipped(_) => 0,
                 })
                 .sum();
