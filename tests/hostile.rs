@@ -1,11 +1,45 @@
 //! Tiny hostile files that claim huge sizes: each is refused with an error naming the file and the field,
 //! before anything is allocated from the claim (the process would abort on an 8 TB allocation otherwise).
+//! Each parser's lies are a table: the hostile input, where it is caught, and what the error must name.
+
+mod common;
 
 use std::io::Write;
 use std::path::Path;
 
+use common::refused;
 use satdata::sources::human::pickle;
-use satdata::sources::sim::zarr::ZarrStore;
+use satdata::sources::sim::zarr::{ZarrError, ZarrStore};
+
+/// Where a zarr array's lie is caught: opening the array (its metadata), or reading it whole as f64 or
+/// f32 (its shape or chunks).
+#[derive(Clone, Copy)]
+enum At {
+    Open,
+    ReadF64,
+    ReadF32,
+}
+
+/// Opens `data/action` of `zs` and, for a read, reads it whole (the open must succeed then); the result
+/// of the stage named.
+fn zarr_result(zs: &ZarrStore, at: At) -> Result<(), ZarrError> {
+    if let At::Open = at {
+        return zs.array("data/action").map(|_| ());
+    }
+    let arr = zs.array("data/action").unwrap();
+    match at {
+        At::ReadF64 => arr.read_all::<f64>().map(|_| ()),
+        _ => arr.read_all::<f32>().map(|_| ()),
+    }
+}
+
+/// Runs a zarr table: each metadata document (written by `store`) must be refused at its stage with
+/// an error that contains every needle.
+fn zarr_table(dir: &Path, store: fn(&Path, &str) -> ZarrStore, cases: &[(&str, At, &[&str])]) {
+    for (meta, at, needles) in cases {
+        refused(zarr_result(&store(dir, meta), *at), needles);
+    }
+}
 
 fn zarr_store(dir: &Path, zarray: &str) -> ZarrStore {
     std::fs::write(dir.join(".zgroup"), r#"{"zarr_format": 2}"#).unwrap();
@@ -18,31 +52,30 @@ fn zarr_store(dir: &Path, zarray: &str) -> ZarrStore {
 #[test]
 fn zarr_shapes_and_chunks_that_claim_terabytes_are_refused() {
     let d = tempfile::tempdir().unwrap();
-    // The issue's 100-byte `.zarray`: shape 1e12, missing chunks read as the fill value.
-    let zs = zarr_store(
+    zarr_table(
         d.path(),
-        r#"{"zarr_format":2,"shape":[1000000000000],"chunks":[1000],"dtype":"<f8","fill_value":0.0,"compressor":null,"filters":null,"order":"C"}"#,
+        zarr_store,
+        &[
+            // The issue's 100-byte `.zarray`: shape 1e12, missing chunks read as the fill value.
+            (
+                r#"{"zarr_format":2,"shape":[1000000000000],"chunks":[1000],"dtype":"<f8","fill_value":0.0,"compressor":null,"filters":null,"order":"C"}"#,
+                At::ReadF64,
+                &[".zarray", "shape", "memory budget"],
+            ),
+            // One chunk of 1e12 elements.
+            (
+                r#"{"zarr_format":2,"shape":[10],"chunks":[1000000000000],"dtype":"<f4","fill_value":0,"compressor":null,"order":"C"}"#,
+                At::Open,
+                &["chunks", "memory budget"],
+            ),
+            // A shape whose product overflows 64 bits.
+            (
+                r#"{"zarr_format":2,"shape":[4294967296,4294967296,4294967296],"chunks":[1,1,1],"dtype":"<f8","fill_value":0,"compressor":null,"order":"C"}"#,
+                At::Open,
+                &["overflows"],
+            ),
+        ],
     );
-    let arr = zs.array("data/action").unwrap();
-    let e = arr.read_all::<f64>().unwrap_err().to_string();
-    assert!(
-        e.contains(".zarray") && e.contains("shape") && e.contains("memory budget"),
-        "{e}"
-    );
-    // One chunk of 1e12 elements.
-    let zs = zarr_store(
-        d.path(),
-        r#"{"zarr_format":2,"shape":[10],"chunks":[1000000000000],"dtype":"<f4","fill_value":0,"compressor":null,"order":"C"}"#,
-    );
-    let e = zs.array("data/action").unwrap_err().to_string();
-    assert!(e.contains("chunks") && e.contains("memory budget"), "{e}");
-    // A shape whose product overflows 64 bits.
-    let zs = zarr_store(
-        d.path(),
-        r#"{"zarr_format":2,"shape":[4294967296,4294967296,4294967296],"chunks":[1,1,1],"dtype":"<f8","fill_value":0,"compressor":null,"order":"C"}"#,
-    );
-    let e = zs.array("data/action").unwrap_err().to_string();
-    assert!(e.contains("overflows"), "{e}");
 }
 
 #[test]
@@ -56,15 +89,9 @@ fn zarr_chunks_that_decompress_beyond_their_shape_are_refused() {
     let mut enc = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
     enc.write_all(&vec![0u8; 64 << 20]).unwrap();
     std::fs::write(d.path().join("data/action/0"), enc.finish().unwrap()).unwrap();
-    let e = zs
-        .array("data/action")
-        .unwrap()
-        .read_all::<f32>()
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("chunk 0 is corrupt") && e.contains("expected 16"),
-        "{e}"
+    refused(
+        zarr_result(&zs, At::ReadF32),
+        &["chunk 0 is corrupt", "expected 16"],
     );
     // A Blosc header (c-blosc's 16-byte layout: version, versionlz, flags, typesize, nbytes, blocksize,
     // cbytes) that claims 1 GiB for the same 16-byte chunk.
@@ -78,13 +105,7 @@ fn zarr_chunks_that_decompress_beyond_their_shape_are_refused() {
     frame.extend_from_slice(&32u32.to_le_bytes());
     frame.resize(32, 0);
     std::fs::write(d.path().join("data/action/0"), frame).unwrap();
-    let e = zs
-        .array("data/action")
-        .unwrap()
-        .read_all::<f32>()
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("data/action") && e.contains("chunk 0"), "{e}");
+    refused(zarr_result(&zs, At::ReadF32), &["data/action", "chunk 0"]);
 }
 
 fn zarr3_store(dir: &Path, zarr_json: &str) -> ZarrStore {
@@ -114,42 +135,37 @@ const BYTES_ZSTD: &str = r#"[{"name":"bytes","configuration":{"endian":"little"}
 #[test]
 fn zarr_v3_metadata_that_claims_terabytes_or_unsupported_codecs_is_refused() {
     let d = tempfile::tempdir().unwrap();
-    let zs = zarr3_store(
+    zarr_table(
         d.path(),
-        &zarr3_json("[1000000000000]", "[1000]", BYTES_ZSTD),
-    );
-    let e = zs
-        .array("data/action")
-        .unwrap()
-        .read_all::<f32>()
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("zarr.json") && e.contains("shape") && e.contains("memory budget"),
-        "{e}"
-    );
-    let zs = zarr3_store(d.path(), &zarr3_json("[10]", "[1000000000000]", BYTES_ZSTD));
-    let e = zs.array("data/action").unwrap_err().to_string();
-    assert!(e.contains("chunks") && e.contains("memory budget"), "{e}");
-    let zs = zarr3_store(
-        d.path(),
-        &zarr3_json("[4294967296,4294967296,4294967296]", "[1,1,1]", BYTES_ZSTD),
-    );
-    let e = zs.array("data/action").unwrap_err().to_string();
-    assert!(e.contains("overflows"), "{e}");
-    // Sharding is not among the codecs satdata hands to zarrs: a clear error, not zarrs' plugin lookup.
-    let zs = zarr3_store(
-        d.path(),
-        &zarr3_json(
-            "[4]",
-            "[4]",
-            r#"[{"name":"sharding_indexed","configuration":{"chunk_shape":[2],"codecs":[{"name":"bytes"}],"index_codecs":[{"name":"bytes"}]}}]"#,
-        ),
-    );
-    let e = zs.array("data/action").unwrap_err().to_string();
-    assert!(
-        e.contains("data/action") && e.contains("`codecs`") && e.contains("sharding"),
-        "{e}"
+        zarr3_store,
+        &[
+            (
+                &zarr3_json("[1000000000000]", "[1000]", BYTES_ZSTD),
+                At::ReadF32,
+                &["zarr.json", "shape", "memory budget"],
+            ),
+            (
+                &zarr3_json("[10]", "[1000000000000]", BYTES_ZSTD),
+                At::Open,
+                &["chunks", "memory budget"],
+            ),
+            (
+                &zarr3_json("[4294967296,4294967296,4294967296]", "[1,1,1]", BYTES_ZSTD),
+                At::Open,
+                &["overflows"],
+            ),
+            // Sharding is not among the codecs satdata hands to zarrs: a clear error, not zarrs' plugin
+            // lookup.
+            (
+                &zarr3_json(
+                    "[4]",
+                    "[4]",
+                    r#"[{"name":"sharding_indexed","configuration":{"chunk_shape":[2],"codecs":[{"name":"bytes"}],"index_codecs":[{"name":"bytes"}]}}]"#,
+                ),
+                At::Open,
+                &["data/action", "`codecs`", "sharding"],
+            ),
+        ],
     );
 }
 
@@ -162,32 +178,18 @@ fn zarr_v3_zstd_chunks_that_decompress_beyond_their_shape_are_refused() {
     let bomb = zstd::bulk::compress(&vec![0u8; 64 << 20], 19).unwrap();
     assert!(bomb.len() < 64 << 10);
     std::fs::write(d.path().join("data/action/c/0"), bomb).unwrap();
-    let e = zs
-        .array("data/action")
-        .unwrap()
-        .read_all::<f32>()
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("data/action")
-            && e.contains("chunk c/0 is corrupt")
-            && e.contains("expected 16"),
-        "{e}"
+    refused(
+        zarr_result(&zs, At::ReadF32),
+        &["data/action", "chunk c/0 is corrupt", "expected 16"],
     );
     // A frame without a content size (streamed) is bounded too.
     let mut enc = zstd::stream::write::Encoder::new(Vec::new(), 3).unwrap();
     enc.include_contentsize(false).unwrap();
     enc.write_all(&vec![0u8; 8 << 20]).unwrap();
     std::fs::write(d.path().join("data/action/c/0"), enc.finish().unwrap()).unwrap();
-    let e = zs
-        .array("data/action")
-        .unwrap()
-        .read_all::<f32>()
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("chunk c/0 is corrupt") && e.contains("expected 16"),
-        "{e}"
+    refused(
+        zarr_result(&zs, At::ReadF32),
+        &["chunk c/0 is corrupt", "expected 16"],
     );
     // And a good chunk reads.
     let good: Vec<u8> = [1.0f32, 2.0, 3.0, 4.0]
@@ -221,32 +223,19 @@ fn npy_with_header(dict: &str, data: &[u8]) -> Vec<u8> {
 fn npy_and_npz_shapes_are_checked_against_the_file() {
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("positions.npy");
-    std::fs::write(
-        &p,
-        npy_with_header(
+    for (dict, needles) in [
+        (
             "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000, 24), }",
-            &[0; 8],
+            &["positions.npy", "needs 192000000000000 bytes"],
         ),
-    )
-    .unwrap();
-    let e = satdata::npy_format::read(&p).unwrap_err().to_string();
-    assert!(
-        e.contains("positions.npy") && e.contains("needs 192000000000000 bytes"),
-        "{e}"
-    );
-    std::fs::write(
-        &p,
-        npy_with_header(
+        (
             "{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296, 4294967296), }",
-            &[0; 8],
+            &["positions.npy", "overflows"],
         ),
-    )
-    .unwrap();
-    let e = satdata::npy_format::read(&p).unwrap_err().to_string();
-    assert!(
-        e.contains("positions.npy") && e.contains("overflows"),
-        "{e}"
-    );
+    ] {
+        std::fs::write(&p, npy_with_header(dict, &[0; 8])).unwrap();
+        refused(satdata::npy_format::read(&p), needles);
+    }
     // A well-formed one still reads.
     std::fs::write(
         &p,
@@ -272,10 +261,10 @@ fn npy_and_npz_shapes_are_checked_against_the_file() {
     ))
     .unwrap();
     zip.finish().unwrap();
-    let e = satdata::sources::human::mano::read_npz(&z)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("hand.npz") && e.contains("pose"), "{e}");
+    refused(
+        satdata::sources::human::mano::read_npz(&z),
+        &["hand.npz", "pose"],
+    );
 }
 
 /// `L0 = []`, then `L_{k+1} = [L_k, L_k]` by memo references (protocol 2 opcodes as CPython's
@@ -292,8 +281,10 @@ fn memo_bomb(levels: u8) -> Vec<u8> {
 #[test]
 fn pickles_that_expand_by_memo_copies_are_refused() {
     // 2^64 lists from 500 bytes.
-    let e = pickle::parse(&memo_bomb(64)).unwrap_err();
-    assert!(e.contains("the pickle decodes to more than"), "{e}");
+    refused(
+        pickle::parse(&memo_bomb(64)),
+        &["the pickle decodes to more than"],
+    );
     // Inside an ARCTIC-style object .npy: the error names the file.
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("s01_box.mano.npy");
@@ -305,21 +296,18 @@ fn pickles_that_expand_by_memo_copies_are_refused() {
         ),
     )
     .unwrap();
-    let e = satdata::sources::human::mano::read_arctic(
-        &p,
-        30.0,
-        &Default::default(),
-        true,
-        &[
-            satdata::sources::human::hand_model::Side::Right,
-            satdata::sources::human::hand_model::Side::Left,
-        ],
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(
-        e.contains("s01_box.mano.npy") && e.contains("more than"),
-        "{e}"
+    refused(
+        satdata::sources::human::mano::read_arctic(
+            &p,
+            30.0,
+            &Default::default(),
+            true,
+            &[
+                satdata::sources::human::hand_model::Side::Right,
+                satdata::sources::human::hand_model::Side::Left,
+            ],
+        ),
+        &["s01_box.mano.npy", "more than"],
     );
     // A small nesting decodes.
     assert!(pickle::parse(&memo_bomb(3)).is_ok());
@@ -339,15 +327,37 @@ fn mcap_string(s: &str) -> Vec<u8> {
     b
 }
 
-#[test]
-fn mcap_chunks_that_claim_exabytes_are_refused() {
-    // Records as the MCAP specification lays them out: Header (0x01), Chunk (0x06), Data End (0x0F),
-    // Footer (0x02), between the magic bytes.
+/// A ros2 MCAP file of one chunk record with this content, `gap` zero bytes after it, then Data End and
+/// Footer. Records as the MCAP specification lays them out: Header (0x01), Chunk (0x06), Data End (0x0F),
+/// Footer (0x02), between the magic bytes.
+fn mcap_with_chunk(chunk: &[u8], gap: usize) -> Vec<u8> {
     let magic = b"\x89MCAP0\r\n";
     let mut f = magic.to_vec();
     let mut header = mcap_string("ros2");
     header.extend(mcap_string("hostile"));
     f.extend(record(0x01, &header));
+    f.extend(record(0x06, chunk));
+    f.extend(vec![0u8; gap]);
+    f.extend(record(0x0f, &0u32.to_le_bytes()));
+    let mut footer = vec![0u8; 16];
+    footer.extend_from_slice(&0u32.to_le_bytes());
+    f.extend(record(0x02, &footer));
+    f.extend_from_slice(magic);
+    f
+}
+
+/// Writes `bytes` as `name` in a scratch directory and reads it as a recording; the read's error must
+/// contain every needle.
+fn mcap_refused(name: &str, bytes: Vec<u8>, needles: &[&str]) {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join(name);
+    std::fs::write(&p, bytes).unwrap();
+    let rec = satdata::sources::robot::recording::Recording::open(&p).unwrap();
+    refused(rec.read(&Default::default()), needles);
+}
+
+#[test]
+fn mcap_chunks_that_claim_exabytes_are_refused() {
     let mut chunk = Vec::new();
     chunk.extend_from_slice(&0u64.to_le_bytes()); // message_start_time
     chunk.extend_from_slice(&0u64.to_le_bytes()); // message_end_time
@@ -356,22 +366,10 @@ fn mcap_chunks_that_claim_exabytes_are_refused() {
     chunk.extend(mcap_string("zstd"));
     chunk.extend_from_slice(&4u64.to_le_bytes()); // records length
     chunk.extend_from_slice(&[0x28, 0xb5, 0x2f, 0xfd]);
-    f.extend(record(0x06, &chunk));
-    f.extend(record(0x0f, &0u32.to_le_bytes()));
-    let mut footer = vec![0u8; 16];
-    footer.extend_from_slice(&0u32.to_le_bytes());
-    f.extend(record(0x02, &footer));
-    f.extend_from_slice(magic);
-    let d = tempfile::tempdir().unwrap();
-    let p = d.path().join("hostile.mcap");
-    std::fs::write(&p, f).unwrap();
-    let rec = satdata::sources::robot::recording::Recording::open(&p).unwrap();
-    let e = rec.read(&Default::default()).unwrap_err().to_string();
-    assert!(
-        e.contains("hostile.mcap")
-            && e.contains("uncompressed_size")
-            && e.contains("memory budget"),
-        "{e}"
+    mcap_refused(
+        "hostile.mcap",
+        mcap_with_chunk(&chunk, 0),
+        &["hostile.mcap", "uncompressed_size", "memory budget"],
     );
 }
 
@@ -403,10 +401,10 @@ fn depth_pngs_that_claim_gigapixels_are_refused() {
     let d = tempfile::tempdir().unwrap();
     let p = d.path().join("depth_000.png");
     std::fs::write(&p, png).unwrap();
-    let e = satdata::sources::human::depth::read_depth_png(&p)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("depth_000.png"), "{e}");
+    refused(
+        satdata::sources::human::depth::read_depth_png(&p),
+        &["depth_000.png"],
+    );
 }
 
 #[test]
@@ -454,11 +452,6 @@ fn the_memory_budget_is_configurable_from_the_command_line() {
 fn an_mcap_record_longer_than_its_uncompressed_chunk_is_an_error() {
     // An uncompressed chunk whose one record claims 100 bytes while the chunk holds 9: mcap 0.26
     // subtracts past zero here (found by tests/mutation.rs on a rosbag2 test file).
-    let magic = b"\x89MCAP0\r\n";
-    let mut f = magic.to_vec();
-    let mut header = mcap_string("ros2");
-    header.extend(mcap_string("hostile"));
-    f.extend(record(0x01, &header));
     let mut inner = vec![0x03u8];
     inner.extend_from_slice(&100u64.to_le_bytes());
     let mut chunk = Vec::new();
@@ -469,17 +462,9 @@ fn an_mcap_record_longer_than_its_uncompressed_chunk_is_an_error() {
     chunk.extend(mcap_string(""));
     chunk.extend_from_slice(&(inner.len() as u64).to_le_bytes());
     chunk.extend(inner);
-    f.extend(record(0x06, &chunk));
-    f.extend(vec![0u8; 256]);
-    f.extend(record(0x0f, &0u32.to_le_bytes()));
-    let mut footer = vec![0u8; 16];
-    footer.extend_from_slice(&0u32.to_le_bytes());
-    f.extend(record(0x02, &footer));
-    f.extend_from_slice(magic);
-    let d = tempfile::tempdir().unwrap();
-    let p = d.path().join("overlong.mcap");
-    std::fs::write(&p, f).unwrap();
-    let rec = satdata::sources::robot::recording::Recording::open(&p).unwrap();
-    let e = rec.read(&Default::default()).unwrap_err().to_string();
-    assert!(e.contains("overlong.mcap"), "{e}");
+    mcap_refused(
+        "overlong.mcap",
+        mcap_with_chunk(&chunk, 256),
+        &["overlong.mcap"],
+    );
 }

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod mutation;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -146,4 +148,15 @@ pub fn shared_path(rel: &str, what: &str) -> Option<PathBuf> {
     }
     eprintln!("SKIPPED {what}: ../shared/{rel} is absent (it holds the public reference data)");
     None
+}
+
+/// The error of `result`, which must be one whose message contains every one of `needles` (panics with
+/// the message otherwise).
+pub fn refused<T, E: std::fmt::Display>(result: Result<T, E>, needles: &[&str]) -> String {
+    let e = match result {
+        Ok(_) => panic!("expected an error containing {needles:?}, got a value"),
+        Err(e) => e.to_string(),
+    };
+    assert!(needles.iter().all(|n| e.contains(n)), "{e}");
+    e
 }
