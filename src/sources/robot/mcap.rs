@@ -8,6 +8,19 @@
 //!
 //! The schemas are not parsed: satdata decodes the message types it knows by name, so a schema that other
 //! tools fail to parse (service events, IDL) does not stop a file from being inspected or ingested.
+//!
+//! Passes over a file. An indexed read with a window uses the summary (footer, chunk indexes) and then
+//! only the chunks it needs. The linear read (`scan`) makes two passes, and needs both:
+//! - the first walks the top-level records only (no chunk is decompressed) and checks the
+//!   `uncompressed_size` every chunk header claims against the memory budget;
+//! - the second reads every record, chunks unpacked, with record lengths bounded.
+//!
+//! One pass cannot give the same errors: the bounded reader of the `mcap` crate
+//! (`sans_io::LinearReader`) unpacks chunks without showing their headers, so a lying
+//! `uncompressed_size` would surface as some other decompression error (or none), and a file with a bad
+//! record before a chunk that claims too much would report the bad record, where two passes report the
+//! claim first, before anything is decompressed. The first pass reads only the record headers of the
+//! mapped file (no decompression, no copy).
 
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
