@@ -7,7 +7,8 @@
 //! - [`action`]: structural action tokenizer (trajectory MLP + (e, f, r) tables);
 //! - [`dit`]: DiT blocks with adaLN-Zero and the structural attention mask;
 //! - [`sat`]: [`Sat`], the flow-matching loss and the Euler sampler;
-//! - [`nn`], [`rng`]: layers, deterministic initialisation and random numbers.
+//! - [`nn`], [`rng`]: layers, deterministic initialisation and random numbers;
+//! - [`synthetic`]: synthetic one-sample batches (the policy benchmark, the tests).
 
 pub mod action;
 pub mod batch;
@@ -19,6 +20,7 @@ pub mod nn;
 pub mod point;
 pub mod rng;
 pub mod sat;
+pub mod synthetic;
 
 use std::path::PathBuf;
 

@@ -11,7 +11,8 @@ use serde::Serialize;
 use super::{RunConfig, TrainError, Trainer};
 use crate::model::batch::stack;
 use crate::model::flops::forward_flops;
-use crate::model::{HostBatch, ModelBatch, Rng, SatConfig};
+use crate::model::synthetic::sample;
+use crate::model::{HostBatch, ModelBatch, Rng};
 
 /// What [`run`] measured.
 #[derive(Debug, Clone, Serialize)]
@@ -38,35 +39,6 @@ pub struct SpeedReport {
     pub sample_latency_ms: BTreeMap<String, f64>,
     /// Cores available.
     pub threads: usize,
-}
-
-fn sample(rng: &mut Rng, cfg: &SatConfig, d: usize) -> HostBatch {
-    let (t, to, m) = (cfg.horizon, cfg.obs_horizon, cfg.points);
-    HostBatch {
-        batch_size: 1,
-        d_max: d,
-        horizon: t,
-        obs_horizon: to,
-        points_per_cloud: m,
-        actions: (0..d * t)
-            .map(|_| rng.uniform() as f32 * 2.0 - 1.0)
-            .collect(),
-        token_mask: vec![true; d],
-        ids: (0..d)
-            .flat_map(|j| [3u16, 1 + (j % 40) as u16, 1 + (j % 6) as u16])
-            .collect(),
-        action_mask: vec![true; t],
-        state: (0..d).map(|_| rng.uniform() as f32 - 0.5).collect(),
-        points: (0..to * m * 3)
-            .map(|_| rng.uniform() as f32 * 0.4)
-            .collect(),
-        point_counts: vec![m as u32; to],
-        instruction: vec![None],
-        instruction_id: vec![1],
-        embodiment: vec![3],
-        domain: vec!["sim".into()],
-        sample_id: vec![0],
-    }
 }
 
 /// f32 GEMM peak of candle's CPU matmul: the best of `reps` n x n products, FLOP/s.
@@ -99,7 +71,7 @@ pub fn run(
     // D_a of a heterogeneous mixture: xHand (12), Shadow (24), the SAT rig (38), bimanual hands (54).
     let sizes = [12usize, 24, 38, 54];
     let parts: Vec<HostBatch> = (0..batch_size)
-        .map(|i| sample(&mut rng, &cfg.model, sizes[i % 4]))
+        .map(|i| sample(&mut rng, &cfg.model, sizes[i % 4], None))
         .collect();
     let refs: Vec<&HostBatch> = parts.iter().collect();
     let batch = stack(&refs)?;
@@ -112,7 +84,7 @@ pub fn run(
     // Training ~ 3x the forward work (forward, and the backward's two products per layer).
     let flops = 3.0 * forward_flops(&cfg.model, batch_size, batch.d_max, 1);
     let achieved = flops / step_s;
-    let one = sample(&mut rng, &cfg.model, 24);
+    let one = sample(&mut rng, &cfg.model, 24, None);
     let mb = ModelBatch::from_host(&one, cfg.model.points, &dev)?;
     let mut latency = BTreeMap::new();
     for k in [10usize, 1] {
