@@ -96,4 +96,5 @@ pub fn tiny_config() -> SatConfig {
 }
 
 /// One synthetic sample (the library's builder, shared with the policy benchmark).
+#[allow(unused_imports)] // not every test binary that includes `common` uses it
 pub use satdata_trainer::model::synthetic::sample;
