@@ -1,8 +1,11 @@
 """The loader benchmark's Python side (bench/run.sh loader), on the dataset bench/run.sh builds.
 
-Stages, each in its own process (so each peak RSS is its own):
-  read_pyarrow   read-only: pyarrow reads every shard (all columns), no shuffle, no batches
-  read_polars    read-only: polars reads every shard
+Stages, each in its own process (so each peak RSS is its own). Every stage is timed in-process, after its
+imports, and reports wall time and CPU time (user + system, all threads): on a machine shared with other
+work only the CPU time is the stage's own.
+  read_pyarrow   read-only: pyarrow reads every shard (all columns), no shuffle, no batches; one untimed
+                 pass first (page cache, thread pool), then the timed pass
+  read_polars    read-only: polars reads every shard, the same way
   pipeline       a pyarrow + NumPy pipeline doing the loader's job: row groups in a shuffled order, windows
                  of 16 row groups (4,096 rows) shuffled in memory, batches of 256 padded to D_max,
                  q01/q99-normalized, points cut to M, as NumPy arrays
@@ -24,8 +27,16 @@ import numpy as np
 BATCH, WINDOW_GROUPS = 256, 16
 
 
+EPOCHS = 4
+
+
 def peak_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def cpu_s() -> float:
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
 
 
 def shards(ds: Path):
@@ -46,18 +57,20 @@ def read_pyarrow(ds):
     import pyarrow.parquet as pq
 
     m, files = shards(ds)
-    t0 = time.perf_counter()
+    sum(pq.read_table(f).num_rows for f in files)
+    t0, c0 = time.perf_counter(), cpu_s()
     rows = sum(pq.read_table(f).num_rows for f in files)
-    return rows, time.perf_counter() - t0
+    return rows, time.perf_counter() - t0, cpu_s() - c0
 
 
 def read_polars(ds):
     import polars as pl
 
     m, files = shards(ds)
-    t0 = time.perf_counter()
+    sum(pl.read_parquet(f).height for f in files)
+    t0, c0 = time.perf_counter(), cpu_s()
     rows = sum(pl.read_parquet(f).height for f in files)
-    return rows, time.perf_counter() - t0
+    return rows, time.perf_counter() - t0, cpu_s() - c0
 
 
 def group_arrays(table, T, To, N, M):
@@ -127,7 +140,7 @@ def pipeline(ds, M=1024, seed=0):
     T, To, N = m["params"]["horizon"], m["params"]["obs_horizon"], m["params"]["points"]
     luts = lut_arrays(normalization(ds))
     rng = np.random.default_rng(seed)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_s()
     pfs = [pq.ParquetFile(f) for f in files]
     groups = [(k, g) for k, pf in enumerate(pfs) for g in range(pf.num_row_groups)]
     order = rng.permutation(len(groups))
@@ -139,7 +152,7 @@ def pipeline(ds, M=1024, seed=0):
         for b in range(0, len(perm), BATCH):
             batch = make_batch([rows[i] for i in perm[b:b + BATCH]], luts, T, M)
             served += len(batch["sample_id"])
-    return served, time.perf_counter() - t0
+    return served, time.perf_counter() - t0, cpu_s() - c0
 
 
 def satdata_loader(ds, M=1024):
@@ -147,11 +160,12 @@ def satdata_loader(ds, M=1024):
 
     t0 = time.perf_counter()
     loader = satdata.Loader(str(ds), batch_size=BATCH, points=M, normalize=True)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), cpu_s()
     served = 0
-    for b in loader:
-        served += len(b["sample_id"])
-    return served, time.perf_counter() - t1, t1 - t0
+    for _ in range(EPOCHS):
+        for b in loader:
+            served += len(b["sample_id"])
+    return served, time.perf_counter() - t1, cpu_s() - c1, t1 - t0
 
 
 def check(ds, M=1024, batches=4):
@@ -203,11 +217,12 @@ def main():
         return
     extra = ""
     if s == "satdata":
-        n, secs, open_s = satdata_loader(ds)
-        extra = f" (open + SHA-256 verify {open_s:.2f} s)"
+        n, secs, cpu, open_s = satdata_loader(ds)
+        extra = f" ({EPOCHS} epochs; open + SHA-256 verify {open_s:.2f} s)"
     else:
-        n, secs = {"read_pyarrow": read_pyarrow, "read_polars": read_polars, "pipeline": pipeline}[s](ds)
-    print(f"{s:13s} {n:7d} rows in {secs:6.2f} s: {n / secs:8.0f} rows/s, peak RSS {peak_mib():5.0f} MiB{extra}")
+        n, secs, cpu = {"read_pyarrow": read_pyarrow, "read_polars": read_polars, "pipeline": pipeline}[s](ds)
+    print(f"{s:13s} {n:7d} rows in {secs:6.2f} s: {n / secs:8.0f} rows/s, CPU {cpu * 1e6 / n:6.1f} us/row, "
+          f"peak RSS {peak_mib():5.0f} MiB{extra}")
 
 
 if __name__ == "__main__":

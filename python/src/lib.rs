@@ -326,6 +326,8 @@ fn instruction_id(text: &str) -> i64 {
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The loader's buffers are a few MB each: keep freed ones for reuse (see `tune_allocator`).
+    satdata_trainer::loader::tune_allocator();
     m.add_class::<NativeLoader>()?;
     m.add_function(wrap_pyfunction!(instruction_id, m)?)?;
     m.add("SatdataError", m.py().get_type::<SatdataError>())?;

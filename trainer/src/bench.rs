@@ -24,6 +24,13 @@ pub struct BenchReport {
     pub open_seconds: f64,
     /// Samples per second.
     pub rows_per_second: f64,
+    /// CPU time of the process (user + system, all threads) while streaming, seconds: the figure to compare
+    /// on a machine shared with other work, where wall time is not the loader's own.
+    pub cpu_seconds: Option<f64>,
+    /// CPU microseconds per sample served (`cpu_seconds / rows`).
+    pub cpu_us_per_row: Option<f64>,
+    /// CPU time of opening the datasets, seconds.
+    pub open_cpu_seconds: Option<f64>,
     /// Megabytes (10^6 bytes) of batch arrays produced per second.
     pub megabytes_per_second: f64,
     /// Peak resident memory of the process (VmHWM), MiB, when the system reports it.
@@ -56,6 +63,25 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
+}
+
+/// CPU time (user + system) of this process so far, all threads, seconds.
+pub fn process_cpu_seconds() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+        // SAFETY: `getrusage` fills the `rusage` it is given; it is only read when the call succeeds.
+        let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, u.as_mut_ptr()) };
+        if rc != 0 {
+            return None;
+        }
+        // SAFETY: the call succeeded, so the struct is initialised.
+        let u = unsafe { u.assume_init() };
+        let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+        Some(t(u.ru_utime) + t(u.ru_stime))
+    }
+    #[cfg(not(unix))]
+    None
 }
 
 /// Episode of every (dataset, sample_id), read from the small columns only.
@@ -91,9 +117,10 @@ pub fn run(
     measure_shuffle: bool,
     mut on_batch: impl FnMut(&Batch),
 ) -> Result<BenchReport, LoaderError> {
-    let t0 = Instant::now();
+    let (t0, c0) = (Instant::now(), process_cpu_seconds());
     let mut loader = Loader::open(mixture, options)?;
     let open_seconds = t0.elapsed().as_secs_f64();
+    let c_open = process_cpu_seconds();
     let episode = if measure_shuffle {
         Some(episodes(&loader)?)
     } else {
@@ -102,7 +129,7 @@ pub fn run(
     let (mut rows, mut batches, mut bytes) = (0u64, 0u64, 0u64);
     let (mut same, mut pairs) = (0u64, 0u64);
     let mut last: Option<u32> = None;
-    let t1 = Instant::now();
+    let (t1, c1) = (Instant::now(), process_cpu_seconds());
     for _ in 0..epochs {
         while let Some(b) = loader.next_batch()? {
             rows += b.size as u64;
@@ -123,6 +150,7 @@ pub fn run(
         last = None;
     }
     let seconds = t1.elapsed().as_secs_f64();
+    let cpu_seconds = process_cpu_seconds().zip(c1).map(|(b, a)| b - a);
     let full = episode.as_ref().map(|ep| {
         let mut sizes: HashMap<u32, f64> = HashMap::new();
         for &e in ep.values() {
@@ -141,6 +169,9 @@ pub fn run(
         seconds,
         open_seconds,
         rows_per_second: rows as f64 / seconds.max(1e-9),
+        cpu_seconds,
+        cpu_us_per_row: cpu_seconds.map(|c| c * 1e6 / rows.max(1) as f64),
+        open_cpu_seconds: c_open.zip(c0).map(|(b, a)| b - a),
         megabytes_per_second: bytes as f64 / 1e6 / seconds.max(1e-9),
         peak_rss_mib: peak_rss_bytes().map(|b| b as f64 / (1024.0 * 1024.0)),
         same_episode_share: episode.is_some().then(|| same as f64 / pairs.max(1) as f64),

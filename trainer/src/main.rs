@@ -248,6 +248,13 @@ fn bench(a: &BenchArgs, json: bool, quiet: bool) -> anyhow::Result<()> {
         report.seconds,
         report.open_seconds
     );
+    if let (Some(c), Some(us), Some(o)) = (
+        report.cpu_seconds,
+        report.cpu_us_per_row,
+        report.open_cpu_seconds,
+    ) {
+        println!("CPU {c:.2} s streaming ({us:.1} us per row, all threads), {o:.2} s opening");
+    }
     if let Some(rss) = report.peak_rss_mib {
         println!("peak RSS {rss:.0} MiB");
     }
@@ -270,6 +277,7 @@ fn bench(a: &BenchArgs, json: bool, quiet: bool) -> anyhow::Result<()> {
 }
 
 fn main() -> anyhow::Result<()> {
+    satdata_trainer::loader::tune_allocator();
     let cli = Cli::parse();
     // CPU in the default build; GPU 0 in the CUDA build (trainer/cuda), where candle has its CUDA backend.
     let device = candle_core::Device::cuda_if_available(0).context("opening the CUDA device")?;

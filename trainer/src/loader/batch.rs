@@ -98,8 +98,9 @@ impl Assembly<'_> {
             joint_index: vec![0; b * d],
             action_mask: vec![false; b * t],
             state: vec![0.0; b * d],
-            points: vec![0.0; b * to * m * 3],
-            colors: self.colors.then(|| vec![0u8; b * to * m * 3]),
+            // Filled in order below, sample after sample (no zeroing pass over the largest array first).
+            points: Vec::with_capacity(b * to * m * 3),
+            colors: self.colors.then(|| Vec::with_capacity(b * to * m * 3)),
             point_counts: vec![0; b * to],
             instruction: Vec::with_capacity(b),
             instruction_id: Vec::with_capacity(b),
@@ -143,22 +144,26 @@ impl Assembly<'_> {
             for s in 0..t {
                 out.action_mask[i * t + s] = blk.action_mask.value(r * t + s);
             }
-            if let Some(bytes) = blk.points_row(r) {
-                let counts = blk.counts_row(r, to);
-                for f in 0..to {
-                    out.point_counts[i * to + f] =
-                        counts.get(f).map_or(0, |&c| (c as usize).min(m) as i32);
-                    let src = &bytes[f * n * 12..f * n * 12 + m * 12];
-                    let dst = &mut out.points[(i * to + f) * m * 3..(i * to + f + 1) * m * 3];
-                    for (o, c) in dst.iter_mut().zip(src.chunks_exact(4)) {
-                        *o = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            let frame = m * 3;
+            match blk.points_row(r) {
+                Some(bytes) => {
+                    let counts = blk.counts_row(r, to);
+                    for f in 0..to {
+                        out.point_counts[i * to + f] =
+                            counts.get(f).map_or(0, |&c| (c as usize).min(m) as i32);
+                        extend_f32_le(&mut out.points, &bytes[f * n * 12..f * n * 12 + m * 12]);
                     }
                 }
-                if let (Some(colors), Some(rgb)) = (out.colors.as_mut(), blk.colors_row(r)) {
-                    for f in 0..to {
-                        colors[(i * to + f) * m * 3..(i * to + f + 1) * m * 3]
-                            .copy_from_slice(&rgb[f * n * 3..f * n * 3 + m * 3]);
+                None => out.points.resize(out.points.len() + to * frame, 0.0),
+            }
+            if let Some(colors) = out.colors.as_mut() {
+                match (blk.points_row(r), blk.colors_row(r)) {
+                    (Some(_), Some(rgb)) => {
+                        for f in 0..to {
+                            colors.extend_from_slice(&rgb[f * n * 3..f * n * 3 + m * 3]);
+                        }
                     }
+                    _ => colors.resize(colors.len() + to * frame, 0),
                 }
             }
             match blk.instruction[r] {
@@ -179,4 +184,27 @@ impl Assembly<'_> {
         }
         Ok(out)
     }
+}
+
+/// Appends little-endian f32 bytes to `out` as f32 values.
+fn extend_f32_le(out: &mut Vec<f32>, src: &[u8]) {
+    let n = src.len() / 4;
+    #[cfg(target_endian = "little")]
+    {
+        out.reserve(n);
+        // SAFETY: `reserve` leaves room for `n` more values after `len`; the source holds `4 n` bytes and
+        // does not overlap the vector's spare capacity; every bit pattern is a valid f32, and on a
+        // little-endian target the stored bytes are already in native order. `set_len` then covers only
+        // the values just written.
+        unsafe {
+            let dst = out.as_mut_ptr().add(out.len()).cast::<u8>();
+            std::ptr::copy_nonoverlapping(src.as_ptr(), dst, n * 4);
+            out.set_len(out.len() + n);
+        }
+    }
+    #[cfg(not(target_endian = "little"))]
+    out.extend(
+        src.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+    );
 }

@@ -200,16 +200,38 @@ fn domain_code(s: &str) -> Option<u8> {
     }
 }
 
-/// Reads row group `group` of `reader` and checks every row against `shape`.
+/// The columns read when colours are not wanted ([`COLUMNS`] without `colors`, the second largest column:
+/// decoding it would cost a fifth of the row's bytes for nothing).
+const COLUMNS_NO_COLORS: [&str; 14] = [
+    "sample_id",
+    "domain",
+    "embodiment_id",
+    "num_joints",
+    "actions",
+    "action_mask",
+    "state",
+    "joint_index",
+    "joint_embodiment",
+    "joint_function",
+    "joint_rotation",
+    "point_counts",
+    "points",
+    "instruction",
+];
+
+/// Reads row group `group` of `reader` and checks every row against `shape`; `colors` also reads the
+/// colours (otherwise [`DecodedBlock`] holds none).
 pub fn decode(
     reader: &ShardReader,
     group: usize,
     shape: Shape,
+    colors: bool,
 ) -> Result<DecodedBlock, LoaderError> {
     let path = reader.path();
+    let columns: &[&str] = if colors { &COLUMNS } else { &COLUMNS_NO_COLORS };
     // A decoder bug on a hostile file must not take the process down: turn a panic into an error.
     let batch = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        reader.read_row_group(group, Some(&COLUMNS))
+        reader.read_row_group(group, Some(columns))
     }))
     .map_err(|_| {
         LoaderError::bad_shard(
@@ -291,13 +313,19 @@ pub fn decode(
         }
     };
     let points = view.binary("points")?.clone();
-    let colors = view.binary("colors")?.clone();
+    let colors = if colors {
+        Some(view.binary("colors")?.clone())
+    } else {
+        None
+    };
     let frame = shape.obs_horizon * shape.points;
-    if points.value_length() as usize != frame * 12 || colors.value_length() as usize != frame * 3 {
+    let colors_len = colors
+        .as_ref()
+        .map_or(frame * 3, |c| c.value_length() as usize);
+    if points.value_length() as usize != frame * 12 || colors_len != frame * 3 {
         return Err(at(format!(
-            "points are {} bytes and colours {} per row, expected {} and {} (T_o = {}, N = {})",
+            "points are {} bytes and colours {colors_len} per row, expected {} and {} (T_o = {}, N = {})",
             points.value_length(),
-            colors.value_length(),
             frame * 12,
             frame * 3,
             shape.obs_horizon,
@@ -363,15 +391,28 @@ pub fn decode(
         rotation,
         point_counts,
         points: Some(points),
-        colors: Some(colors),
+        colors,
         instruction,
         instructions,
     };
+    // NaN and infinity are looked for once over the block's flat values (a loop the compiler vectorizes);
+    // only a block that has one is searched row by row, for the message.
+    let finite = all_finite(&block.actions.values) && all_finite(&block.state.values);
     for i in 0..rows {
-        check_row(&block, &joint_embodiment, i, shape)
+        check_row(&block, &joint_embodiment, i, shape, finite)
             .map_err(|m| at(format!("sample {}: {m}", block.sample_id[i])))?;
     }
     Ok(block)
+}
+
+/// Whether no value is NaN or infinite (all exponent bits set), without an early exit so that it vectorizes.
+fn all_finite(values: &[f32]) -> bool {
+    const EXP: u32 = 0x7f80_0000;
+    values.chunks(4096).all(|c| {
+        c.iter()
+            .fold(0u32, |acc, v| acc | u32::from(v.to_bits() & EXP == EXP))
+            == 0
+    })
 }
 
 fn check_row(
@@ -379,6 +420,7 @@ fn check_row(
     joint_embodiment: &Lists<u16>,
     i: usize,
     shape: Shape,
+    finite: bool,
 ) -> Result<(), String> {
     let d = b.joints[i] as usize;
     if d == 0 {
@@ -400,11 +442,12 @@ fn check_row(
     if let Some(&x) = joint_embodiment.row(i).iter().find(|&&x| x != e) {
         return Err(format!("a token has embodiment {x}, the sample's is {e}"));
     }
-    if b.actions
-        .row(i)
-        .iter()
-        .chain(b.state.row(i))
-        .any(|v| !v.is_finite())
+    if !finite
+        && b.actions
+            .row(i)
+            .iter()
+            .chain(b.state.row(i))
+            .any(|v| !v.is_finite())
     {
         return Err("actions or state hold NaN or infinity".to_string());
     }

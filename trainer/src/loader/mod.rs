@@ -52,6 +52,22 @@ use batch::{Assembly, Pick};
 use mixture::Chooser;
 use shuffle::{CycleLayout, WindowKey, window_permutation};
 
+/// Tunes glibc's allocator for the loader's large, short-lived buffers (decoded row groups and batches of a
+/// few MB each): allocations up to 32 MiB come from the heap rather than from fresh `mmap`s, and up to
+/// 128 MiB of freed heap is kept for reuse rather than handed back to the system at once. Without it every
+/// such buffer is a new mapping whose pages the kernel zeroes and faults in again, which is about a sixth of
+/// the CPU time of `loader-bench`. It changes the whole process, so [`Loader::open`] does not call it: the
+/// `satdata-trainer` binary and the Python module do at start. A no-op where the C library is not glibc.
+pub fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: `mallopt` only sets allocator parameters; it is called with valid parameter numbers and
+    // values within glibc's limits (the mmap threshold may be at most 32 MiB on 64-bit targets).
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 128 << 20);
+    }
+}
+
 /// Everything that shapes what the loader serves. `Default` gives the documented defaults.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoaderOptions {
@@ -606,7 +622,12 @@ impl Loader {
                     .clone()
             })
             .collect();
-        let (seed, epoch, shape) = (self.options.seed, self.epoch, self.shape);
+        let (seed, epoch, shape, colors) = (
+            self.options.seed,
+            self.epoch,
+            self.shape,
+            self.options.colors,
+        );
         let pool = self.pool.clone();
         pool.spawn(move || {
             let stream = &streams[s];
@@ -622,7 +643,7 @@ impl Loader {
                 .zip(readers.par_iter())
                 .map(|(&i, reader)| {
                     let blk = &stream.blocks[i as usize];
-                    block::decode(reader, blk.group as usize, shape)
+                    block::decode(reader, blk.group as usize, shape, colors)
                         .map(Arc::new)
                         .map_err(|e| {
                             (
