@@ -6,6 +6,8 @@ work only the CPU time is the stage's own.
   read_pyarrow   read-only: pyarrow reads every shard (all columns), no shuffle, no batches; one untimed
                  pass first (page cache, thread pool), then the timed pass
   read_polars    read-only: polars reads every shard, the same way
+  read_polars_loader_columns
+                 read-only: polars reads only the 14 columns the loader reads when colours are not asked for
   pipeline       a pyarrow + NumPy pipeline doing the loader's job: row groups in a shuffled order, windows
                  of 16 row groups (4,096 rows) shuffled in memory, batches of 256 padded to D_max,
                  q01/q99-normalized, points cut to M, as NumPy arrays
@@ -70,6 +72,22 @@ def read_polars(ds):
     sum(pl.read_parquet(f).height for f in files)
     t0, c0 = time.perf_counter(), cpu_s()
     rows = sum(pl.read_parquet(f).height for f in files)
+    return rows, time.perf_counter() - t0, cpu_s() - c0
+
+
+# The columns satdata's loader decodes without colours (trainer/src/loader/block.rs).
+LOADER_COLUMNS = ["sample_id", "domain", "embodiment_id", "num_joints", "actions", "action_mask", "state",
+                  "joint_index", "joint_embodiment", "joint_function", "joint_rotation", "point_counts",
+                  "points", "instruction"]
+
+
+def read_polars_loader_columns(ds):
+    import polars as pl
+
+    m, files = shards(ds)
+    sum(pl.read_parquet(f, columns=LOADER_COLUMNS).height for f in files)
+    t0, c0 = time.perf_counter(), cpu_s()
+    rows = sum(pl.read_parquet(f, columns=LOADER_COLUMNS).height for f in files)
     return rows, time.perf_counter() - t0, cpu_s() - c0
 
 
@@ -203,7 +221,8 @@ def check(ds, M=1024, batches=4):
 
 def main():
     ds = Path(sys.argv[1])
-    stages = sys.argv[2:] or ["read_pyarrow", "read_polars", "pipeline", "satdata", "check"]
+    stages = sys.argv[2:] or ["read_pyarrow", "read_polars", "read_polars_loader_columns", "pipeline", "satdata",
+                              "check"]
     if len(stages) > 1:
         for s in stages:
             out = subprocess.run([sys.executable, __file__, str(ds), s], check=True, capture_output=True, text=True)
@@ -220,8 +239,9 @@ def main():
         n, secs, cpu, open_s = satdata_loader(ds)
         extra = f" ({EPOCHS} epochs; open + SHA-256 verify {open_s:.2f} s)"
     else:
-        n, secs, cpu = {"read_pyarrow": read_pyarrow, "read_polars": read_polars, "pipeline": pipeline}[s](ds)
-    print(f"{s:13s} {n:7d} rows in {secs:6.2f} s: {n / secs:8.0f} rows/s, CPU {cpu * 1e6 / n:6.1f} us/row, "
+        n, secs, cpu = {"read_pyarrow": read_pyarrow, "read_polars": read_polars,
+                        "read_polars_loader_columns": read_polars_loader_columns, "pipeline": pipeline}[s](ds)
+    print(f"{s:26s} {n:7d} rows in {secs:6.2f} s: {n / secs:8.0f} rows/s, CPU {cpu * 1e6 / n:6.1f} us/row, "
           f"peak RSS {peak_mib():5.0f} MiB{extra}")
 
 

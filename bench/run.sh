@@ -56,11 +56,18 @@ if [ "$what" = loader ]; then
       --out "$data" --overwrite --quiet
   fi
   [ -f "$data/stats/normalization.json" ] || .venv/bin/python bench/loader_stats.py "$data"
-  .venv/bin/python -c "import satdata" 2>/dev/null || .venv/bin/python -m pip install -q ./python
-  echo "== satdata-trainer loader-bench (Rust), batches of 256, normalized"
-  "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --quiet
-  echo "== Python (each stage its own process)"
-  .venv/bin/python bench/loader_compare.py "$data"
+  # This checkout's Python package, built as `pip install ./python` builds it (pyproject.toml: the fast
+  # profile), installed beside the venv rather than into it: the figures are this checkout's whatever
+  # satdata the venv holds. maturin's build backend runs the `maturin` executable, so the venv's bin goes
+  # first on PATH.
+  py="${CARGO_TARGET_DIR:-target}/bench-data/loader/python"
+  rm -rf "$py"
+  PATH="$PWD/.venv/bin:$PATH" .venv/bin/python -m pip install -q --no-build-isolation --no-deps \
+    --target "$py" ./python
+  echo "== satdata-trainer loader-bench (Rust), batches of 256, normalized, 4 epochs"
+  "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --epochs 4 --quiet
+  echo "== Python (each stage its own process, timed in-process after its imports)"
+  PYTHONPATH="$py" .venv/bin/python bench/loader_compare.py "$data"
   exit 0
 fi
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags, zarr, PIL" 2>/dev/null; then

@@ -459,3 +459,23 @@ fn check_row(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_finds_nan_and_infinity_anywhere() {
+        let mut v: Vec<f32> = (0..10_000).map(|i| (i as f32 - 5000.0) * 1e-3).collect();
+        v.extend([f32::MAX, f32::MIN, f32::MIN_POSITIVE, 1e-45, -0.0]);
+        assert!(all_finite(&v));
+        assert!(all_finite(&[]));
+        for at in [0, 1, 4095, 4096, 4097, 9_999, v.len() - 1] {
+            for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -f32::NAN] {
+                let mut w = v.clone();
+                w[at] = bad;
+                assert!(!all_finite(&w), "{bad} at {at}");
+            }
+        }
+    }
+}
