@@ -188,9 +188,9 @@ impl Assembly<'_> {
 
 /// Appends little-endian f32 bytes to `out` as f32 values.
 fn extend_f32_le(out: &mut Vec<f32>, src: &[u8]) {
-    let n = src.len() / 4;
     #[cfg(target_endian = "little")]
     {
+        let n = src.len() / 4;
         out.reserve(n);
         // SAFETY: `reserve` leaves room for `n` more values after `len`; the source holds `4 n` bytes and
         // does not overlap the vector's spare capacity; every bit pattern is a valid f32, and on a
