@@ -5,9 +5,12 @@
 # prints the figures:
 #   - held-out sampled-action MSE against "predict the mean chunk" (target: < 0.5x) and "hold the state";
 #   - the training loss of every embodiment of the mixture, early vs late in the run (target: falls).
+# The held-out figures are printed twice: K = 1 Euler step (the flow's estimate of the mean chunk given the
+# observation, the point prediction compared with the two point baselines) and K = 10 (a sample).
 # Usage: bench/learn.sh [OUT]   (default OUT = out/learn; PROFILE = cargo profile, default fast; STEPS,
 # BATCH, LR, WARMUP override the run's settings; MODEL = a config whose [model] is used instead of sat-d16's;
-# SKIP_INGEST=1 reuses OUT/samples).
+# SKIP_INGEST=1 reuses OUT/samples; CANDLE_NUM_THREADS = candle's CPU threads, default 1 here: on a
+# machine shared with other jobs its spinning thread barrier costs twice the CPU time for no gain at d16).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-out/learn}"
@@ -16,6 +19,7 @@ steps="${STEPS:-600}"
 batch="${BATCH:-16}"
 lr="${LR:-1e-3}"
 warmup="${WARMUP:-50}"
+export CANDLE_NUM_THREADS="${CANDLE_NUM_THREADS:-1}"
 target="${CARGO_TARGET_DIR:-target}"
 dir="$profile"; [ "$profile" = dev ] && dir=debug
 samples="$out/samples"
@@ -61,5 +65,6 @@ norm=()
 [ -f "$samples/normalization.json" ] && norm=(--normalization "$samples/normalization.json")
 "$trainer" train --quiet --data "${data[@]}" --config "$cfg" --out "$out/run" "${norm[@]}"
 echo "training: $steps steps of batch $batch in $(( $(date +%s) - start )) s"
-"$trainer" eval "$out/run" --data "${data[@]}" --json > "$out/eval.json"
-python3 bench/learn_report.py "$out/run" "$out/eval.json" "${data[@]}"
+"$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 1 > "$out/eval-k1.json"
+"$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 10 > "$out/eval-k10.json"
+python3 bench/learn_report.py "$out/run" "$out/eval-k1.json" "$out/eval-k10.json" "${data[@]}"

@@ -1,28 +1,37 @@
-"""Prints the figures of bench/learn.sh: held-out MSE vs the baselines, training loss per embodiment."""
+"""Prints the figures of bench/learn.sh: held-out MSE vs the baselines, training loss per embodiment.
+
+Usage: learn_report.py RUN EVAL.json [EVAL.json ...] DATASET...  (one `eval --json` report per sampler K;
+the targets are checked on the first, the others are printed beside it)."""
 
 import json
 import sys
 from pathlib import Path
 
-run, report, datasets = Path(sys.argv[1]), json.loads(Path(sys.argv[2]).read_text()), sys.argv[3:]
+run = Path(sys.argv[1])
+reports = [json.loads(Path(a).read_text()) for a in sys.argv[2:] if a.endswith(".json")]
+datasets = [a for a in sys.argv[2:] if not a.endswith(".json")]
 names = {}
 for d in datasets:
     for e in json.loads((Path(d) / "manifest.json").read_text())["codebook"]["embodiments"]:
         names[str(e["id"])] = e["name"]
 
 ok = True
-o = report["overall"]
-ratio = o["mse"] / o["mean_chunk_mse"]
-print(f"held-out samples: {o['samples']}, K = {report['sample_steps']} Euler steps (normalized units)")
-print(f"{'group':<22} {'samples':>7} {'mse':>8} {'hold-state':>10} {'mean-chunk':>10} {'mse/mean':>8}")
-for name, m in [("overall", o)] + sorted(report["per_embodiment"].items()):
-    r = m["mse"] / m["mean_chunk_mse"] if m["mean_chunk_mse"] > 0 else float("nan")
-    print(f"{name:<22} {m['samples']:>7} {m['mse']:>8.4f} {m['hold_state_mse']:>10.4f} "
-          f"{m['mean_chunk_mse']:>10.4f} {r:>8.3f}")
-print(f"target: mse < 0.5 x mean-chunk: {ratio:.3f} -> {'PASS' if ratio < 0.5 else 'FAIL'}; "
-      f"mse < hold-state: {o['mse']:.4f} vs {o['hold_state_mse']:.4f} -> "
-      f"{'PASS' if o['mse'] < o['hold_state_mse'] else 'FAIL'}")
-ok &= ratio < 0.5 and o["mse"] < o["hold_state_mse"]
+for i, report in enumerate(reports):
+    o = report["overall"]
+    ratio = o["mse"] / o["mean_chunk_mse"]
+    print(f"held-out samples: {o['samples']}, K = {report['sample_steps']} Euler steps (normalized units)"
+          + ("" if i == 0 else ", printed beside the first, not checked"))
+    print(f"{'group':<22} {'samples':>7} {'mse':>8} {'hold-state':>10} {'mean-chunk':>10} {'mse/mean':>8}")
+    for name, m in [("overall", o)] + sorted(report["per_embodiment"].items()):
+        r = m["mse"] / m["mean_chunk_mse"] if m["mean_chunk_mse"] > 0 else float("nan")
+        print(f"{name:<22} {m['samples']:>7} {m['mse']:>8.4f} {m['hold_state_mse']:>10.4f} "
+              f"{m['mean_chunk_mse']:>10.4f} {r:>8.3f}")
+    passed = ratio < 0.5 and o["mse"] < o["hold_state_mse"]
+    print(f"target: mse < 0.5 x mean-chunk: {ratio:.3f} -> {'PASS' if ratio < 0.5 else 'FAIL'}; "
+          f"mse < hold-state: {o['mse']:.4f} vs {o['hold_state_mse']:.4f} -> "
+          f"{'PASS' if o['mse'] < o['hold_state_mse'] else 'FAIL'}")
+    if i == 0:
+        ok &= passed
 
 lines = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
 n = len(lines)

@@ -88,6 +88,9 @@ enum Command {
         /// Dataset directories.
         #[arg(long = "data", required = true, num_args = 1..)]
         datasets: Vec<PathBuf>,
+        /// Euler steps K of the sampler (default: the run's `sample_steps`).
+        #[arg(long = "sample-steps")]
+        sample_steps: Option<usize>,
     },
     /// Sample action chunks for dataset rows and write them as Parquet.
     Predict {
@@ -371,8 +374,12 @@ fn main() -> anyhow::Result<()> {
             let report = satdata_trainer::train::speed::run(&cfg, batch_size, steps, reps)?;
             println!("{}", serde_json::to_string_pretty(&report)?);
         }
-        Command::Eval { run, datasets } => {
-            let report = eval_run(&run, &datasets, &device)
+        Command::Eval {
+            run,
+            datasets,
+            sample_steps,
+        } => {
+            let report = eval_run(&run, &datasets, sample_steps, &device)
                 .with_context(|| format!("evaluating {}", run.display()))?;
             if cli.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use candle_core::{Device, Tensor};
 use satdata_trainer::model::batch::stack;
 use satdata_trainer::model::dit::attention_bias;
-use satdata_trainer::model::{ModelBatch, Rng, Sat};
+use satdata_trainer::model::{ActionTarget, ModelBatch, Rng, Sat};
 use satdata_trainer::train::source::BatchSource;
 use satdata_trainer::train::{MemorySource, RunConfig, Trainer};
 
@@ -262,4 +262,56 @@ fn sampler_runs_with_one_and_ten_steps() {
     let y = model.sample(&mb, 3, &mut Rng::new(8)).unwrap();
     assert_eq!(x.to_vec3::<f32>().unwrap(), y.to_vec3::<f32>().unwrap());
     let _ = Tensor::zeros(1, candle_core::DType::F32, &dev);
+}
+
+/// The relative action target (`action_target = "relative"`): the flow models the chunk minus the anchor
+/// position (`hold`), so its loss on a batch is the absolute model's loss on the chunks with the position
+/// subtracted, and the sampler adds the position back (the network never reads `hold`).
+#[test]
+fn relative_target_is_the_chunk_minus_the_anchor_position() {
+    let abs_cfg = common::tiny_config();
+    let mut rel_cfg = abs_cfg.clone();
+    rel_cfg.action_target = ActionTarget::Relative;
+    let dev = Device::Cpu;
+    let (abs, rel) = (
+        Sat::new(&abs_cfg, None, &dev, 9).unwrap(),
+        Sat::new(&rel_cfg, None, &dev, 9).unwrap(),
+    );
+    let mut rng = Rng::new(17);
+    let mut a = common::sample(&mut rng, &abs_cfg, 12, None);
+    let b = common::sample(&mut rng, &abs_cfg, 20, None);
+    // A hold that differs from the state, so the test tells the two apart.
+    for (k, h) in a.hold.iter_mut().enumerate() {
+        *h = 0.1 * k as f32 - 0.4;
+    }
+    let batch = stack(&[&a, &b]).unwrap();
+    let t = abs_cfg.horizon;
+    let mut shifted = batch.clone();
+    for (k, v) in shifted.actions.iter_mut().enumerate() {
+        if batch.token_mask[k / t] {
+            *v -= batch.hold[k / t];
+        }
+    }
+    let noise = Rng::new(2).normals(2 * 20 * t);
+    let tau = [0.3f32, 0.7];
+    let mb = ModelBatch::from_host(&batch, abs_cfg.points, &dev).unwrap();
+    let ms = ModelBatch::from_host(&shifted, abs_cfg.points, &dev).unwrap();
+    let l_rel = rel.flow_loss(&mb, &noise, &tau, None).unwrap().per_sample;
+    let l_abs = abs.flow_loss(&ms, &noise, &tau, None).unwrap().per_sample;
+    let (l_rel, l_abs) = (l_rel.to_vec1::<f32>().unwrap(), l_abs.to_vec1::<f32>().unwrap());
+    for i in 0..2 {
+        assert!((l_rel[i] - l_abs[i]).abs() < 1e-6, "{l_rel:?} vs {l_abs:?}");
+    }
+    let s_rel: Vec<Vec<Vec<f32>>> = rel.sample(&mb, 2, &mut Rng::new(4)).unwrap().to_vec3().unwrap();
+    let s_abs: Vec<Vec<Vec<f32>>> = abs.sample(&mb, 2, &mut Rng::new(4)).unwrap().to_vec3().unwrap();
+    for i in 0..2 {
+        for j in 0..20 {
+            let real = batch.token_mask[i * 20 + j];
+            for s in 0..t {
+                let want = if real { s_abs[i][j][s] + batch.hold[i * 20 + j] } else { 0.0 };
+                assert!((s_rel[i][j][s] - want).abs() < 1e-5, "sample {i} joint {j} step {s}");
+            }
+        }
+    }
+    assert!(s_abs[0][0][0] != s_rel[0][0][0]);
 }

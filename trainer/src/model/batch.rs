@@ -29,8 +29,11 @@ pub struct HostBatch {
     pub ids: Vec<u16>,
     /// [B, T]: true for real steps.
     pub action_mask: Vec<bool>,
-    /// [B, D_max] normalized joint state at the anchor frame.
+    /// [B, D_max] normalized joint state at the anchor frame (the `position` statistics).
     pub state: Vec<f32>,
+    /// [B, D_max] the same anchor position in the *action's* normalization: what "hold the current state"
+    /// predicts for every step, and the reference of a relative action target (0 on padding).
+    pub hold: Vec<f32>,
     /// [B, T_o, M, 3] points in metres (zeros for an empty frame).
     pub points: Vec<f32>,
     /// [B, T_o] real points per frame (0: no cloud).
@@ -58,6 +61,7 @@ impl HostBatch {
             ("ids", self.ids.len(), b * d * 3),
             ("action_mask", self.action_mask.len(), b * t),
             ("state", self.state.len(), b * d),
+            ("hold", self.hold.len(), b * d),
             ("points", self.points.len(), b * to * m * 3),
             ("point_counts", self.point_counts.len(), b * to),
             ("instruction", self.instruction.len(), b),
@@ -127,6 +131,8 @@ impl HostBatch {
                 }
                 out.state
                     .push(if real { self.state[r * d + j] } else { 0.0 });
+                out.hold
+                    .push(if real { self.hold[r * d + j] } else { 0.0 });
             }
             out.action_mask
                 .extend_from_slice(&self.action_mask[r * t..(r + 1) * t]);
@@ -163,6 +169,8 @@ pub struct ModelBatch {
     pub action_mask: Tensor,
     /// [B, D_max] f32 normalized state.
     pub state: Tensor,
+    /// [B, D_max, 1] f32 anchor position in the action's normalization, 0 on padded tokens.
+    pub hold: Tensor,
     /// [B, T_o, M, 3] f32 points.
     pub points: Tensor,
     /// [B, T_o] u32 point counts.
@@ -231,6 +239,15 @@ impl ModelBatch {
             ids: Tensor::from_vec(ids, (b, d, 3), device)?,
             action_mask: Tensor::from_vec(f(&host.action_mask), (b, t), device)?,
             state: Tensor::from_vec(host.state.clone(), (b, d), device)?,
+            hold: Tensor::from_vec(
+                host.hold
+                    .iter()
+                    .zip(&host.token_mask)
+                    .map(|(&h, &m)| if m { h } else { 0.0 })
+                    .collect::<Vec<f32>>(),
+                (b, d, 1),
+                device,
+            )?,
             points: Tensor::from_vec(pts, (b, to, points, 3), device)?,
             point_counts: Tensor::from_vec(host.point_counts.clone(), (b, to), device)?,
             instruction_ids: Tensor::from_vec(host.instruction_id.clone(), b, device)?,
@@ -290,11 +307,13 @@ pub fn stack(parts: &[&HostBatch]) -> Result<HostBatch, ModelError> {
                     out.token_mask.push(p.token_mask[k]);
                     out.ids.extend_from_slice(&p.ids[k * 3..k * 3 + 3]);
                     out.state.push(p.state[k]);
+                    out.hold.push(p.hold[k]);
                 } else {
                     out.actions.extend(std::iter::repeat_n(0.0, t));
                     out.token_mask.push(false);
                     out.ids.extend([0, 0, 0]);
                     out.state.push(0.0);
+                    out.hold.push(0.0);
                 }
             }
         }

@@ -51,6 +51,36 @@ pub struct SatConfig {
     /// Most T5 tokens kept per instruction.
     #[serde(default = "default_language_tokens")]
     pub language_tokens: usize,
+    /// What the flow models: the normalized chunk itself (`absolute`, the default) or the chunk minus the
+    /// anchor position in the action's normalization (`relative`), so "hold the current state" is A_1 = 0.
+    #[serde(default)]
+    pub action_target: ActionTarget,
+    /// Activation of the PointNets' point-wise layers (`relu` as in PointNet, or `gelu`).
+    #[serde(default)]
+    pub pointnet_activation: Activation,
+}
+
+/// The flow's target chunk (the paper does not say; trainer/README.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionTarget {
+    /// A_1 = the normalized chunk.
+    #[default]
+    Absolute,
+    /// A_1 = the normalized chunk minus the anchor position (in the action's normalization), per joint and
+    /// step; the sampler adds the position back.
+    Relative,
+}
+
+/// An MLP activation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    /// GELU (tanh approximation).
+    #[default]
+    Gelu,
+    /// ReLU.
+    Relu,
 }
 
 fn default_language_tokens() -> usize {

@@ -4,6 +4,7 @@ use candle_core::{D, Tensor};
 use candle_nn::{Linear, Module, VarBuilder, VarMap};
 
 use super::ModelError;
+use super::config::Activation;
 use super::rng::Rng;
 
 /// A linear layer `in -> out` (weight `[out, in]`, bias `[out]`) created as zeros: [`init_vars`] sets every
@@ -20,21 +21,31 @@ pub fn embedding(n: usize, d: usize, vb: VarBuilder) -> candle_core::Result<cand
     Ok(candle_nn::Embedding::new(e, d))
 }
 
-/// Point-wise MLP with GELU between layers (none after the last).
+/// Point-wise MLP with GELU (or another [`Activation`]) between layers (none after the last).
 #[derive(Debug, Clone)]
 pub struct Mlp {
     layers: Vec<Linear>,
+    activation: Activation,
 }
 
 impl Mlp {
-    /// Layers of widths `widths[0] -> widths[1] -> ...`, named `prefix.0`, `prefix.1`, ...
+    /// Layers of widths `widths[0] -> widths[1] -> ...`, named `prefix.0`, `prefix.1`, ..., GELU between.
     pub fn new(widths: &[usize], vb: VarBuilder) -> Result<Mlp, ModelError> {
+        Mlp::with_activation(widths, Activation::Gelu, vb)
+    }
+
+    /// The same with `activation` between the layers.
+    pub fn with_activation(
+        widths: &[usize],
+        activation: Activation,
+        vb: VarBuilder,
+    ) -> Result<Mlp, ModelError> {
         let layers = widths
             .windows(2)
             .enumerate()
             .map(|(i, w)| linear(w[0], w[1], vb.pp(i.to_string())))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Mlp { layers })
+        Ok(Mlp { layers, activation })
     }
 }
 
@@ -44,7 +55,10 @@ impl Module for Mlp {
         for (i, l) in self.layers.iter().enumerate() {
             h = l.forward(&h)?;
             if i + 1 < self.layers.len() {
-                h = h.gelu()?;
+                h = match self.activation {
+                    Activation::Gelu => h.gelu()?,
+                    Activation::Relu => h.relu()?,
+                };
             }
         }
         Ok(h)

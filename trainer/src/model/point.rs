@@ -40,9 +40,9 @@ impl PointTokenizer {
         let last = *widths.last().unwrap_or(&3);
         let ff = cfg.frame_feat();
         Ok(PointTokenizer {
-            local: Mlp::new(&widths, vb.pp("local"))?,
+            local: Mlp::with_activation(&widths, cfg.pointnet_activation, vb.pp("local"))?,
             local_out: linear(last, ff, vb.pp("local_out"))?,
-            global: Mlp::new(&widths, vb.pp("global"))?,
+            global: Mlp::with_activation(&widths, cfg.pointnet_activation, vb.pp("global"))?,
             global_out: linear(last, ff, vb.pp("global_out"))?,
             centre: Mlp::new(&[3, cfg.centre_hidden, ff], vb.pp("centre"))?,
             groups: cfg.groups,

@@ -7,7 +7,7 @@ use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{Linear, Module, VarBuilder, VarMap};
 
 use super::action::ActionTokenizer;
-use super::config::SatConfig;
+use super::config::{ActionTarget, SatConfig};
 use super::dit::{Block, attention_bias, modulate};
 use super::language::Language;
 use super::nn::{Mlp, init_vars, layer_norm, linear};
@@ -177,8 +177,17 @@ impl Sat {
             .forward(&self.final_hidden.forward(&h)?.gelu()?)?)
     }
 
+    /// The flow's A_1 of a batch: the normalized chunks, minus the anchor position with a relative target.
+    pub fn target_chunks(&self, batch: &ModelBatch) -> Result<Tensor, ModelError> {
+        Ok(match self.cfg.action_target {
+            ActionTarget::Absolute => batch.actions.clone(),
+            ActionTarget::Relative => batch.actions.broadcast_sub(&batch.hold)?,
+        })
+    }
+
     /// Flow-matching loss with given noise A_0 ([B * D_max * T] values) and flow times tau ([B]):
     /// A_tau = (1 - tau) A_0 + tau A_1, target A_1 - A_0, MSE masked by action_mask x token_mask.
+    /// A_1 is [`Sat::target_chunks`].
     pub fn flow_loss(
         &self,
         batch: &ModelBatch,
@@ -189,7 +198,7 @@ impl Sat {
         let (b, d, t) = batch.actions.dims3()?;
         let a0 = Tensor::from_vec(noise.to_vec(), (b, d, t), &self.device)?;
         let tt = Tensor::from_vec(tau.to_vec(), (b, 1, 1), &self.device)?;
-        let a1 = &batch.actions;
+        let a1 = &self.target_chunks(batch)?;
         let a_tau = (a0.broadcast_mul(&tt.affine(-1.0, 1.0)?)? + a1.broadcast_mul(&tt)?)?;
         let target = (a1 - &a0)?;
         let v = self.velocity(batch, &a_tau, tau, shuffle)?;
@@ -204,7 +213,8 @@ impl Sat {
     }
 
     /// Euler integration of the velocity from tau = 0 (noise drawn from `rng`) to 1 in `steps` steps
-    /// (at least 1): the sampled normalized chunks [B, D_max, T], padded tokens zeroed.
+    /// (at least 1): the sampled normalized chunks [B, D_max, T] (with a relative target, the anchor
+    /// position added back), padded tokens zeroed.
     pub fn sample(
         &self,
         batch: &ModelBatch,
@@ -219,6 +229,9 @@ impl Sat {
             let tau = vec![(k as f64 * dt) as f32; b];
             let v = self.velocity(batch, &a, &tau, None)?;
             a = (a + (v * dt)?)?;
+        }
+        if self.cfg.action_target == ActionTarget::Relative {
+            a = a.broadcast_add(&batch.hold)?;
         }
         Ok(a.broadcast_mul(&batch.token_mask.unsqueeze(2)?)?)
     }

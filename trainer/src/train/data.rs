@@ -9,12 +9,13 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use super::{BatchSource, TrainError, fnv_hex};
 use crate::loader::{
-    Batch, EpisodeFilter, Loader, LoaderOptions, LoaderState, Mixture, NormalizationMode,
+    Batch, EpisodeFilter, Loader, Normalizer, LoaderOptions, LoaderState, Mixture, NormalizationMode,
 };
 use crate::model::{HostBatch, Rng};
 use satdata::shard::Manifest;
@@ -39,9 +40,30 @@ pub fn model_instruction_id(loader_id: i64, table: usize) -> u32 {
     }
 }
 
-/// A loader batch as model input (normalized units, the loader's padding and FPS prefix).
-pub fn host_batch(b: &Batch, instruction_table: usize) -> HostBatch {
-    HostBatch {
+/// A loader batch as model input (normalized units, the loader's padding and FPS prefix). `normalizers`
+/// (the loader's, when it normalizes) give each token's anchor position in the action's normalization
+/// (`HostBatch::hold`); without them the state is used as it is.
+pub fn host_batch(
+    b: &Batch,
+    instruction_table: usize,
+    normalizers: Option<&[Arc<Normalizer>]>,
+) -> Result<HostBatch, TrainError> {
+    let d = b.max_joints;
+    let mut hold = vec![0f32; b.state.len()];
+    for (tok, h) in hold.iter_mut().enumerate() {
+        if !b.token_mask[tok] {
+            continue;
+        }
+        let i = tok / d.max(1);
+        *h = match normalizers.and_then(|n| n.get(b.dataset[i] as usize)) {
+            Some(n) => {
+                let (e, j) = (b.embodiment[i] as u16, b.joint_index[tok] as u16);
+                n.action(e, j)?.apply(n.state(e, j)?.invert(b.state[tok]))
+            }
+            None => b.state[tok],
+        };
+    }
+    Ok(HostBatch {
         batch_size: b.size,
         d_max: b.max_joints,
         horizon: b.horizon,
@@ -52,6 +74,7 @@ pub fn host_batch(b: &Batch, instruction_table: usize) -> HostBatch {
         ids: b.ids.iter().map(|&v| v as u16).collect(),
         action_mask: b.action_mask.clone(),
         state: b.state.clone(),
+        hold,
         points: b.points.clone(),
         point_counts: b.point_counts.iter().map(|&c| c.max(0) as u32).collect(),
         instruction: b
@@ -71,7 +94,7 @@ pub fn host_batch(b: &Batch, instruction_table: usize) -> HostBatch {
             .map(|&d| domain_name(d).to_string())
             .collect(),
         sample_id: b.sample_id.iter().map(|&s| s as u64).collect(),
-    }
+    })
 }
 
 /// Training batches from the streaming loader, epoch after epoch. Its state is the loader's exact-resume
@@ -107,7 +130,7 @@ impl BatchSource for LoaderSource {
         // `None` ends an epoch; the next call starts the next one. Two in a row: nothing to serve.
         for _ in 0..2 {
             if let Some(b) = self.loader.next_batch()? {
-                return Ok(host_batch(&b, self.instruction_table));
+                return host_batch(&b, self.instruction_table, self.loader.normalizers());
             }
         }
         Err(TrainError::EmptySource)

@@ -153,7 +153,7 @@ pub fn evaluate(
         BTreeMap::<String, Acc>::new(),
     );
     while let Some(b) = heldout.next_batch()? {
-        let host = host_batch(&b, table);
+        let host = host_batch(&b, table, heldout.normalizers())?;
         let mut raw = b.clone();
         heldout.denormalize(&mut raw)?;
         let sampled = sample_batch(model, &host, steps, &mut sample_rng)?;

@@ -260,10 +260,11 @@ fn loader_for(
 }
 
 /// `eval`: the report on the held-out episodes of `datasets` (all of them when the datasets are not the
-/// run's own).
+/// run's own), sampling with `sample_steps` Euler steps (default: the run's `sample_steps`).
 pub fn eval_run(
     run_dir: &Path,
     datasets: &[PathBuf],
+    sample_steps: Option<usize>,
     device: &Device,
 ) -> Result<EvalReport, TrainError> {
     let run = load_run(run_dir, device)?;
@@ -286,7 +287,8 @@ pub fn eval_run(
     })?;
     let mut train = loader_for(&run, datasets, train)?;
     let t = &run.cfg.train;
-    evaluate(&run.model, &mut held, &mut train, t.sample_steps, t.seed)
+    let steps = sample_steps.unwrap_or(t.sample_steps);
+    evaluate(&run.model, &mut held, &mut train, steps, t.seed)
 }
 
 /// `predict`: samples chunks for `rows` (sample ids of the first dataset; every row of every dataset when
@@ -319,7 +321,7 @@ pub fn predict_run(
         if picked.is_empty() {
             continue;
         }
-        let host = host_batch(&b, run.cfg.model.instructions).select(&picked);
+        let host = host_batch(&b, run.cfg.model.instructions, loader.normalizers())?.select(&picked);
         let sampled = sample_batch(&run.model, &host, t.sample_steps, &mut rng)?;
         let normalizers = loader.normalizers().unwrap_or_default();
         let d = b.max_joints;

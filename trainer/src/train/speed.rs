@@ -57,6 +57,7 @@ fn sample(rng: &mut Rng, cfg: &SatConfig, d: usize) -> HostBatch {
             .collect(),
         action_mask: vec![true; t],
         state: (0..d).map(|_| rng.uniform() as f32 - 0.5).collect(),
+        hold: (0..d).map(|_| rng.uniform() as f32 - 0.5).collect(),
         points: (0..to * m * 3)
             .map(|_| rng.uniform() as f32 * 0.4)
             .collect(),
