@@ -58,6 +58,23 @@ pub struct SatConfig {
     /// Activation of the PointNets' point-wise layers (`relu` as in PointNet, or `gelu`).
     #[serde(default)]
     pub pointnet_activation: Activation,
+    /// What the network's head outputs: the velocity itself (`velocity`, the default) or the velocity plus
+    /// A_tau (`skip`: v = head - A_tau, so at tau = 0 the head outputs the chunk and one Euler step returns
+    /// it); the loss is the velocity MSE either way.
+    #[serde(default)]
+    pub prediction: Prediction,
+}
+
+/// The head's output (the paper does not say; trainer/README.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// The head outputs the velocity A_1 - A_0.
+    #[default]
+    Velocity,
+    /// The head outputs v + A_tau (v = head - A_tau): the noisy input skips the network, so the network
+    /// never has to carry the noise through the d_feat-wide action tokens to cancel it.
+    Skip,
 }
 
 /// The flow's target chunk (the paper does not say; trainer/README.md).

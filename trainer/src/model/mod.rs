@@ -23,7 +23,7 @@ pub mod sat;
 use std::path::PathBuf;
 
 pub use batch::{HostBatch, ModelBatch};
-pub use config::{ActionTarget, Activation, SatConfig};
+pub use config::{ActionTarget, Activation, Prediction, SatConfig};
 pub use rng::Rng;
 pub use sat::{FlowLoss, Sat};
 

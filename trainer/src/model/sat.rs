@@ -7,7 +7,7 @@ use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{Linear, Module, VarBuilder, VarMap};
 
 use super::action::ActionTokenizer;
-use super::config::{ActionTarget, SatConfig};
+use super::config::{ActionTarget, Prediction, SatConfig};
 use super::dit::{Block, attention_bias, modulate};
 use super::language::Language;
 use super::nn::{Mlp, init_vars, layer_norm, linear};
@@ -172,9 +172,13 @@ impl Sat {
             .unsqueeze(1)?
             .chunk(2, D::Minus1)?;
         let h = modulate(&layer_norm(&x.narrow(1, n_obs, dm)?, 1e-6)?, &m[0], &m[1])?;
-        Ok(self
+        let out = self
             .final_out
-            .forward(&self.final_hidden.forward(&h)?.gelu()?)?)
+            .forward(&self.final_hidden.forward(&h)?.gelu()?)?;
+        Ok(match self.cfg.prediction {
+            Prediction::Velocity => out,
+            Prediction::Skip => (out - a_tau)?,
+        })
     }
 
     /// The flow's A_1 of a batch: the normalized chunks, minus the anchor position with a relative target.

@@ -9,7 +9,7 @@ use satdata::episode::Domain;
 use satdata::pipeline::{IngestOptions, ingest};
 use satdata::progress::NoProgress;
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
-use satdata_trainer::model::{ActionTarget, Activation, HostBatch, Rng, SatConfig};
+use satdata_trainer::model::{ActionTarget, Activation, HostBatch, Prediction, Rng, SatConfig};
 
 /// A synthetic dataset: `episodes` episodes of `seconds` per embodiment at 30 fps, T = 8, T_o = 2,
 /// N = 64 points (clouds at 15 Hz when `clouds`), row groups of `row_group_rows`, shards of about
@@ -94,6 +94,7 @@ pub fn tiny_config() -> SatConfig {
         language_tokens: 16,
         action_target: ActionTarget::Absolute,
         pointnet_activation: Activation::Relu,
+        prediction: Prediction::Velocity,
     }
 }
 
