@@ -15,7 +15,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-out/learn}"
 profile="${PROFILE:-fast}"
-steps="${STEPS:-600}"
+steps="${STEPS:-400}"
 batch="${BATCH:-16}"
 lr="${LR:-1e-3}"
 warmup="${WARMUP:-50}"
