@@ -298,18 +298,36 @@ fn relative_target_is_the_chunk_minus_the_anchor_position() {
     let ms = ModelBatch::from_host(&shifted, abs_cfg.points, &dev).unwrap();
     let l_rel = rel.flow_loss(&mb, &noise, &tau, None).unwrap().per_sample;
     let l_abs = abs.flow_loss(&ms, &noise, &tau, None).unwrap().per_sample;
-    let (l_rel, l_abs) = (l_rel.to_vec1::<f32>().unwrap(), l_abs.to_vec1::<f32>().unwrap());
+    let (l_rel, l_abs) = (
+        l_rel.to_vec1::<f32>().unwrap(),
+        l_abs.to_vec1::<f32>().unwrap(),
+    );
     for i in 0..2 {
         assert!((l_rel[i] - l_abs[i]).abs() < 1e-6, "{l_rel:?} vs {l_abs:?}");
     }
-    let s_rel: Vec<Vec<Vec<f32>>> = rel.sample(&mb, 2, &mut Rng::new(4)).unwrap().to_vec3().unwrap();
-    let s_abs: Vec<Vec<Vec<f32>>> = abs.sample(&mb, 2, &mut Rng::new(4)).unwrap().to_vec3().unwrap();
+    let s_rel: Vec<Vec<Vec<f32>>> = rel
+        .sample(&mb, 2, &mut Rng::new(4))
+        .unwrap()
+        .to_vec3()
+        .unwrap();
+    let s_abs: Vec<Vec<Vec<f32>>> = abs
+        .sample(&mb, 2, &mut Rng::new(4))
+        .unwrap()
+        .to_vec3()
+        .unwrap();
     for i in 0..2 {
         for j in 0..20 {
             let real = batch.token_mask[i * 20 + j];
             for s in 0..t {
-                let want = if real { s_abs[i][j][s] + batch.hold[i * 20 + j] } else { 0.0 };
-                assert!((s_rel[i][j][s] - want).abs() < 1e-5, "sample {i} joint {j} step {s}");
+                let want = if real {
+                    s_abs[i][j][s] + batch.hold[i * 20 + j]
+                } else {
+                    0.0
+                };
+                assert!(
+                    (s_rel[i][j][s] - want).abs() < 1e-5,
+                    "sample {i} joint {j} step {s}"
+                );
             }
         }
     }

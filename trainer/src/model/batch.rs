@@ -131,8 +131,7 @@ impl HostBatch {
                 }
                 out.state
                     .push(if real { self.state[r * d + j] } else { 0.0 });
-                out.hold
-                    .push(if real { self.hold[r * d + j] } else { 0.0 });
+                out.hold.push(if real { self.hold[r * d + j] } else { 0.0 });
             }
             out.action_mask
                 .extend_from_slice(&self.action_mask[r * t..(r + 1) * t]);

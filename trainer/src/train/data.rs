@@ -15,7 +15,8 @@ use serde::{Deserialize, Serialize};
 
 use super::{BatchSource, TrainError, fnv_hex};
 use crate::loader::{
-    Batch, EpisodeFilter, Loader, Normalizer, LoaderOptions, LoaderState, Mixture, NormalizationMode,
+    Batch, EpisodeFilter, Loader, LoaderOptions, LoaderState, Mixture, NormalizationMode,
+    Normalizer,
 };
 use crate::model::{HostBatch, Rng};
 use satdata::shard::Manifest;

@@ -321,7 +321,8 @@ pub fn predict_run(
         if picked.is_empty() {
             continue;
         }
-        let host = host_batch(&b, run.cfg.model.instructions, loader.normalizers())?.select(&picked);
+        let host =
+            host_batch(&b, run.cfg.model.instructions, loader.normalizers())?.select(&picked);
         let sampled = sample_batch(&run.model, &host, t.sample_steps, &mut rng)?;
         let normalizers = loader.normalizers().unwrap_or_default();
         let d = b.max_joints;
