@@ -302,8 +302,8 @@ fn relative_target_is_the_chunk_minus_the_anchor_position() {
         l_rel.to_vec1::<f32>().unwrap(),
         l_abs.to_vec1::<f32>().unwrap(),
     );
-    for i in 0..2 {
-        assert!((l_rel[i] - l_abs[i]).abs() < 1e-6, "{l_rel:?} vs {l_abs:?}");
+    for (r, a) in l_rel.iter().zip(&l_abs) {
+        assert!((r - a).abs() < 1e-6, "{l_rel:?} vs {l_abs:?}");
     }
     let s_rel: Vec<Vec<Vec<f32>>> = rel
         .sample(&mb, 2, &mut Rng::new(4))
@@ -315,20 +315,15 @@ fn relative_target_is_the_chunk_minus_the_anchor_position() {
         .unwrap()
         .to_vec3()
         .unwrap();
-    for i in 0..2 {
-        for j in 0..20 {
-            let real = batch.token_mask[i * 20 + j];
-            for s in 0..t {
-                let want = if real {
-                    s_abs[i][j][s] + batch.hold[i * 20 + j]
-                } else {
-                    0.0
-                };
-                assert!(
-                    (s_rel[i][j][s] - want).abs() < 1e-5,
-                    "sample {i} joint {j} step {s}"
-                );
-            }
+    let rows = s_rel.iter().flatten().zip(s_abs.iter().flatten());
+    for (tok, (rel_row, abs_row)) in rows.enumerate() {
+        let real = batch.token_mask[tok];
+        for (s, (x, y)) in rel_row.iter().zip(abs_row).enumerate() {
+            let want = if real { y + batch.hold[tok] } else { 0.0 };
+            assert!(
+                (x - want).abs() < 1e-5,
+                "token {tok} step {s}: {x} vs {want}"
+            );
         }
     }
     assert!(s_abs[0][0][0] != s_rel[0][0][0]);
