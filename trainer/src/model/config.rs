@@ -51,6 +51,53 @@ pub struct SatConfig {
     /// Most T5 tokens kept per instruction.
     #[serde(default = "default_language_tokens")]
     pub language_tokens: usize,
+    /// What the flow models: the normalized chunk itself (`absolute`, the default) or the chunk minus the
+    /// anchor position in the action's normalization (`relative`), so "hold the current state" is A_1 = 0.
+    #[serde(default)]
+    pub action_target: ActionTarget,
+    /// Activation of the PointNets' point-wise layers (`relu` as in PointNet, or `gelu`).
+    #[serde(default)]
+    pub pointnet_activation: Activation,
+    /// What the network's head outputs: the velocity itself (`velocity`, the default) or the velocity plus
+    /// A_tau (`skip`: v = head - A_tau, so at tau = 0 the head outputs the chunk and one Euler step returns
+    /// it); the loss is the velocity MSE either way.
+    #[serde(default)]
+    pub prediction: Prediction,
+}
+
+/// The head's output (the paper does not say; trainer/README.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// The head outputs the velocity A_1 - A_0.
+    #[default]
+    Velocity,
+    /// The head outputs v + A_tau (v = head - A_tau): the noisy input skips the network, so the network
+    /// never has to carry the noise through the d_feat-wide action tokens to cancel it.
+    Skip,
+}
+
+/// The flow's target chunk (the paper does not say; trainer/README.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionTarget {
+    /// A_1 = the normalized chunk.
+    #[default]
+    Absolute,
+    /// A_1 = the normalized chunk minus the anchor position (in the action's normalization), per joint and
+    /// step; the sampler adds the position back.
+    Relative,
+}
+
+/// An MLP activation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    /// GELU (tanh approximation).
+    #[default]
+    Gelu,
+    /// ReLU.
+    Relu,
 }
 
 fn default_language_tokens() -> usize {

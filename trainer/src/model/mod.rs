@@ -25,7 +25,7 @@ pub mod synthetic;
 use std::path::PathBuf;
 
 pub use batch::{HostBatch, ModelBatch};
-pub use config::SatConfig;
+pub use config::{ActionTarget, Activation, Prediction, SatConfig};
 pub use rng::Rng;
 pub use sat::{FlowLoss, Sat};
 

@@ -55,6 +55,7 @@ pub fn sample(rng: &mut Rng, cfg: &SatConfig, d: usize, empty_frame: Option<usiz
         token_mask: vec![true; d],
         ids,
         action_mask,
+        hold: state.clone(),
         state,
         points,
         point_counts: counts,

@@ -9,7 +9,7 @@ use satdata::episode::Domain;
 use satdata::pipeline::{IngestOptions, ingest};
 use satdata::progress::NoProgress;
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
-use satdata_trainer::model::SatConfig;
+use satdata_trainer::model::{ActionTarget, Activation, Prediction, SatConfig};
 
 /// A synthetic dataset: `episodes` episodes of `seconds` per embodiment at 30 fps, T = 8, T_o = 2,
 /// N = 64 points (clouds at 15 Hz when `clouds`), row groups of `row_group_rows`, shards of about
@@ -92,9 +92,10 @@ pub fn tiny_config() -> SatConfig {
         rotations: 16,
         instructions: 16,
         language_tokens: 16,
+        action_target: ActionTarget::Absolute,
+        pointnet_activation: Activation::Relu,
+        prediction: Prediction::Velocity,
     }
 }
 
-/// One synthetic sample (the library's builder, shared with the policy benchmark).
-#[allow(unused_imports)] // not every test binary that includes `common` uses it
-pub use satdata_trainer::model::synthetic::sample;
+use satdata_trainer::model::{ActionTarget, Activation, Prediction, SatConfig};
