@@ -98,4 +98,6 @@ pub fn tiny_config() -> SatConfig {
     }
 }
 
-use satdata_trainer::model::{ActionTarget, Activation, Prediction, SatConfig};
+/// One synthetic sample (the library's builder, shared with the policy benchmark).
+#[allow(unused_imports)] // not every test binary that includes `common` uses it
+pub use satdata_trainer::model::synthetic::sample;
