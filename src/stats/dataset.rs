@@ -244,37 +244,48 @@ fn opened(
     })
 }
 
-fn scan(o: &Opened) -> PolarsResult<LazyFrame> {
-    let paths: Vec<PlRefPath> = o
-        .files
+/// Shards per polars query. Composition and joint frequency run over groups of this many shards and are
+/// summed in Rust, so their memory is bounded by one group, not by the dataset (a query over every shard
+/// at once holds the exploded joint columns of the whole dataset: 1.7 GB at 20 GB of shards).
+const SHARDS_PER_QUERY: usize = 4;
+
+fn scan(files: &[PathBuf]) -> PolarsResult<LazyFrame> {
+    let paths: Vec<PlRefPath> = files
         .iter()
         .map(|p| PlRefPath::from(p.to_string_lossy().as_ref()))
         .collect();
     LazyFrame::scan_parquet_files(paths.into_iter().collect(), ScanArgsParquet::default())
 }
 
-/// Runs a query; on failure, finds the shard at fault by running it on each file alone.
-fn run(o: &Opened, query: impl Fn(LazyFrame) -> LazyFrame) -> Result<DataFrame, StatsError> {
-    match scan(o).and_then(|lf| query(lf).collect()) {
-        Ok(df) => Ok(df),
-        Err(e) => {
-            for f in &o.files {
-                let one = PlRefPath::from(f.to_string_lossy().as_ref());
-                let r = LazyFrame::scan_parquet(one, ScanArgsParquet::default())
-                    .and_then(|lf| query(lf).collect());
-                if let Err(e) = r {
-                    return Err(StatsError::Query {
-                        path: f.clone(),
-                        message: e.to_string(),
-                    });
+/// Runs a query on each group of [`SHARDS_PER_QUERY`] shards of `o` and hands each result to `each`; on
+/// failure, finds the shard at fault by running the query on each file of the group alone.
+fn run(
+    o: &Opened,
+    query: impl Fn(LazyFrame) -> LazyFrame,
+    mut each: impl FnMut(&DataFrame) -> Result<(), StatsError>,
+) -> Result<(), StatsError> {
+    for group in o.files.chunks(SHARDS_PER_QUERY) {
+        let df = match scan(group).and_then(|lf| query(lf).collect()) {
+            Ok(df) => df,
+            Err(e) => {
+                for f in group {
+                    let r = scan(std::slice::from_ref(f)).and_then(|lf| query(lf).collect());
+                    if let Err(e) = r {
+                        return Err(StatsError::Query {
+                            path: f.clone(),
+                            message: e.to_string(),
+                        });
+                    }
                 }
+                return Err(StatsError::Query {
+                    path: o.dir.clone(),
+                    message: e.to_string(),
+                });
             }
-            Err(StatsError::Query {
-                path: o.dir.clone(),
-                message: e.to_string(),
-            })
-        }
+        };
+        each(&df)?;
     }
+    Ok(())
 }
 
 fn query_err(path: &Path) -> impl Fn(PolarsError) -> StatsError + '_ {
@@ -414,32 +425,46 @@ fn composition(opened: &[Opened], by: GroupBy) -> Result<Vec<CompositionRow>, St
     let mut acc: BTreeMap<String, (u64, u64, u64, f64)> = BTreeMap::new();
     let key = by.column();
     for o in opened {
-        let samples = run(o, |lf| {
-            lf.group_by([col(key)]).agg([len().alias("samples")])
-        })?;
-        let segments = run(o, |lf| {
-            lf.group_by([col(columns::EPISODE_ID)])
-                .agg([col(key).first(), col(columns::SEGMENT_FRAMES).first()])
-                .group_by([col(key)])
-                .agg([
-                    len().alias("episodes"),
-                    col(columns::SEGMENT_FRAMES)
-                        .cast(DataType::UInt64)
-                        .sum()
-                        .alias("frames"),
-                ])
-        })?;
-        let groups = strings(&samples, key, &o.dir)?;
-        let counts = numbers(&samples, "samples", &o.dir)?;
-        for (g, n) in groups.into_iter().zip(counts) {
-            acc.entry(g).or_default().0 += n as u64;
+        run(
+            o,
+            |lf| lf.group_by([col(key)]).agg([len().alias("samples")]),
+            |samples| {
+                let groups = strings(samples, key, &o.dir)?;
+                let counts = numbers(samples, "samples", &o.dir)?;
+                for (g, n) in groups.into_iter().zip(counts) {
+                    acc.entry(g).or_default().0 += n as u64;
+                }
+                Ok(())
+            },
+        )?;
+        // episode -> (group, frames): an episode's rows may lie in several shards of different groups.
+        let mut episodes: BTreeMap<String, (String, f64)> = BTreeMap::new();
+        run(
+            o,
+            |lf| {
+                lf.group_by([col(columns::EPISODE_ID)])
+                    .agg([col(key).first(), col(columns::SEGMENT_FRAMES).first()])
+            },
+            |segments| {
+                let ids = strings(segments, columns::EPISODE_ID, &o.dir)?;
+                let groups = strings(segments, key, &o.dir)?;
+                let frames = numbers(segments, columns::SEGMENT_FRAMES, &o.dir)?;
+                for ((id, g), f) in ids.into_iter().zip(groups).zip(frames) {
+                    episodes.entry(id).or_insert((g, f));
+                }
+                Ok(())
+            },
+        )?;
+        // group -> (episodes, frames) of this dataset; hours from the summed frames, as one query gave them.
+        let mut per_group: BTreeMap<String, (u64, f64)> = BTreeMap::new();
+        for (g, f) in episodes.into_values() {
+            let e = per_group.entry(g).or_default();
+            e.0 += 1;
+            e.1 += f;
         }
-        let groups = strings(&segments, key, &o.dir)?;
-        let episodes = numbers(&segments, "episodes", &o.dir)?;
-        let frames = numbers(&segments, "frames", &o.dir)?;
-        for ((g, e), f) in groups.into_iter().zip(episodes).zip(frames) {
+        for (g, (e, f)) in per_group {
             let a = acc.entry(g).or_default();
-            a.1 += e as u64;
+            a.1 += e;
             a.2 += f as u64;
             a.3 += f / o.fps / 3600.0;
         }
@@ -483,38 +508,44 @@ fn frequency(opened: &[Opened]) -> Result<Vec<DataFrequencyRow>, StatsError> {
     let v = vocabulary(opened);
     let mut acc: BTreeMap<(String, String), (u64, BTreeSet<String>)> = BTreeMap::new();
     for o in opened {
-        let df = run(o, |lf| {
-            lf.select([
-                col(columns::EMBODIMENT_ID),
-                col(columns::JOINT_FUNCTION),
-                col(columns::JOINT_ROTATION),
-            ])
-            .explode(
-                names(&[columns::JOINT_FUNCTION, columns::JOINT_ROTATION]),
-                EXPLODE,
-            )
-            .group_by([
-                col(columns::EMBODIMENT_ID),
-                col(columns::JOINT_FUNCTION),
-                col(columns::JOINT_ROTATION),
-            ])
-            .agg([len().alias("tokens")])
-        })?;
-        let e = numbers(&df, columns::EMBODIMENT_ID, &o.dir)?;
-        let f = numbers(&df, columns::JOINT_FUNCTION, &o.dir)?;
-        let r = numbers(&df, columns::JOINT_ROTATION, &o.dir)?;
-        let n = numbers(&df, "tokens", &o.dir)?;
-        for i in 0..df.height() {
-            let function = v
-                .function(f[i] as u16)
-                .map_or_else(|| format!("#{}", f[i]), |x| x.joint_type.clone());
-            let rotation = v
-                .rotation(r[i] as u16)
-                .map_or_else(|| format!("#{}", r[i]), |x| x.name.clone());
-            let a = acc.entry((function, rotation)).or_default();
-            a.0 += n[i] as u64;
-            a.1.insert(embodiment_name(opened, e[i] as u16));
-        }
+        run(
+            o,
+            |lf| {
+                lf.select([
+                    col(columns::EMBODIMENT_ID),
+                    col(columns::JOINT_FUNCTION),
+                    col(columns::JOINT_ROTATION),
+                ])
+                .explode(
+                    names(&[columns::JOINT_FUNCTION, columns::JOINT_ROTATION]),
+                    EXPLODE,
+                )
+                .group_by([
+                    col(columns::EMBODIMENT_ID),
+                    col(columns::JOINT_FUNCTION),
+                    col(columns::JOINT_ROTATION),
+                ])
+                .agg([len().alias("tokens")])
+            },
+            |df| {
+                let e = numbers(df, columns::EMBODIMENT_ID, &o.dir)?;
+                let f = numbers(df, columns::JOINT_FUNCTION, &o.dir)?;
+                let r = numbers(df, columns::JOINT_ROTATION, &o.dir)?;
+                let n = numbers(df, "tokens", &o.dir)?;
+                for i in 0..df.height() {
+                    let function = v
+                        .function(f[i] as u16)
+                        .map_or_else(|| format!("#{}", f[i]), |x| x.joint_type.clone());
+                    let rotation = v
+                        .rotation(r[i] as u16)
+                        .map_or_else(|| format!("#{}", r[i]), |x| x.name.clone());
+                    let a = acc.entry((function, rotation)).or_default();
+                    a.0 += n[i] as u64;
+                    a.1.insert(embodiment_name(opened, e[i] as u16));
+                }
+                Ok(())
+            },
+        )?;
     }
     let total: u64 = acc.values().map(|a| a.0).sum();
     let mut rows: Vec<DataFrequencyRow> = acc
