@@ -28,10 +28,39 @@ struct Machine {
     limit: u64,
 }
 
+/// A pickle that decodes to more than the memory limit allows.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TooLarge {
+    /// A value on the stack would exceed the limit.
+    #[error(
+        "the pickle decodes to more than {limit} bytes (a value of about {size} bytes is built at byte {pos}; memo references are expanded by copying)"
+    )]
+    Value {
+        /// The limit in bytes.
+        limit: u64,
+        /// The estimated size of the value.
+        size: u64,
+        /// The byte offset of the opcode that builds it.
+        pos: usize,
+    },
+    /// A container would grow past the limit.
+    #[error(
+        "the pickle decodes to more than {limit} bytes (a container grows to about {size} bytes at byte {pos}; memo references are expanded by copying)"
+    )]
+    Container {
+        /// The limit in bytes.
+        limit: u64,
+        /// The estimated size of the container.
+        size: u64,
+        /// The byte offset of the opcode that grows it.
+        pos: usize,
+    },
+}
+
 /// Why the scan stopped early.
 enum Stop {
-    /// The value would exceed the limit: the message says where.
-    TooLarge(String),
+    /// The value would exceed the limit.
+    TooLarge(TooLarge),
     /// The stream is malformed in a way `serde-pickle` reports better.
     Defer,
 }
@@ -45,10 +74,11 @@ impl Machine {
     }
     fn push(&mut self, size: u64, pos: usize) -> Result<(), Stop> {
         if size > self.limit {
-            return Err(Stop::TooLarge(format!(
-                "the pickle decodes to more than {} bytes (a value of about {size} bytes is built at byte {pos}; memo references are expanded by copying)",
-                self.limit
-            )));
+            return Err(Stop::TooLarge(TooLarge::Value {
+                limit: self.limit,
+                size,
+                pos,
+            }));
         }
         self.stack.push(Item::Size(size));
         Ok(())
@@ -72,10 +102,11 @@ impl Machine {
         let top = *self.stack.last().ok_or(Stop::Defer)?;
         let new = self.size(top).saturating_add(extra);
         if new > self.limit {
-            return Err(Stop::TooLarge(format!(
-                "the pickle decodes to more than {} bytes (a container grows to about {new} bytes at byte {pos}; memo references are expanded by copying)",
-                self.limit
-            )));
+            return Err(Stop::TooLarge(TooLarge::Container {
+                limit: self.limit,
+                size: new,
+                pos,
+            }));
         }
         match top {
             Item::Memo(id) => {
@@ -99,7 +130,7 @@ impl Machine {
 }
 
 /// Checks that the pickle `bytes` decodes to at most `limit` bytes (estimated); the error says why not.
-pub fn check(bytes: &[u8], limit: u64) -> Result<(), String> {
+pub fn check(bytes: &[u8], limit: u64) -> Result<(), TooLarge> {
     let mut m = Machine {
         stack: Vec::new(),
         marks: Vec::new(),
@@ -348,7 +379,7 @@ mod tests {
         let bomb = memo_bomb(60);
         assert!(bomb.len() < 600);
         let e = check(&bomb, 1 << 30).unwrap_err();
-        assert!(e.contains("more than 1073741824 bytes"), "{e}");
+        assert!(e.to_string().contains("more than 1073741824 bytes"), "{e}");
         // A shallow one passes.
         check(&memo_bomb(4), 1 << 30).unwrap();
     }

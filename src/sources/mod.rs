@@ -54,6 +54,16 @@ pub enum SourceError {
         /// What was found and what was expected.
         message: String,
     },
+    /// A file's content is not what was expected, with the typed cause kept as the source.
+    #[error("{path}: {context}{source}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Where in the file (`frame 3: `, `` `pose`: ``), or empty.
+        context: String,
+        /// The cause.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// The source was configured wrongly.
     #[error("{0}")]
     Config(String),
@@ -83,6 +93,18 @@ impl SourceError {
         SourceError::Format {
             path: path.into(),
             message: message.into(),
+        }
+    }
+    /// An adapter for typed errors in the content of `path`, at `context` (a prefix such as `frame 3: `).
+    pub fn invalid<E: std::error::Error + Send + Sync + 'static>(
+        path: impl Into<PathBuf>,
+        context: impl Into<String>,
+    ) -> impl FnOnce(E) -> SourceError {
+        let (path, context) = (path.into(), context.into());
+        move |e| SourceError::Invalid {
+            path,
+            context,
+            source: Box::new(e),
         }
     }
     /// An adapter for I/O errors on `path`.

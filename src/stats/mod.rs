@@ -49,6 +49,14 @@ pub enum StatsError {
         /// What polars reported.
         message: String,
     },
+    /// A stream of a partial statistics file is malformed.
+    #[error("{path}: {source}")]
+    Partial {
+        /// The partial statistics file.
+        path: PathBuf,
+        /// What is wrong.
+        source: partial::StreamError,
+    },
     /// Writing a statistics file failed.
     #[error("{path}: {source}")]
     Io {

@@ -148,13 +148,50 @@ fn le<const N: usize>(b: &[u8]) -> [u8; N] {
     a
 }
 
+/// A malformed stream in a partial statistics file.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum StreamError {
+    /// A sketch bucket out of order, empty, or with bounds outside it.
+    #[error("{what}: malformed sketch bucket {bucket}")]
+    Bucket {
+        /// The stream (embodiment, joint, kind).
+        what: String,
+        /// The bucket.
+        bucket: usize,
+    },
+    /// The buckets' counts do not add up to the header's.
+    #[error("{what}: sketch buckets hold {total} values, its header says {header}")]
+    Count {
+        /// The stream.
+        what: String,
+        /// The buckets' total.
+        total: u64,
+        /// The header's count.
+        header: u64,
+    },
+    /// A sketch sum out of range or out of order.
+    #[error("{what}: malformed sketch sum {index}")]
+    Sum {
+        /// The stream.
+        what: String,
+        /// The sum's index.
+        index: usize,
+    },
+    /// A stream with both exact values and a sketch.
+    #[error("{what}: both values and a sketch")]
+    Both {
+        /// The stream.
+        what: String,
+    },
+}
+
 /// Reads one stream, checking that a sketch is well formed (increasing buckets, values inside their
 /// bucket, counts adding up).
 fn read_stream(
     r: &mut impl Read,
     h: &StreamHeader,
     what: &str,
-) -> Result<Result<Stream, String>, std::io::Error> {
+) -> Result<Result<Stream, StreamError>, std::io::Error> {
     let values: Vec<f32> = records::<4>(r, h.values)?
         .into_iter()
         .map(f32::from_le_bytes)
@@ -179,17 +216,21 @@ fn read_stream(
             || bucket(low) != b
             || bucket(high) != b
         {
-            return Ok(Err(format!("{what}: malformed sketch bucket {b}")));
+            return Ok(Err(StreamError::Bucket {
+                what: what.into(),
+                bucket: b,
+            }));
         }
         previous = Some(b);
         total = total.saturating_add(count);
         (k.counts[b], k.low[b], k.high[b]) = (count, low, high);
     }
     if total != sh.count {
-        return Ok(Err(format!(
-            "{what}: sketch buckets hold {total} values, its header says {}",
-            sh.count
-        )));
+        return Ok(Err(StreamError::Count {
+            what: what.into(),
+            total,
+            header: sh.count,
+        }));
     }
     k.count = total;
     for (n, into, len) in [
@@ -200,14 +241,17 @@ fn read_stream(
         for rec in records::<18>(r, n)? {
             let i = usize::from(u16::from_le_bytes(le(&rec[0..2])));
             if i >= len || previous.is_some_and(|p| p >= i) {
-                return Ok(Err(format!("{what}: malformed sketch sum {i}")));
+                return Ok(Err(StreamError::Sum {
+                    what: what.into(),
+                    index: i,
+                }));
             }
             previous = Some(i);
             into[i] = i128::from_le_bytes(le(&rec[2..18]));
         }
     }
     if !values.is_empty() {
-        return Ok(Err(format!("{what}: both values and a sketch")));
+        return Ok(Err(StreamError::Both { what: what.into() }));
     }
     Ok(Ok(Stream {
         values,
@@ -323,7 +367,10 @@ impl PartialStats {
             let mut read = |i: usize, kind: &str| -> Result<Stream, StatsError> {
                 let what = format!("embodiment {e} joint {j} {kind}");
                 let s = read_stream(&mut r, &streams[i], &what).map_err(io)?;
-                let s = s.map_err(&bad)?;
+                let s = s.map_err(|source| StatsError::Partial {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
                 if s.values.len() as u64 > header.exact_limit {
                     return Err(bad(format!(
                         "{what}: {} values held, above the part's exact limit {}",

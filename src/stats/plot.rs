@@ -16,17 +16,45 @@ pub enum PlotError {
     #[error(
         "charts need a TrueType font for their text: set {FONT_ENV} to a .ttf file, or install fontconfig and a font (e.g. the Debian packages fontconfig and fonts-dejavu-core): {0}"
     )]
-    Font(String),
+    Font(#[source] FontError),
     /// The file name has no supported extension.
     #[error("{0}: unsupported chart file type, expected .svg or .png")]
     Extension(String),
     /// Drawing or writing failed.
-    #[error("{path}: {message}")]
+    #[error("{path}: {source}")]
     Draw {
         /// The chart file.
         path: String,
-        /// What failed.
-        message: String,
+        /// What failed (a plotters or I/O error).
+        source: DrawError,
+    },
+}
+
+/// A plotters drawing error or an I/O error of writing the chart.
+pub type DrawError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Why no font could be registered (kept for every later chart).
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum FontError {
+    /// `fc-match` could not be run.
+    #[error("fc-match: {0}")]
+    FcMatch(#[source] std::sync::Arc<std::io::Error>),
+    /// `fc-match` named no font.
+    #[error("fc-match found no sans-serif font")]
+    NoFont,
+    /// The font file could not be read.
+    #[error("{}: {source}", path.display())]
+    Read {
+        /// The font file.
+        path: std::path::PathBuf,
+        /// The cause.
+        source: std::sync::Arc<std::io::Error>,
+    },
+    /// The file is not a font plotters can use.
+    #[error("{}: not a TrueType/OpenType font", path.display())]
+    NotAFont {
+        /// The font file.
+        path: std::path::PathBuf,
     },
 }
 
@@ -56,7 +84,7 @@ pub struct BarChart {
     pub bars: Vec<Bar>,
 }
 
-static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+static FONT: OnceLock<Result<(), FontError>> = OnceLock::new();
 
 /// Registers a system font with plotters once (from `SATDATA_FONT`, else asks fontconfig's `fc-match`).
 fn ensure_font() -> Result<(), PlotError> {
@@ -67,18 +95,21 @@ fn ensure_font() -> Result<(), PlotError> {
                 let out = std::process::Command::new("fc-match")
                     .args(["-f", "%{file}", "sans-serif:style=Regular"])
                     .output()
-                    .map_err(|e| format!("fc-match: {e}"))?;
+                    .map_err(|e| FontError::FcMatch(e.into()))?;
                 let file = String::from_utf8_lossy(&out.stdout).trim().to_string();
                 if !out.status.success() || file.is_empty() {
-                    return Err("fc-match found no sans-serif font".to_string());
+                    return Err(FontError::NoFont);
                 }
                 std::path::PathBuf::from(file)
             }
         };
-        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let bytes = std::fs::read(&path).map_err(|e| FontError::Read {
+            path: path.clone(),
+            source: e.into(),
+        })?;
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
         plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-            .map_err(|_| format!("{}: not a TrueType/OpenType font", path.display()))
+            .map_err(|_| FontError::NotAFont { path: path.clone() })
     })
     .clone()
     .map_err(PlotError::Font)
@@ -88,27 +119,27 @@ fn ensure_font() -> Result<(), PlotError> {
 fn write_chart(
     path: &Path,
     size: (u32, u32),
-    draw_svg: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
-    draw_png: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+    draw_svg: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), DrawError>,
+    draw_png: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), DrawError>,
 ) -> Result<(), PlotError> {
     ensure_font()?;
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    let draw_err = |e: String| PlotError::Draw {
+    let draw_err = |source: DrawError| PlotError::Draw {
         path: path.display().to_string(),
-        message: e,
+        source,
     };
     // Drawn under a temporary name, then synced and renamed into place (crate::fsio).
-    let io_err = |e: std::io::Error| draw_err(e.to_string());
+    let io_err = |e: std::io::Error| draw_err(Box::new(e));
     match ext.as_str() {
         "svg" => crate::fsio::write_via_path(
             path,
             |tmp| {
                 let root = SVGBackend::new(tmp, size).into_drawing_area();
                 draw_svg(&root).map_err(draw_err)?;
-                root.present().map_err(|e| draw_err(e.to_string()))
+                root.present().map_err(|e| draw_err(Box::new(e)))
             },
             io_err,
         ),
@@ -117,7 +148,7 @@ fn write_chart(
             |tmp| {
                 let root = BitMapBackend::new(tmp, size).into_drawing_area();
                 draw_png(&root).map_err(draw_err)?;
-                root.present().map_err(|e| draw_err(e.to_string()))
+                root.present().map_err(|e| draw_err(Box::new(e)))
             },
             io_err,
         ),
@@ -132,8 +163,11 @@ impl BarChart {
         write_chart(path, (1000, height), |r| self.draw(r), |r| self.draw(r))
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| -> DrawError { Box::new(x) };
         root.fill(&WHITE).map_err(e)?;
         let n = self.bars.len().max(1);
         let max = self
@@ -259,8 +293,11 @@ impl RangeChart {
         write_chart(path, (1000, height), |r| self.draw(r), |r| self.draw(r))
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), DrawError>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| -> DrawError { Box::new(x) };
         root.fill(&WHITE).map_err(e)?;
         let n = self.rows.len().max(1);
         let finite = |v: f64| v.is_finite();

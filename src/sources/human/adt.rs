@@ -266,6 +266,13 @@ impl SkeletonClock {
     }
 }
 
+/// A `gt_time_domain` other than the device clock.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "gt_time_domain `{0}`: expected `{DEVICE_CAPTURE}` (ADT ground truth on the Aria device clock)"
+)]
+pub struct TimeDomainError(pub String);
+
 /// Which clock the skeleton times are on: `gt_time_domain` from `metadata.json` when it has one
 /// ([`DEVICE_CAPTURE`]: the device clock; anything else is refused), else the device clock unless no
 /// skeleton time falls inside the trajectory's time range (`trajectory_ns`, first and last) and some do
@@ -275,13 +282,11 @@ pub fn skeleton_clock(
     times_ns: &[i64],
     dt_ns: Option<i64>,
     trajectory_ns: Option<(i64, i64)>,
-) -> Result<SkeletonClock, String> {
+) -> Result<SkeletonClock, TimeDomainError> {
     match gt_time_domain {
         Some(DEVICE_CAPTURE) => return Ok(SkeletonClock::Device),
         Some(other) => {
-            return Err(format!(
-                "gt_time_domain `{other}`: expected `{DEVICE_CAPTURE}` (ADT ground truth on the Aria device clock)"
-            ));
+            return Err(TimeDomainError(other.to_string()));
         }
         None => {}
     }
@@ -519,7 +524,9 @@ mod tests {
             skeleton_clock(None, &[5], Some(dt), span),
             Ok(SkeletonClock::Device)
         );
-        let err = skeleton_clock(Some("TIME_CODE"), &device, Some(dt), span).unwrap_err();
+        let err = skeleton_clock(Some("TIME_CODE"), &device, Some(dt), span)
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("TIME_CODE") && err.contains(DEVICE_CAPTURE),
             "{err}"

@@ -63,6 +63,16 @@ pub struct ManoTrack {
     pub geometry: Option<Box<super::hand_model::RestGeometry>>,
 }
 
+/// More PCA coefficients than the MANO model has components.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{coefficients} PCA coefficients, but the model has {components} components")]
+pub struct PcaError {
+    /// The coefficients given.
+    pub coefficients: usize,
+    /// The model's components.
+    pub components: usize,
+}
+
 /// The parts of a user's MANO model file that poses need.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ManoModel {
@@ -73,14 +83,14 @@ pub struct ManoModel {
     /// Mean articulation (45).
     pub hands_mean: [f64; 45],
     /// The shape part (rest joints of any beta), or why it could not be read.
-    pub shape: Result<super::mano_shape::ShapeModel, String>,
+    pub shape: Result<super::mano_shape::ShapeModel, super::mano_shape::ShapeError>,
 }
 
 impl ManoModel {
     /// Reads `hands_components` and `hands_mean` from a MANO model pickle (`MANO_RIGHT.pkl`, `MANO_LEFT.pkl`).
     pub fn read(path: &Path) -> Result<ManoModel, SourceError> {
         let bytes = crate::limits::read_file(path).map_err(SourceError::io(path))?;
-        let value = pickle::parse(&bytes).map_err(|e| SourceError::format(path, e))?;
+        let value = pickle::parse(&bytes).map_err(SourceError::invalid(path, ""))?;
         let entries = pickle::dict_entries(&value).ok_or_else(|| {
             SourceError::format(
                 path,
@@ -95,7 +105,7 @@ impl ManoModel {
                 .ok_or_else(|| {
                     SourceError::format(path, format!("no `{name}` in this MANO model file"))
                 })?;
-            pickle::array(v).map_err(|e| SourceError::format(path, format!("`{name}`: {e}")))
+            pickle::array(v).map_err(SourceError::invalid(path, format!("`{name}`: ")))
         };
         let comps = get("hands_components")?;
         let mean = get("hands_mean")?;
@@ -127,13 +137,12 @@ impl ManoModel {
     }
 
     /// Full articulation from PCA coefficients: `hands_mean + coeffs @ hands_components[:K]`.
-    pub fn pose_from_pca(&self, coeffs: &[f64]) -> Result<[f64; 45], String> {
+    pub fn pose_from_pca(&self, coeffs: &[f64]) -> Result<[f64; 45], PcaError> {
         if coeffs.len() > self.hands_components.len() {
-            return Err(format!(
-                "{} PCA coefficients, but the model has {} components",
-                coeffs.len(),
-                self.hands_components.len()
-            ));
+            return Err(PcaError {
+                coefficients: coeffs.len(),
+                components: self.hands_components.len(),
+            });
         }
         let mut pose = self.hands_mean;
         for (c, comp) in coeffs.iter().zip(&self.hands_components) {
@@ -247,8 +256,8 @@ pub fn read_hoi4d_frame(
     time: f64,
 ) -> Result<(ManoFrame, Vec<f64>), SourceError> {
     let bytes = crate::limits::read_file(path).map_err(SourceError::io(path))?;
-    let value = pickle::parse(&bytes)
-        .map_err(|e| SourceError::format(path, format!("frame {index}: {e}")))?;
+    let value =
+        pickle::parse(&bytes).map_err(SourceError::invalid(path, format!("frame {index}: ")))?;
     let entries = pickle::dict_entries(&value).ok_or_else(|| {
         SourceError::format(
             path,
@@ -268,8 +277,10 @@ pub fn read_hoi4d_frame(
                 ),
             ));
         };
-        let a = pickle::array(v)
-            .map_err(|e| SourceError::format(path, format!("frame {index}: `{k}`: {e}")))?;
+        let a = pickle::array(v).map_err(SourceError::invalid(
+            path,
+            format!("frame {index}: `{k}`: "),
+        ))?;
         arrays.insert(known, a);
     }
     let take = |name: &str, len: usize| -> Result<Vec<f64>, SourceError> {
@@ -324,7 +335,7 @@ pub fn read_arctic(
     let bytes = crate::limits::read_file(path).map_err(SourceError::io(path))?;
     let payload = crate::npy_format::object_payload(&bytes)
         .map_err(|e| SourceError::format(path, e.to_string()))?;
-    let value = pickle::parse(payload).map_err(|e| SourceError::format(path, e))?;
+    let value = pickle::parse(payload).map_err(SourceError::invalid(path, ""))?;
     let root = pickle::object_array_items(&value)
         .and_then(|items| items.first())
         .unwrap_or(&value);
@@ -358,8 +369,8 @@ pub fn read_arctic(
                     ),
                 ));
             }
-            let a = pickle::array(v)
-                .map_err(|e| SourceError::format(path, format!("`{name}.{k}`: {e}")))?;
+            let a =
+                pickle::array(v).map_err(SourceError::invalid(path, format!("`{name}.{k}`: ")))?;
             arrays.insert(k, a);
         }
         let get = |k: &str, cols: usize| -> Result<&pickle::PyArray, SourceError> {
@@ -603,7 +614,7 @@ pub fn read_mano_npz(path: &Path, models: &ManoModels) -> Result<Vec<ManoTrack>,
             let articulation = match model {
                 Some(m) => m
                     .pose_from_pca(p)
-                    .map_err(|e| SourceError::format(path, format!("frame {f}: {e}")))?,
+                    .map_err(SourceError::invalid(path, format!("frame {f}: ")))?,
                 None => std::array::from_fn(|i| p[i]),
             };
             frames.push(ManoFrame {
@@ -702,7 +713,7 @@ pub fn read_dexycb(
         };
         let articulation = m
             .pose_from_pca(&p.values[3..48])
-            .map_err(|e| SourceError::format(path, format!("frame {index}: {e}")))?;
+            .map_err(SourceError::invalid(path, format!("frame {index}: ")))?;
         frames.push(ManoFrame {
             index: *index,
             time: *index as f64 / rate,
@@ -776,7 +787,9 @@ mod tests {
             path: "m.pkl".into(),
             hands_components: comps,
             hands_mean: [0.1; 45],
-            shape: Err("none".into()),
+            shape: Err(crate::sources::human::mano_shape::ShapeError::Missing {
+                name: "v_template".into(),
+            }),
         };
         let p = model.pose_from_pca(&[1.0, -0.5]).unwrap();
         assert_eq!((p[0], p[1], p[2]), (2.1, -0.9, 0.1));

@@ -28,8 +28,77 @@ pub struct ShapeModel {
     pub j_regressor: Vec<(usize, usize, f64)>,
 }
 
+/// Why the shape part of a MANO model could not be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ShapeError {
+    /// An entry is missing.
+    #[error("no `{name}`")]
+    Missing {
+        /// The entry.
+        name: String,
+    },
+    /// An entry is not a readable array.
+    #[error("`{field}`: {source}")]
+    Array {
+        /// The entry (`v_template`, `J_regressor.data`, ...).
+        field: &'static str,
+        /// The cause.
+        source: pickle::ArrayError,
+    },
+    /// An entry has the wrong shape.
+    #[error("`{field}` has shape {shape:?}, expected {expected}")]
+    Shape {
+        /// The entry.
+        field: &'static str,
+        /// Its shape.
+        shape: Vec<usize>,
+        /// The expected shape, as text (`(778, 3)`).
+        expected: String,
+    },
+    /// `J_regressor` is neither a dense array nor a sparse matrix.
+    #[error("`J_regressor` is {found}: expected a float array or a scipy sparse matrix")]
+    RegressorKind {
+        /// What was found.
+        found: String,
+    },
+    /// The sparse `J_regressor`'s `indptr` fits neither CSC nor CSR.
+    #[error("`J_regressor.indptr` has {entries} entries: expected {csc} (CSC) or {csr} (CSR)")]
+    IndptrLength {
+        /// Its entries.
+        entries: usize,
+        /// The CSC length.
+        csc: usize,
+        /// The CSR length.
+        csr: usize,
+    },
+    /// The sparse `J_regressor`'s `indices` and `data` differ in length.
+    #[error("`J_regressor`: indices and data differ in length")]
+    SparseLengths,
+    /// The sparse `J_regressor`'s `indptr` decreases or runs past the data.
+    #[error("`J_regressor.indptr` is not monotone at {at}")]
+    NotMonotone {
+        /// The position.
+        at: usize,
+    },
+    /// A negative sparse index.
+    #[error("negative index")]
+    NegativeIndex,
+    /// A sparse entry outside the regressor.
+    #[error("`J_regressor` entry ({joint}, {vertex}) is outside ({joints}, {vertices})")]
+    OutsideRegressor {
+        /// The joint.
+        joint: usize,
+        /// The vertex.
+        vertex: usize,
+        /// The joints.
+        joints: usize,
+        /// The vertices.
+        vertices: usize,
+    },
+}
+
 /// An array of a pickled value, looking through a chumpy object's `x` and one level of wrapping.
-fn find_array(v: &Value, depth: usize) -> Result<pickle::PyArray, String> {
+fn find_array(v: &Value, depth: usize) -> Result<pickle::PyArray, pickle::ArrayError> {
     let direct = pickle::array(v);
     if direct.is_ok() || depth == 0 {
         return direct;
@@ -67,13 +136,14 @@ fn sparse_state(v: &Value, depth: usize) -> Option<Vec<(String, &Value)>> {
     None
 }
 
-fn regressor(v: &Value, vertices: usize) -> Result<Vec<(usize, usize, f64)>, String> {
+fn regressor(v: &Value, vertices: usize) -> Result<Vec<(usize, usize, f64)>, ShapeError> {
     if let Ok(dense) = pickle::array(v) {
         if dense.shape != [MANO_JOINTS, vertices] {
-            return Err(format!(
-                "`J_regressor` has shape {:?}, expected ({MANO_JOINTS}, {vertices})",
-                dense.shape
-            ));
+            return Err(ShapeError::Shape {
+                field: "J_regressor",
+                shape: dense.shape,
+                expected: format!("({MANO_JOINTS}, {vertices})"),
+            });
         }
         return Ok(dense
             .values
@@ -83,46 +153,59 @@ fn regressor(v: &Value, vertices: usize) -> Result<Vec<(usize, usize, f64)>, Str
             .map(|(i, w)| (i / vertices, i % vertices, *w))
             .collect());
     }
-    let state = sparse_state(v, 3).ok_or_else(|| {
-        format!(
-            "`J_regressor` is {}: expected a float array or a scipy sparse matrix",
-            pickle::describe(v)
-        )
+    let state = sparse_state(v, 3).ok_or_else(|| ShapeError::RegressorKind {
+        found: pickle::describe(v),
     })?;
     let get = |k: &str| state.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
-    let data = pickle::array(get("data").unwrap_or(&Value::None))
-        .map_err(|e| format!("`J_regressor.data`: {e}"))?;
-    let (_, indices) = pickle::int_array(get("indices").unwrap_or(&Value::None))
-        .map_err(|e| format!("`J_regressor.indices`: {e}"))?;
-    let (_, indptr) = pickle::int_array(get("indptr").unwrap_or(&Value::None))
-        .map_err(|e| format!("`J_regressor.indptr`: {e}"))?;
+    let data =
+        pickle::array(get("data").unwrap_or(&Value::None)).map_err(|source| ShapeError::Array {
+            field: "J_regressor.data",
+            source,
+        })?;
+    let (_, indices) =
+        pickle::int_array(get("indices").unwrap_or(&Value::None)).map_err(|source| {
+            ShapeError::Array {
+                field: "J_regressor.indices",
+                source,
+            }
+        })?;
+    let (_, indptr) =
+        pickle::int_array(get("indptr").unwrap_or(&Value::None)).map_err(|source| {
+            ShapeError::Array {
+                field: "J_regressor.indptr",
+                source,
+            }
+        })?;
     let csc = match indptr.len() {
         n if n == vertices + 1 => true,
         n if n == MANO_JOINTS + 1 => false,
         n => {
-            return Err(format!(
-                "`J_regressor.indptr` has {n} entries: expected {} (CSC) or {} (CSR)",
-                vertices + 1,
-                MANO_JOINTS + 1
-            ));
+            return Err(ShapeError::IndptrLength {
+                entries: n,
+                csc: vertices + 1,
+                csr: MANO_JOINTS + 1,
+            });
         }
     };
     if indices.len() != data.values.len() {
-        return Err("`J_regressor`: indices and data differ in length".into());
+        return Err(ShapeError::SparseLengths);
     }
     let mut out = Vec::with_capacity(indices.len());
     for outer in 0..indptr.len() - 1 {
         let (a, b) = (indptr[outer], indptr[outer + 1]);
         if a < 0 || b < a || b as usize > indices.len() {
-            return Err(format!("`J_regressor.indptr` is not monotone at {outer}"));
+            return Err(ShapeError::NotMonotone { at: outer });
         }
         for (k, &index) in indices.iter().enumerate().take(b as usize).skip(a as usize) {
-            let inner = usize::try_from(index).map_err(|_| "negative index".to_string())?;
+            let inner = usize::try_from(index).map_err(|_| ShapeError::NegativeIndex)?;
             let (joint, vertex) = if csc { (inner, outer) } else { (outer, inner) };
             if joint >= MANO_JOINTS || vertex >= vertices {
-                return Err(format!(
-                    "`J_regressor` entry ({joint}, {vertex}) is outside ({MANO_JOINTS}, {vertices})"
-                ));
+                return Err(ShapeError::OutsideRegressor {
+                    joint,
+                    vertex,
+                    joints: MANO_JOINTS,
+                    vertices,
+                });
             }
             out.push((joint, vertex, data.values[k]));
         }
@@ -132,28 +215,36 @@ fn regressor(v: &Value, vertices: usize) -> Result<Vec<(usize, usize, f64)>, Str
 
 impl ShapeModel {
     /// Reads the shape part from the entries of a MANO model pickle.
-    pub fn from_entries(entries: &[(String, &Value)]) -> Result<ShapeModel, String> {
+    pub fn from_entries(entries: &[(String, &Value)]) -> Result<ShapeModel, ShapeError> {
         let get = |name: &str| {
             entries
                 .iter()
                 .find(|(k, _)| k == name)
                 .map(|(_, v)| *v)
-                .ok_or_else(|| format!("no `{name}`"))
+                .ok_or_else(|| ShapeError::Missing { name: name.into() })
         };
-        let vt = find_array(get("v_template")?, 2).map_err(|e| format!("`v_template`: {e}"))?;
+        let vt = find_array(get("v_template")?, 2).map_err(|source| ShapeError::Array {
+            field: "v_template",
+            source,
+        })?;
         if vt.shape.len() != 2 || vt.shape[1] != 3 || vt.shape[0] <= RIGHT_TIPS[4] {
-            return Err(format!(
-                "`v_template` has shape {:?}, expected (778, 3)",
-                vt.shape
-            ));
+            return Err(ShapeError::Shape {
+                field: "v_template",
+                shape: vt.shape,
+                expected: "(778, 3)".into(),
+            });
         }
         let vertices = vt.shape[0];
-        let sd = find_array(get("shapedirs")?, 2).map_err(|e| format!("`shapedirs`: {e}"))?;
+        let sd = find_array(get("shapedirs")?, 2).map_err(|source| ShapeError::Array {
+            field: "shapedirs",
+            source,
+        })?;
         if sd.shape.len() != 3 || sd.shape[0] != vertices || sd.shape[1] != 3 {
-            return Err(format!(
-                "`shapedirs` has shape {:?}, expected ({vertices}, 3, B)",
-                sd.shape
-            ));
+            return Err(ShapeError::Shape {
+                field: "shapedirs",
+                shape: sd.shape,
+                expected: format!("({vertices}, 3, B)"),
+            });
         }
         let betas = sd.shape[2];
         let v_template = vt

@@ -18,16 +18,81 @@ pub struct PyArray {
     pub values: Vec<f64>,
 }
 
+/// Why pickle bytes could not be parsed.
+#[derive(Debug, thiserror::Error)]
+pub enum PickleError {
+    /// The pickle would decode to more than the memory budget.
+    #[error(transparent)]
+    TooLarge(#[from] crate::limits::pickle::TooLarge),
+    /// `serde-pickle` could not read it.
+    #[error("not a readable pickle: {0}")]
+    Unreadable(#[source] serde_pickle::Error),
+}
+
+/// Why a pickled value is not the array that was expected.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ArrayError {
+    /// The data bytes do not split into whole items.
+    #[error("array of shape {shape:?} has {bytes} data bytes, not a whole number of items")]
+    PartialItems {
+        /// The array's shape.
+        shape: Vec<usize>,
+        /// The number of data bytes.
+        bytes: usize,
+    },
+    /// The items are not 4 or 8 bytes.
+    #[error("array of shape {shape:?} has {size}-byte items: expected float32 or float64")]
+    ItemSize {
+        /// The array's shape.
+        shape: Vec<usize>,
+        /// The item size in bytes.
+        size: usize,
+    },
+    /// Denormal values: integer data read as floats.
+    #[error(
+        "array of shape {shape:?} holds denormal values: it looks like integer data, expected float32 or float64"
+    )]
+    IntegerData {
+        /// The array's shape.
+        shape: Vec<usize>,
+    },
+    /// A Fortran-order array.
+    #[error("Fortran-order arrays are not supported")]
+    FortranOrder,
+    /// An object array.
+    #[error("an object array (dtype=object), expected a float array")]
+    ObjectArray,
+    /// Not a float array at all.
+    #[error("expected a float array, found {found}")]
+    NotFloat {
+        /// What was found ([`describe`]).
+        found: String,
+    },
+    /// Not an integer array at all.
+    #[error("expected an integer array, found {found}")]
+    NotInt {
+        /// What was found ([`describe`]).
+        found: String,
+    },
+    /// An integer array whose items are not 4 or 8 bytes.
+    #[error("array of shape {shape:?} has {bytes} data bytes: expected int32 or int64 items")]
+    IntItemSize {
+        /// The array's shape.
+        shape: Vec<usize>,
+        /// The number of data bytes.
+        bytes: usize,
+    },
+}
+
 /// Parses pickle bytes into a value (NumPy arrays become their restore state, see the module docs).
-pub fn parse(bytes: &[u8]) -> Result<Value, String> {
+pub fn parse(bytes: &[u8]) -> Result<Value, PickleError> {
     // serde-pickle copies memoized values: bound the decoded size before it builds anything.
     crate::limits::pickle::check(bytes, crate::limits::memory_budget())?;
     let options = DeOptions::new()
         .keep_restore_state()
         .replace_unresolved_globals()
         .replace_recursive_structures();
-    serde_pickle::value_from_slice(bytes, options)
-        .map_err(|e| format!("not a readable pickle: {e}"))
+    serde_pickle::value_from_slice(bytes, options).map_err(PickleError::Unreadable)
 }
 
 /// The string of a dict key (Python 3 `str` or Python 2 `str` as bytes).
@@ -82,16 +147,16 @@ fn big_endian(dtype_state: &Value) -> bool {
     }
 }
 
-fn decode_floats(data: &[u8], shape: &[usize], big: bool) -> Result<Vec<f64>, String> {
+fn decode_floats(data: &[u8], shape: &[usize], big: bool) -> Result<Vec<f64>, ArrayError> {
     let n: usize = shape.iter().product();
     if n == 0 {
         return Ok(Vec::new());
     }
     if !data.len().is_multiple_of(n) {
-        return Err(format!(
-            "array of shape {shape:?} has {} data bytes, not a whole number of items",
-            data.len()
-        ));
+        return Err(ArrayError::PartialItems {
+            shape: shape.to_vec(),
+            bytes: data.len(),
+        });
     }
     let values: Vec<f64> = match data.len() / n {
         4 => data
@@ -117,15 +182,16 @@ fn decode_floats(data: &[u8], shape: &[usize], big: bool) -> Result<Vec<f64>, St
             })
             .collect(),
         size => {
-            return Err(format!(
-                "array of shape {shape:?} has {size}-byte items: expected float32 or float64"
-            ));
+            return Err(ArrayError::ItemSize {
+                shape: shape.to_vec(),
+                size,
+            });
         }
     };
     if values.iter().any(|v| v.is_subnormal()) {
-        return Err(format!(
-            "array of shape {shape:?} holds denormal values: it looks like integer data, expected float32 or float64"
-        ));
+        return Err(ArrayError::IntegerData {
+            shape: shape.to_vec(),
+        });
     }
     Ok(values)
 }
@@ -156,7 +222,7 @@ fn flatten_list(v: &Value, shape: &mut Vec<usize>, depth: usize, out: &mut Vec<f
 }
 
 /// Reads a float array from a pickled `ndarray`, a Python float, or (nested) lists of numbers.
-pub fn array(v: &Value) -> Result<PyArray, String> {
+pub fn array(v: &Value) -> Result<PyArray, ArrayError> {
     match v {
         Value::F64(f) => {
             return Ok(PyArray {
@@ -168,20 +234,20 @@ pub fn array(v: &Value) -> Result<PyArray, String> {
             // Protocols 2-4: (version, shape, dtype_state, is_fortran, data).
             if let (Some(shape), Value::Bytes(data)) = (shape_of(&t[1]), &t[4]) {
                 if matches!(t[3], Value::Bool(true)) {
-                    return Err("Fortran-order arrays are not supported".into());
+                    return Err(ArrayError::FortranOrder);
                 }
                 let values = decode_floats(data, &shape, big_endian(&t[2]))?;
                 return Ok(PyArray { shape, values });
             }
             if matches!(t[4], Value::List(_)) {
-                return Err("an object array (dtype=object), expected a float array".into());
+                return Err(ArrayError::ObjectArray);
             }
         }
         Value::Tuple(t) if t.len() == 4 => {
             // Protocol 5: _frombuffer(data, dtype, shape, order).
             if let (Value::Bytes(data), Some(shape)) = (&t[0], shape_of(&t[2])) {
                 if str_of(&t[3]).is_some_and(|o| o == "F") {
-                    return Err("Fortran-order arrays are not supported".into());
+                    return Err(ArrayError::FortranOrder);
                 }
                 let values = decode_floats(data, &shape, big_endian(&t[1]))?;
                 return Ok(PyArray { shape, values });
@@ -195,22 +261,22 @@ pub fn array(v: &Value) -> Result<PyArray, String> {
     {
         return Ok(PyArray { shape, values });
     }
-    Err(format!("expected a float array, found {}", describe(v)))
+    Err(ArrayError::NotFloat { found: describe(v) })
 }
 
 /// Reads an integer array (int32 or int64 items, by item size) from a pickled `ndarray`, e.g. the
 /// `indices` / `indptr` of a pickled scipy sparse matrix.
-pub fn int_array(v: &Value) -> Result<(Vec<usize>, Vec<i64>), String> {
+pub fn int_array(v: &Value) -> Result<(Vec<usize>, Vec<i64>), ArrayError> {
     let (shape, data, big) = match v {
         Value::Tuple(t) if t.len() == 5 => match (shape_of(&t[1]), &t[4]) {
             (Some(shape), Value::Bytes(data)) => (shape, data, big_endian(&t[2])),
-            _ => return Err(format!("expected an integer array, found {}", describe(v))),
+            _ => return Err(ArrayError::NotInt { found: describe(v) }),
         },
         Value::Tuple(t) if t.len() == 4 => match (&t[0], shape_of(&t[2])) {
             (Value::Bytes(data), Some(shape)) => (shape, data, big_endian(&t[1])),
-            _ => return Err(format!("expected an integer array, found {}", describe(v))),
+            _ => return Err(ArrayError::NotInt { found: describe(v) }),
         },
-        _ => return Err(format!("expected an integer array, found {}", describe(v))),
+        _ => return Err(ArrayError::NotInt { found: describe(v) }),
     };
     let n: usize = shape.iter().product();
     if n == 0 {
@@ -240,10 +306,10 @@ pub fn int_array(v: &Value) -> Result<(Vec<usize>, Vec<i64>), String> {
             })
             .collect(),
         _ => {
-            return Err(format!(
-                "array of shape {shape:?} has {} data bytes: expected int32 or int64 items",
-                data.len()
-            ));
+            return Err(ArrayError::IntItemSize {
+                shape,
+                bytes: data.len(),
+            });
         }
     };
     Ok((shape, values))
@@ -485,6 +551,7 @@ mod tests {
         assert!(
             decode_floats(&ints, &[2], false)
                 .unwrap_err()
+                .to_string()
                 .contains("integer")
         );
         let l = Value::List(vec![
