@@ -374,9 +374,10 @@ impl Mapping {
                 ));
             }
             if let Some(x) = &p.extrinsic {
-                check_extrinsic(x).map_err(|m| {
-                    SourceError::format(path, format!("mapping file: [[poses]] {}: {m}", p.topic))
-                })?;
+                check_extrinsic(x).map_err(SourceError::invalid(
+                    path,
+                    format!("mapping file: [[poses]] {}: ", p.topic),
+                ))?;
             }
             let mut names = Vec::new();
             for (channel, axis) in FLOATING_WRIST_CHANNELS {
@@ -421,9 +422,10 @@ impl Mapping {
                 ));
             }
             if let Some(x) = &c.extrinsic {
-                check_extrinsic(x).map_err(|m| {
-                    SourceError::format(path, format!("mapping file: [cloud] {}: {m}", c.topic))
-                })?;
+                check_extrinsic(x).map_err(SourceError::invalid(
+                    path,
+                    format!("mapping file: [cloud] {}: ", c.topic),
+                ))?;
             }
             if c.tf_tolerance.is_nan() || c.tf_tolerance < 0.0 {
                 return bad("[cloud] tf_tolerance must not be negative".into());
@@ -454,13 +456,15 @@ impl Mapping {
     }
 }
 
-fn check_extrinsic(x: &Extrinsic) -> Result<(), String> {
+/// An extrinsic that is not a rigid transform.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("extrinsic needs a finite translation and a non-zero rotation quaternion (x, y, z, w)")]
+pub struct ExtrinsicError;
+
+fn check_extrinsic(x: &Extrinsic) -> Result<(), ExtrinsicError> {
     let n = x.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
     if !(n > 1e-9 && n.is_finite()) || x.translation.iter().any(|v| !v.is_finite()) {
-        return Err(
-            "extrinsic needs a finite translation and a non-zero rotation quaternion (x, y, z, w)"
-                .into(),
-        );
+        return Err(ExtrinsicError);
     }
     Ok(())
 }

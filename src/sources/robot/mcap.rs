@@ -282,13 +282,21 @@ impl Iterator for BoundedRecords<'_> {
     }
 }
 
+/// Why a message of an MCAP file cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MessageError {
+    /// The message's channel record did not come before it.
+    #[error("a message refers to channel {0}, which was not declared before it")]
+    UndeclaredChannel(u16),
+}
+
 /// Reads every record (inside chunks too), calling `on_message(channels so far, channel, log_time, data)`
 /// for each message; returns the channels. A file without its end (see [`damage`]) is read up to its last
 /// complete record; a corrupt record before that is an error that says how far it got.
 fn scan(
     path: &Path,
     buf: &[u8],
-    mut on_message: impl FnMut(&Channels, u16, u64, Cow<'_, [u8]>) -> Result<(), String>,
+    mut on_message: impl FnMut(&Channels, u16, u64, Cow<'_, [u8]>) -> Result<(), MessageError>,
 ) -> Result<Channels, SourceError> {
     let mut schemas: HashMap<u16, String> = HashMap::new();
     let mut channels: Channels = HashMap::new();
@@ -314,7 +322,7 @@ fn scan(
             Record::Message { header, data } => {
                 *seen += 1;
                 on_message(&channels, header.channel_id, header.log_time, data)
-                    .map_err(|m| SourceError::format(path, format!("MCAP message {seen}: {m}")))?;
+                    .map_err(SourceError::invalid(path, format!("MCAP message {seen}: ")))?;
             }
             _ => {}
         }
@@ -323,12 +331,10 @@ fn scan(
     // Chunk and record sizes are bounded by the memory budget (the crate's own flattener sizes its buffers
     // from lengths in the file without a limit).
     for record in BoundedRecords::new(whole, damaged.is_some()) {
-        let record = record.map_err(|e| {
-            SourceError::format(
-                path,
-                format!("MCAP damaged or truncated after {seen} messages: {e}"),
-            )
-        })?;
+        let record = record.map_err(SourceError::invalid(
+            path,
+            format!("MCAP damaged or truncated after {seen} messages: "),
+        ))?;
         handle(record, &mut seen)?;
     }
     // The record the file breaks in: a chunk's complete inner records are recovered.
@@ -529,9 +535,7 @@ fn read_unguarded(path: &Path, request: &ReadRequest) -> Result<ReadResult, Sour
     let mut pending: Vec<(u16, u64, Vec<u8>)> = Vec::new();
     let channels = scan(path, &buf, |channels, id, log_time, data| {
         let Some((topic, _, _)) = channels.get(&id) else {
-            return Err(format!(
-                "a message refers to channel {id}, which was not declared before it"
-            ));
+            return Err(MessageError::UndeclaredChannel(id));
         };
         if wanted.contains(topic.as_ref()) && request.wants(topic, log_time) {
             pending.push((id, log_time, data.into_owned()));

@@ -25,6 +25,60 @@ pub const INSTALL_HINT: &str = "ROS1 .bag and ROS2 .db3 files are read through t
 build satdata with `--features rosbags` and install it with `python3 -m venv .venv && .venv/bin/pip install \
 rosbags==0.11.9` (or point SATDATA_PYTHON_VENV at a venv that has it); MCAP files need neither";
 
+/// Why rosbags could not be used or failed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum RosbagsError {
+    /// This satdata was built without the `rosbags` feature.
+    #[error("this satdata was built without the `rosbags` feature. {INSTALL_HINT}")]
+    NoFeature,
+    /// The embedded interpreter could not be prepared (`sys`, `site`, the bridge module).
+    #[cfg(feature = "rosbags")]
+    #[error("{0}")]
+    Start(#[source] std::sync::Arc<pyo3::PyErr>),
+    /// The bridge source holds a NUL byte.
+    #[cfg(feature = "rosbags")]
+    #[error("{0}")]
+    Bridge(#[source] std::ffi::NulError),
+    /// The embedded Python cannot import rosbags.
+    #[cfg(feature = "rosbags")]
+    #[error(
+        "the embedded Python {major}.{minor} cannot import rosbags ({source}; looked for a venv at {looked}). {INSTALL_HINT}"
+    )]
+    NotInstalled {
+        /// Python major version.
+        major: u32,
+        /// Python minor version.
+        minor: u32,
+        /// The `site-packages` folders looked at, comma separated.
+        looked: String,
+        /// The import error.
+        source: std::sync::Arc<pyo3::PyErr>,
+    },
+    /// A rosbags call raised.
+    #[cfg(feature = "rosbags")]
+    #[error("rosbags: {name}: {value}")]
+    Python {
+        /// The exception type.
+        name: String,
+        /// The exception's text.
+        value: String,
+        /// The exception.
+        source: std::sync::Arc<pyo3::PyErr>,
+    },
+    /// A ROS1 bag without a usable index.
+    #[error(
+        "{source}: the ROS1 bag has no usable index (a recording that did not finish). Rebuild it \
+         with `rosbag reindex {bag}` (ROS1; keeps the original as .orig.bag), then ingest \
+         the reindexed bag"
+    )]
+    Unindexed {
+        /// The bag, as shown.
+        bag: String,
+        /// What rosbags said.
+        source: Box<RosbagsError>,
+    },
+}
+
 #[cfg_attr(not(feature = "rosbags"), allow(dead_code))]
 fn kind(container: Container) -> &'static str {
     match container {
@@ -53,10 +107,8 @@ mod imp {
     }
 
     /// Whether rosbags can be used (never, without the feature).
-    pub fn available() -> Result<(), String> {
-        Err(format!(
-            "this satdata was built without the `rosbags` feature. {INSTALL_HINT}"
-        ))
+    pub fn available() -> Result<(), RosbagsError> {
+        Err(RosbagsError::NoFeature)
     }
 }
 
@@ -73,7 +125,7 @@ mod imp {
     use super::super::decode::Encoding;
     use super::*;
 
-    static BRIDGE: OnceLock<Result<Py<PyModule>, String>> = OnceLock::new();
+    static BRIDGE: OnceLock<Result<Py<PyModule>, RosbagsError>> = OnceLock::new();
 
     /// Virtual environments to look for rosbags in, in order (only `$SATDATA_PYTHON_VENV` when it is set).
     fn venv_candidates() -> Vec<PathBuf> {
@@ -94,13 +146,14 @@ mod imp {
         v
     }
 
-    fn start(py: Python<'_>) -> Result<Py<PyModule>, String> {
-        let sys = py.import("sys").map_err(|e| e.to_string())?;
+    fn start(py: Python<'_>) -> Result<Py<PyModule>, RosbagsError> {
+        let failed = |e: PyErr| RosbagsError::Start(Arc::new(e));
+        let sys = py.import("sys").map_err(failed)?;
         let version: (u32, u32) = sys
             .getattr("version_info")
             .and_then(|v| Ok((v.get_item(0)?.extract()?, v.get_item(1)?.extract()?)))
-            .map_err(|e| e.to_string())?;
-        let site = py.import("site").map_err(|e| e.to_string())?;
+            .map_err(failed)?;
+        let site = py.import("site").map_err(failed)?;
         let mut looked = Vec::new();
         for venv in venv_candidates() {
             let sp = venv
@@ -110,33 +163,33 @@ mod imp {
             looked.push(sp.display().to_string());
             if sp.is_dir() {
                 site.call_method1("addsitedir", (sp.display().to_string(),))
-                    .map_err(|e| e.to_string())?;
+                    .map_err(failed)?;
                 break;
             }
         }
         if let Err(e) = py.import("rosbags.rosbag1") {
-            return Err(format!(
-                "the embedded Python {}.{} cannot import rosbags ({e}; looked for a venv at {}). {INSTALL_HINT}",
-                version.0,
-                version.1,
-                looked.join(", ")
-            ));
+            return Err(RosbagsError::NotInstalled {
+                major: version.0,
+                minor: version.1,
+                looked: looked.join(", "),
+                source: Arc::new(e),
+            });
         }
-        let code = CString::new(include_str!("rosbags_bridge.py")).map_err(|e| e.to_string())?;
+        let code = CString::new(include_str!("rosbags_bridge.py")).map_err(RosbagsError::Bridge)?;
         let module = PyModule::from_code(
             py,
             &code,
             c"satdata/rosbags_bridge.py",
             c"satdata_rosbags_bridge",
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(failed)?;
         Ok(module.unbind())
     }
 
     /// Runs `f` with the bridge module (starting the interpreter the first time).
     pub(crate) fn with_bridge<R>(
         f: impl for<'py> FnOnce(Python<'py>, &Bound<'py, PyModule>) -> PyResult<R>,
-    ) -> Result<R, String> {
+    ) -> Result<R, RosbagsError> {
         Python::initialize();
         Python::attach(|py| {
             let bridge = BRIDGE.get_or_init(|| start(py));
@@ -147,33 +200,34 @@ mod imp {
 
     /// A rosbags error, with the fix for a ROS1 bag whose index is missing or damaged (the recorder
     /// stopped before writing it: rosbags reads only indexed bags).
-    fn bag_error(path: &Path, container: Container, e: String) -> SourceError {
-        let unindexed = e.contains("not indexed") || e.contains("index looks damaged");
+    fn bag_error(path: &Path, container: Container, e: RosbagsError) -> SourceError {
+        let text = e.to_string();
+        let unindexed = text.contains("not indexed") || text.contains("index looks damaged");
         if container == Container::Ros1Bag && unindexed {
-            let name = path.display();
-            return SourceError::format(
-                path,
-                format!(
-                    "{e}: the ROS1 bag has no usable index (a recording that did not finish). Rebuild it \
-                     with `rosbag reindex {name}` (ROS1; keeps the original as .orig.bag), then ingest \
-                     the reindexed bag"
-                ),
-            );
+            return SourceError::invalid(path, "")(RosbagsError::Unindexed {
+                bag: path.display().to_string(),
+                source: Box::new(e),
+            });
         }
-        SourceError::format(path, e)
+        SourceError::invalid(path, "")(e)
     }
 
-    fn python_error(py: Python<'_>, e: PyErr) -> String {
+    fn python_error(py: Python<'_>, e: PyErr) -> RosbagsError {
         let name = e
             .get_type(py)
             .name()
             .map(|n| n.to_string())
             .unwrap_or_else(|_| "error".into());
-        format!("rosbags: {name}: {}", e.value(py))
+        let value = e.value(py).to_string();
+        RosbagsError::Python {
+            name,
+            value,
+            source: Arc::new(e),
+        }
     }
 
     /// Whether rosbags can be used here.
-    pub fn available() -> Result<(), String> {
+    pub fn available() -> Result<(), RosbagsError> {
         with_bridge(|_, _| Ok(()))
     }
 
@@ -297,7 +351,7 @@ mod imp {
         bag: &Path,
         rosbag2_dir: &Path,
         messages: &[(String, String, u64, Vec<u8>)],
-    ) -> Result<(), String> {
+    ) -> Result<(), RosbagsError> {
         with_bridge(|py, m| {
             let list = PyList::empty(py);
             for (topic, ty, t, data) in messages {
@@ -321,7 +375,7 @@ mod imp {
     }
 
     /// ROS2 message definitions (`ros2msg`, dependencies appended) of `types`, from rosbags' type store.
-    pub fn msgdefs(types: &[&str]) -> Result<Vec<String>, String> {
+    pub fn msgdefs(types: &[&str]) -> Result<Vec<String>, RosbagsError> {
         with_bridge(|_, m| m.call_method1("msgdefs", (types.to_vec(),))?.extract())
     }
 }

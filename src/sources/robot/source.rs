@@ -366,14 +366,15 @@ impl RobotSource {
                 .unwrap_or(&[]);
             let mut last: Option<i64> = None;
             for (k, raw) in msgs.iter().enumerate() {
-                let err = |e: String| message_error(recording, &c.topic, k, raw.log_time, e);
+                let err = |e: Problem| message_error(recording, &c.topic, k, raw.log_time, e);
                 let msg = match decode::decode(MessageType::PointCloud2, &raw.data, raw.encoding)
-                    .map_err(|e| err(e.to_string()))?
+                    .map_err(|e| err(e.into()))?
                 {
                     Message::PointCloud2(p) => p,
                     _ => unreachable!("decoded as sensor_msgs/PointCloud2"),
                 };
-                let t = message_time(m.clock, msg.header.stamp, raw.log_time).map_err(err)?;
+                let t = message_time(m.clock, msg.header.stamp, raw.log_time)
+                    .map_err(|e| err(e.into()))?;
                 if let Some(prev) = last
                     && t < prev
                 {
@@ -381,15 +382,16 @@ impl RobotSource {
                         "stamps must not go back: {:.6} s follows {:.6} s",
                         t as f64 * 1e-9,
                         prev as f64 * 1e-9
-                    )));
+                    )
+                    .into()));
                 }
                 last = Some(t);
-                let mut points = decode::decode_points(&msg).map_err(|e| err(e.to_string()))?;
+                let mut points = decode::decode_points(&msg).map_err(|e| err(e.into()))?;
                 let transform = match (&c.frame, fixed) {
                     (_, Some(x)) => Some(x),
                     (Some(target), None) => Some(
                         tree.lookup(target, &msg.header.frame_id, t, tolerance)
-                            .map_err(err)?,
+                            .map_err(|e| err(e.into()))?,
                     ),
                     (None, None) => None,
                 };
@@ -499,15 +501,15 @@ impl RobotSource {
                 Message::TransformStamped(t) => (t.header, t.transform),
                 _ => unreachable!("decoded as a pose"),
             };
-            let at = |what: String| message_error(recording, topic, k, raw.log_time, what);
-            let t = message_time(clock, header.stamp, raw.log_time).map_err(at)?;
-            s.check_next(t, clock).map_err(at)?;
+            let at = |what: Problem| message_error(recording, topic, k, raw.log_time, what);
+            let t = message_time(clock, header.stamp, raw.log_time).map_err(|e| at(e.into()))?;
+            s.check_next(t, clock).map_err(|e| at(e.into()))?;
             let n = pose.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
             if !(n > 1e-6 && n.is_finite()) || pose.translation.iter().any(|v| !v.is_finite()) {
                 return Err(at(format!(
                     "pose needs a finite position and a non-zero orientation quaternion, got position {:?}, orientation {:?}",
                     pose.translation, pose.rotation
-                )));
+                ).into()));
             }
             let mut x = Rigid::from_transform(&pose);
             if let Some(f) = &fixed {
@@ -546,13 +548,14 @@ impl RobotSource {
                 Message::JointState(j) => j,
                 _ => unreachable!("decoded as sensor_msgs/JointState"),
             };
-            let at = |what: String| message_error(recording, topic, k, raw.log_time, what);
+            let at = |what: Problem| message_error(recording, topic, k, raw.log_time, what);
             if js.position.len() != js.name.len() {
                 return Err(at(format!(
                     "{} positions for {} names",
                     js.position.len(),
                     js.name.len()
-                )));
+                )
+                .into()));
             }
             if js.name != names {
                 present = joints
@@ -588,12 +591,14 @@ impl RobotSource {
                 }
             };
             let s = &mut groups[g].1;
-            let t = message_time(clock, js.header.stamp, raw.log_time).map_err(at)?;
-            s.check_next(t, clock).map_err(at)?;
+            let t = message_time(clock, js.header.stamp, raw.log_time).map_err(|e| at(e.into()))?;
+            s.check_next(t, clock).map_err(|e| at(e.into()))?;
             for &(j, c) in &present {
                 let v = js.position[c];
                 if !v.is_finite() {
-                    return Err(at(format!("joint `{}` position is {v}", joints[j].name)));
+                    return Err(at(
+                        format!("joint `{}` position is {v}", joints[j].name).into()
+                    ));
                 }
                 s.values.push(joints[j].factor * v + joints[j].offset);
             }
@@ -695,17 +700,16 @@ impl JointStream {
     }
 
     /// Checks that a sample at `t` may follow the ones so far: stamps must increase.
-    fn check_next(&self, t: i64, clock: Clock) -> Result<(), String> {
+    fn check_next(&self, t: i64, clock: Clock) -> Result<(), TimeError> {
         match self.times.last() {
-            Some(&prev) if t <= prev => Err(format!(
-                "{} stamps must increase: {:.6} s follows {:.6} s",
-                match clock {
+            Some(&prev) if t <= prev => Err(TimeError::NotIncreasing {
+                clock: match clock {
                     Clock::Header => "header",
                     Clock::Log => "log",
                 },
-                t as f64 * 1e-9,
-                prev as f64 * 1e-9
-            )),
+                t: t as f64 * 1e-9,
+                prev: prev as f64 * 1e-9,
+            }),
             _ => Ok(()),
         }
     }
@@ -770,13 +774,10 @@ fn transform_points(points: &mut PointCloud, x: &Rigid) {
     }
 }
 
-fn message_time(clock: Clock, stamp: decode::Stamp, log_time: u64) -> Result<i64, String> {
+fn message_time(clock: Clock, stamp: decode::Stamp, log_time: u64) -> Result<i64, TimeError> {
     match clock {
         Clock::Log => Ok(log_time as i64),
-        Clock::Header if stamp.is_zero() => Err(
-            "header stamp is 0 (unset by the publisher): set clock = \"log\" in the mapping file to use log times"
-                .into(),
-        ),
+        Clock::Header if stamp.is_zero() => Err(TimeError::ZeroStamp),
         Clock::Header => Ok(stamp.nanos()),
     }
 }
@@ -832,15 +833,39 @@ fn message_error(
     topic: &str,
     k: usize,
     log_time: u64,
-    e: impl std::fmt::Display,
+    e: impl Into<Problem>,
 ) -> SourceError {
-    SourceError::format(
-        &recording.path,
-        format!(
-            "topic {topic}: message {k} (log time {:.3} s): {e}",
+    SourceError::Invalid {
+        path: recording.path.clone(),
+        context: format!(
+            "topic {topic}: message {k} (log time {:.3} s): ",
             log_time as f64 * 1e-9
         ),
-    )
+        source: e.into(),
+    }
+}
+
+/// What is wrong with one message: a typed error, or a message text.
+type Problem = Box<dyn std::error::Error + Send + Sync>;
+
+/// Why a message's time cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TimeError {
+    /// The stamps of a stream do not increase.
+    #[error("{clock} stamps must increase: {t:.6} s follows {prev:.6} s")]
+    NotIncreasing {
+        /// `header` or `log`.
+        clock: &'static str,
+        /// This message's time (s).
+        t: f64,
+        /// The previous message's time (s).
+        prev: f64,
+    },
+    /// A header stamp of 0.
+    #[error(
+        "header stamp is 0 (unset by the publisher): set clock = \"log\" in the mapping file to use log times"
+    )]
+    ZeroStamp,
 }
 
 /// Adds the recordings under `path`: a recording file, a rosbag2 directory, or a directory searched

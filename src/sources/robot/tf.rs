@@ -195,7 +195,7 @@ impl TfTree {
         child: &str,
         stamp: i64,
         tolerance_ns: i64,
-    ) -> Result<Option<(&str, Rigid)>, String> {
+    ) -> Result<Option<(&str, Rigid)>, TfError> {
         match self.edges.get(child) {
             None => Ok(None),
             Some(Edge::Static { parent, pose }) => Ok(Some((parent, *pose))),
@@ -230,13 +230,15 @@ impl TfTree {
         frame: &str,
         stamp: i64,
         tolerance_ns: i64,
-    ) -> Result<(Vec<String>, Vec<Rigid>), String> {
+    ) -> Result<(Vec<String>, Vec<Rigid>), TfError> {
         let mut chain = vec![frame.to_string()];
         let mut poses = vec![Rigid::IDENTITY];
         let mut current = frame.to_string();
         while let Some((parent, pose)) = self.edge_pose(&current, stamp, tolerance_ns)? {
             if chain.iter().any(|c| c == parent) || chain.len() > 1000 {
-                return Err(format!("the tf tree has a cycle through frame `{parent}`"));
+                return Err(TfError::Cycle {
+                    frame: parent.to_string(),
+                });
             }
             let last = *poses.last().expect("chain starts with the identity");
             poses.push(pose.then_after(&last));
@@ -253,7 +255,7 @@ impl TfTree {
         source: &str,
         stamp: i64,
         tolerance_ns: i64,
-    ) -> Result<Rigid, String> {
+    ) -> Result<Rigid, TfError> {
         let (target, source) = (trim(target), trim(source));
         if target == source {
             return Ok(Rigid::IDENTITY);
@@ -267,29 +269,71 @@ impl TfTree {
                 return Ok(tp[j].inverse().then_after(&sp[i]));
             }
         }
-        Err(format!(
-            "no transform from frame `{source}` to `{target}`: `{source}` leads to `{}`, `{target}` to `{}` \
-             (frames known: {})",
-            sc.join(" -> "),
-            tc.join(" -> "),
-            {
-                let mut k: Vec<&str> = self.edges.keys().map(String::as_str).collect();
-                k.sort_unstable();
-                k.join(", ")
-            }
-        ))
+        let mut known: Vec<&str> = self.edges.keys().map(String::as_str).collect();
+        known.sort_unstable();
+        Err(TfError::Disconnected {
+            from: source.to_string(),
+            to: target.to_string(),
+            from_chain: sc.join(" -> "),
+            to_chain: tc.join(" -> "),
+            known: known.join(", "),
+        })
     }
 }
 
-fn span_error(child: &str, parent: &str, stamp: i64, samples: &[(i64, Rigid)]) -> String {
+/// Why a transform cannot be looked up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TfError {
+    /// A dynamic transform has no sample within the tolerance of the stamp.
+    #[error(
+        "no tf `{parent}` -> `{child}` near {stamp:.3} s: its samples span {first:.3} .. {last:.3} s"
+    )]
+    OutOfSpan {
+        /// The parent frame.
+        parent: String,
+        /// The child frame.
+        child: String,
+        /// The stamp looked up (s).
+        stamp: f64,
+        /// The first sample (s).
+        first: f64,
+        /// The last sample (s).
+        last: f64,
+    },
+    /// The tree has a cycle.
+    #[error("the tf tree has a cycle through frame `{frame}`")]
+    Cycle {
+        /// A frame on the cycle.
+        frame: String,
+    },
+    /// The two frames are in different trees.
+    #[error(
+        "no transform from frame `{from}` to `{to}`: `{from}` leads to `{from_chain}`, `{to}` to `{to_chain}` (frames known: {known})"
+    )]
+    Disconnected {
+        /// The source frame.
+        from: String,
+        /// The target frame.
+        to: String,
+        /// The source's chain to its root.
+        from_chain: String,
+        /// The target's chain to its root.
+        to_chain: String,
+        /// The frames with a parent, sorted, comma separated.
+        known: String,
+    },
+}
+
+fn span_error(child: &str, parent: &str, stamp: i64, samples: &[(i64, Rigid)]) -> TfError {
     let first = samples.first().map(|s| s.0).unwrap_or(0);
     let last = samples.last().map(|s| s.0).unwrap_or(0);
-    format!(
-        "no tf `{parent}` -> `{child}` near {:.3} s: its samples span {:.3} .. {:.3} s",
-        stamp as f64 * 1e-9,
-        first as f64 * 1e-9,
-        last as f64 * 1e-9
-    )
+    TfError::OutOfSpan {
+        parent: parent.to_string(),
+        child: child.to_string(),
+        stamp: stamp as f64 * 1e-9,
+        first: first as f64 * 1e-9,
+        last: last as f64 * 1e-9,
+    }
 }
 
 #[cfg(test)]
@@ -348,13 +392,14 @@ mod tests {
         // Outside the dynamic span, beyond the tolerance.
         let e = tree
             .lookup("world", "camera", 5_000_000_000, 100)
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("world") && e.contains("base"), "{e}");
         assert!(
             tree.lookup("world", "camera", 2_050_000_000, 100_000_000)
                 .is_ok()
         );
-        let e = tree.lookup("map", "camera", 0, 0).unwrap_err();
+        let e = tree.lookup("map", "camera", 0, 0).unwrap_err().to_string();
         assert!(e.contains("no transform"), "{e}");
     }
 
