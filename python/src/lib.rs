@@ -156,9 +156,12 @@ impl NativeLoader {
         worker: usize,
         num_workers: usize,
     ) -> PyResult<Self> {
-        let mode: NormalizationMode = normalize_mode
-            .parse()
-            .map_err(|e: String| PyValueError::new_err(format!("normalize_mode: {e}")))?;
+        let mode: NormalizationMode =
+            normalize_mode
+                .parse()
+                .map_err(|e: satdata_trainer::loader::UnknownMode| {
+                    PyValueError::new_err(format!("normalize_mode: {e}"))
+                })?;
         let remainder = match remainder {
             "drop" => Remainder::Drop,
             "pad" => Remainder::Pad,

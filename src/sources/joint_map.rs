@@ -71,16 +71,54 @@ pub struct ElementRule {
     pub offset: f64,
 }
 
+/// Why a map element is not a valid rule; each names the joint.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum JointMapError {
+    /// Neither or both of `name` and `index`.
+    #[error("joint `{joint}`: give exactly one of `name` and `index`")]
+    Element {
+        /// The codebook joint.
+        joint: String,
+    },
+    /// The embodiment has no such joint.
+    #[error(
+        "{element} -> joint `{joint}`, which embodiment `{embodiment}` does not have (its joints: {known})"
+    )]
+    UnknownJoint {
+        /// The element (`name `x``, `index 3`, or `an entry`).
+        element: String,
+        /// The codebook joint.
+        joint: String,
+        /// The embodiment.
+        embodiment: String,
+        /// The embodiment's joints, comma separated.
+        known: String,
+    },
+    /// A sign other than 1 or -1.
+    #[error("joint `{joint}`: sign must be 1 or -1, got {sign}")]
+    Sign {
+        /// The codebook joint.
+        joint: String,
+        /// The sign given.
+        sign: f64,
+    },
+    /// A zero or non-finite scale, or a non-finite offset.
+    #[error("joint `{joint}`: scale must be finite and non-zero and offset finite")]
+    Scale {
+        /// The codebook joint.
+        joint: String,
+    },
+}
+
 impl JointMapElement {
-    /// How the element is found: exactly one of `name` and `index` (an error message otherwise).
-    pub fn element(&self) -> Result<ElementRef<'_>, String> {
+    /// How the element is found: exactly one of `name` and `index`.
+    pub fn element(&self) -> Result<ElementRef<'_>, JointMapError> {
         match (&self.name, self.index) {
             (Some(n), None) => Ok(ElementRef::Name(n)),
             (None, Some(i)) => Ok(ElementRef::Index(i)),
-            _ => Err(format!(
-                "joint `{}`: give exactly one of `name` and `index`",
-                self.joint
-            )),
+            _ => Err(JointMapError::Element {
+                joint: self.joint.clone(),
+            }),
         }
     }
 
@@ -90,34 +128,33 @@ impl JointMapElement {
         &self,
         emb: &Embodiment,
         defaults: &ElementDefaults,
-    ) -> Result<ElementRule, String> {
+    ) -> Result<ElementRule, JointMapError> {
         let Some(joint_index) = emb.joint_index(&self.joint) else {
             let known: Vec<&str> = emb.joints.iter().map(|j| j.name.as_str()).collect();
             let element = self
                 .element()
                 .map(|e| e.to_string())
                 .unwrap_or_else(|_| "an entry".into());
-            return Err(format!(
-                "{element} -> joint `{}`, which embodiment `{}` does not have (its joints: {})",
-                self.joint,
-                emb.name,
-                known.join(", ")
-            ));
+            return Err(JointMapError::UnknownJoint {
+                element,
+                joint: self.joint.clone(),
+                embodiment: emb.name.clone(),
+                known: known.join(", "),
+            });
         };
         let sign = self.sign.or(defaults.sign).unwrap_or(1.0);
         let scale = self.scale.or(defaults.scale).unwrap_or(1.0);
         let offset = self.offset.or(defaults.offset).unwrap_or(0.0);
         if sign != 1.0 && sign != -1.0 {
-            return Err(format!(
-                "joint `{}`: sign must be 1 or -1, got {sign}",
-                self.joint
-            ));
+            return Err(JointMapError::Sign {
+                joint: self.joint.clone(),
+                sign,
+            });
         }
         if !(scale.is_finite() && scale != 0.0 && offset.is_finite()) {
-            return Err(format!(
-                "joint `{}`: scale must be finite and non-zero and offset finite",
-                self.joint
-            ));
+            return Err(JointMapError::Scale {
+                joint: self.joint.clone(),
+            });
         }
         Ok(ElementRule {
             joint_index,

@@ -434,8 +434,8 @@ fn read_prompts(path: &Path) -> Result<BTreeMap<String, String>, SourceError> {
         return Ok(out);
     }
     let text = std::fs::read_to_string(path).map_err(SourceError::io(path))?;
-    let v: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| SourceError::format(path, format!("not valid JSON: {e}")))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(SourceError::invalid(path, "not valid JSON: "))?;
     let Some(items) = v.as_array() else {
         return Err(SourceError::format(
             path,

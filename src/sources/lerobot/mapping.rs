@@ -137,8 +137,13 @@ impl LerobotMapping {
         let mut seen = BTreeSet::new();
         let defaults = self.defaults();
         for e in &self.map {
-            let element = e.element().map_err(bad)?.to_string();
-            let rule = e.rule(emb, &defaults).map_err(bad)?;
+            let element = e
+                .element()
+                .map_err(SourceError::invalid(path, "mapping file: "))?
+                .to_string();
+            let rule = e
+                .rule(emb, &defaults)
+                .map_err(SourceError::invalid(path, "mapping file: "))?;
             if !seen.insert(e.joint.clone()) {
                 return Err(bad(format!("joint `{}` is mapped twice", e.joint)));
             }
@@ -188,7 +193,12 @@ impl ResolvedLerobotMapping {
                     })?
                 }
                 Ok(ElementRef::Index(i)) => i,
-                Err(m) => return Err(bad(m)),
+                Err(e) => {
+                    return Err(SourceError::invalid(
+                        &info.path,
+                        format!("features.{feature}: "),
+                    )(e));
+                }
             };
             if col >= width {
                 return Err(bad(format!(

@@ -277,15 +277,19 @@ impl SimSource {
         let converted = store
             .preset
             .convert(layout, &actions, state.as_ref().map(|(v, w)| (&v[..], *w)))
-            .map_err(|m| {
-                bad(
-                    if m.starts_with("state") {
-                        "data/state"
-                    } else {
-                        "data/action"
-                    },
-                    m,
-                )
+            .map_err(|e| {
+                let key = if e.is_state() {
+                    "data/state"
+                } else {
+                    "data/action"
+                };
+                SourceError::invalid(
+                    &store.path,
+                    format!(
+                        "episode {episode} (rows {}..{}): {key}: ",
+                        rows.start, rows.end
+                    ),
+                )(e)
             })?;
         let frames = rows.len();
         let timestamps: Vec<f64> = (0..frames).map(|k| k as f64 / layout.rate_hz).collect();
@@ -397,14 +401,14 @@ impl SimSource {
         let converted = store
             .preset
             .convert(layout, &e.actions, state)
-            .map_err(|m| {
-                bad(
-                    if m.starts_with("state") {
-                        "observations"
-                    } else {
-                        "actions"
-                    },
-                    m,
+            .map_err(|e| {
+                let key = if e.is_state() {
+                    "observations"
+                } else {
+                    "actions"
+                };
+                SourceError::invalid(h.path(), format!("episode {k} ({}): {key}: ", summary.name))(
+                    e,
                 )
             })?;
         let frames = e.actions.len() / d;

@@ -335,13 +335,13 @@ impl Preset {
         layout: &FormatLayout,
         actions: &[f64],
         state: Option<(&[f64], usize)>,
-    ) -> Result<Converted, String> {
+    ) -> Result<Converted, ConvertError> {
         let d = self.width();
         if d == 0 || !actions.len().is_multiple_of(d) {
-            return Err(format!(
-                "{} action values do not split into rows of {d}",
-                actions.len()
-            ));
+            return Err(ConvertError::ActionRows {
+                values: actions.len(),
+                width: d,
+            });
         }
         let frames = actions.len() / d;
         // Per column: the state column of its measured position, if any.
@@ -362,20 +362,18 @@ impl Preset {
                     .state_width
                     .unwrap_or(layout.state_offset + layout.state_joints.len());
                 if width < needed {
-                    return Err(format!(
-                        "state has {width} columns, the preset's state layout needs {needed}"
-                    ));
+                    return Err(ConvertError::StateColumns { width, needed });
                 }
                 if values.len() != frames * width {
-                    return Err(format!(
-                        "state has {} rows, actions have {frames}",
-                        values.len() / width.max(1)
-                    ));
+                    return Err(ConvertError::StateRows {
+                        rows: values.len() / width.max(1),
+                        frames,
+                    });
                 }
                 Some((values, width))
             }
             None if state_col.iter().any(Option::is_some) => {
-                return Err("the preset reads positions from the state, but there is none".into());
+                return Err(ConvertError::NoState);
             }
             None => None,
         };
@@ -396,18 +394,18 @@ impl Preset {
                         lo + (raw.clamp(-1.0, 1.0) + 1.0) / 2.0 * (hi - lo)
                     }
                     (Unit::Normalized, None) => {
-                        return Err(format!(
-                            "action column {c} (`{}`): normalized without a range (preset not validated)",
-                            col.joint
-                        ));
+                        return Err(ConvertError::NoRange {
+                            column: c,
+                            joint: col.joint.clone(),
+                        });
                     }
                     (Unit::NextState, _) => match measured((k + 1).min(frames - 1), c) {
                         Some(v) => v,
                         None => {
-                            return Err(format!(
-                                "action column {c} (`{}`): next_state, but no state column holds the joint",
-                                col.joint
-                            ));
+                            return Err(ConvertError::NoNextState {
+                                column: c,
+                                joint: col.joint.clone(),
+                            });
                         }
                     },
                 };
@@ -441,6 +439,66 @@ impl Preset {
                 kept - from_state
             )
         }
+    }
+}
+
+/// Why an episode's actions (and state) cannot be converted by a preset.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConvertError {
+    /// The action values do not fill whole rows.
+    #[error("{values} action values do not split into rows of {width}")]
+    ActionRows {
+        /// The action values.
+        values: usize,
+        /// The preset's action width.
+        width: usize,
+    },
+    /// The state is narrower than the layout needs.
+    #[error("state has {width} columns, the preset's state layout needs {needed}")]
+    StateColumns {
+        /// The state's width.
+        width: usize,
+        /// The width the layout needs.
+        needed: usize,
+    },
+    /// The state and the actions differ in rows.
+    #[error("state has {rows} rows, actions have {frames}")]
+    StateRows {
+        /// The state's rows.
+        rows: usize,
+        /// The action rows.
+        frames: usize,
+    },
+    /// Positions come from a state that is missing.
+    #[error("the preset reads positions from the state, but there is none")]
+    NoState,
+    /// A normalized column without a range.
+    #[error(
+        "action column {column} (`{joint}`): normalized without a range (preset not validated)"
+    )]
+    NoRange {
+        /// The column.
+        column: usize,
+        /// Its joint.
+        joint: String,
+    },
+    /// A next-state column whose joint no state column holds.
+    #[error("action column {column} (`{joint}`): next_state, but no state column holds the joint")]
+    NoNextState {
+        /// The column.
+        column: usize,
+        /// Its joint.
+        joint: String,
+    },
+}
+
+impl ConvertError {
+    /// True when the state (not the actions) is at fault.
+    pub fn is_state(&self) -> bool {
+        matches!(
+            self,
+            ConvertError::StateColumns { .. } | ConvertError::StateRows { .. }
+        )
     }
 }
 

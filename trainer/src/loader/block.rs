@@ -421,16 +421,53 @@ fn all_finite(values: &[f32]) -> bool {
     })
 }
 
+/// Why one decoded sample is inconsistent.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub(crate) enum RowError {
+    /// `num_joints` is 0.
+    #[error("has no joint tokens")]
+    NoJoints,
+    /// A per-joint column disagrees with `num_joints`.
+    #[error("{column} has {tokens} tokens, num_joints is {joints}")]
+    Tokens {
+        /// The column.
+        column: &'static str,
+        /// Its tokens in this sample.
+        tokens: usize,
+        /// `num_joints`.
+        joints: usize,
+    },
+    /// A token of another embodiment.
+    #[error("a token has embodiment {token}, the sample's is {sample}")]
+    Embodiment {
+        /// The token's embodiment.
+        token: u16,
+        /// The sample's.
+        sample: u16,
+    },
+    /// NaN or infinity.
+    #[error("actions or state hold NaN or infinity")]
+    NotFinite,
+    /// A frame with more points than the block's `N`.
+    #[error("a frame claims {count} points, N is {points}")]
+    Points {
+        /// The frame's count.
+        count: u32,
+        /// The points per frame.
+        points: usize,
+    },
+}
+
 fn check_row(
     b: &DecodedBlock,
     joint_embodiment: &Lists<u16>,
     i: usize,
     shape: Shape,
     finite: bool,
-) -> Result<(), String> {
+) -> Result<(), RowError> {
     let d = b.joints[i] as usize;
     if d == 0 {
-        return Err("has no joint tokens".to_string());
+        return Err(RowError::NoJoints);
     }
     for (name, n) in [
         (columns::ACTIONS, b.actions.count(i)),
@@ -441,12 +478,19 @@ fn check_row(
         (columns::JOINT_ROTATION, b.rotation.count(i)),
     ] {
         if n != d {
-            return Err(format!("{name} has {n} tokens, num_joints is {d}"));
+            return Err(RowError::Tokens {
+                column: name,
+                tokens: n,
+                joints: d,
+            });
         }
     }
     let e = b.embodiment[i];
     if let Some(&x) = joint_embodiment.row(i).iter().find(|&&x| x != e) {
-        return Err(format!("a token has embodiment {x}, the sample's is {e}"));
+        return Err(RowError::Embodiment {
+            token: x,
+            sample: e,
+        });
     }
     if !finite
         && b.actions
@@ -455,12 +499,15 @@ fn check_row(
             .chain(b.state.row(i))
             .any(|v| !v.is_finite())
     {
-        return Err("actions or state hold NaN or infinity".to_string());
+        return Err(RowError::NotFinite);
     }
     if b.points_row(i).is_some() {
         let counts = b.counts_row(i, shape.obs_horizon);
         if let Some(c) = counts.iter().find(|&&c| c as usize > shape.points) {
-            return Err(format!("a frame claims {c} points, N is {}", shape.points));
+            return Err(RowError::Points {
+                count: *c,
+                points: shape.points,
+            });
         }
     }
     Ok(())

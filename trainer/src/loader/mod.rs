@@ -44,7 +44,7 @@ pub use episodes::{EpisodeFilter, episode_key};
 pub use error::LoaderError;
 pub use inputs::{BadShard, DatasetInput, Mixture, OpenDataset, ShardCheck};
 pub use mixture::{Stream, Weighting};
-pub use normalize::{Affine, NormalizationMode, Normalizer};
+pub use normalize::{Affine, NormalizationMode, Normalizer, UnknownMode};
 pub use partition::{Plan, Remainder};
 pub use state::LoaderState;
 

@@ -33,14 +33,19 @@ pub enum NormalizationMode {
     MeanStd,
 }
 
+/// A normalization mode name that is not one of the modes.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}`, expected quantile, min_max or mean_std")]
+pub struct UnknownMode(pub String);
+
 impl std::str::FromStr for NormalizationMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownMode;
+    fn from_str(s: &str) -> Result<Self, UnknownMode> {
         match s {
             "quantile" | "q01_q99" => Ok(NormalizationMode::Quantile),
             "min_max" | "minmax" => Ok(NormalizationMode::MinMax),
             "mean_std" | "meanstd" => Ok(NormalizationMode::MeanStd),
-            other => Err(format!("`{other}`, expected quantile, min_max or mean_std")),
+            other => Err(UnknownMode(other.to_string())),
         }
     }
 }

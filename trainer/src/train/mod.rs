@@ -67,6 +67,14 @@ pub enum TrainError {
         /// What is wrong.
         message: String,
     },
+    /// A checkpoint's optimizer moments do not fit the model.
+    #[error("checkpoint {path}: {source}")]
+    OptimizerState {
+        /// The checkpoint.
+        path: PathBuf,
+        /// What does not fit.
+        source: optim::OptimStateError,
+    },
     /// A dataset cannot be used.
     #[error("dataset {dataset}: {message}")]
     Data {
@@ -286,9 +294,9 @@ impl Trainer {
         self.load_weights(ck)?;
         self.optim
             .load_state(&ck.optimizer, ck.state.optimizer_t)
-            .map_err(|message| TrainError::Checkpoint {
+            .map_err(|source| TrainError::OptimizerState {
                 path: ck.dir.clone(),
-                message,
+                source,
             })?;
         self.step = ck.state.step;
         self.rng = ck.state.rng.clone();

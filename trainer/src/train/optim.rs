@@ -122,19 +122,23 @@ impl AdamW {
     }
 
     /// Restores the moments written by [`AdamW::state_tensors`] and the update count.
-    pub fn load_state(&mut self, tensors: &HashMap<String, Tensor>, t: u64) -> Result<(), String> {
+    pub fn load_state(
+        &mut self,
+        tensors: &HashMap<String, Tensor>,
+        t: u64,
+    ) -> Result<(), OptimStateError> {
         for (i, (name, var)) in self.vars.iter().enumerate() {
             for (kind, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
                 let key = format!("{kind}.{name}");
                 let x = tensors
                     .get(&key)
-                    .ok_or_else(|| format!("optimizer state lacks `{key}`"))?;
+                    .ok_or_else(|| OptimStateError::Missing { key: key.clone() })?;
                 if x.shape() != var.shape() {
-                    return Err(format!(
-                        "optimizer state `{key}` has shape {:?}, the model {:?}",
-                        x.dims(),
-                        var.dims()
-                    ));
+                    return Err(OptimStateError::Shape {
+                        key,
+                        state: x.dims().to_vec(),
+                        model: var.dims().to_vec(),
+                    });
                 }
                 *slot = x.clone();
             }
@@ -142,6 +146,27 @@ impl AdamW {
         self.t = t;
         Ok(())
     }
+}
+
+/// Why saved optimizer moments do not fit the model.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum OptimStateError {
+    /// A moment tensor is missing.
+    #[error("optimizer state lacks `{key}`")]
+    Missing {
+        /// The tensor (`m.NAME` or `v.NAME`).
+        key: String,
+    },
+    /// A moment tensor's shape differs from its variable's.
+    #[error("optimizer state `{key}` has shape {state:?}, the model {model:?}")]
+    Shape {
+        /// The tensor.
+        key: String,
+        /// Its dimensions.
+        state: Vec<usize>,
+        /// The variable's dimensions.
+        model: Vec<usize>,
+    },
 }
 
 /// Learning rate after `step` updates: linear warm-up to `peak` over `warmup` steps, then a cosine decay
