@@ -966,6 +966,11 @@ impl Source for RobotSource {
                     });
                     let (path, mut error) = match e {
                         SourceError::Format { path, message } => (path, message),
+                        SourceError::Invalid {
+                            path,
+                            context,
+                            source,
+                        } => (path, format!("{context}{source}")),
                         other => (path, other.to_string()),
                     };
                     // A recording cut short that yields too little to list: say so.
