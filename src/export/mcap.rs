@@ -272,7 +272,7 @@ impl Out {
     }
 }
 
-fn joint_state(names: &[String], values: &[f32], ns: u64) -> Result<Vec<u8>, String> {
+fn joint_state(names: &[String], values: &[f32], ns: u64) -> Result<Vec<u8>, cdr::Error> {
     let msg = JointState {
         header: RosHeader {
             stamp: RosTime {
@@ -286,7 +286,7 @@ fn joint_state(names: &[String], values: &[f32], ns: u64) -> Result<Vec<u8>, Str
         velocity: Vec::new(),
         effort: Vec::new(),
     };
-    cdr::serialize::<_, _, cdr::CdrLe>(&msg, cdr::Infinite).map_err(|e| e.to_string())
+    cdr::serialize::<_, _, cdr::CdrLe>(&msg, cdr::Infinite)
 }
 
 fn point_cloud(c: &crate::pointcloud::PreparedCloud, ns: u64) -> Vec<u8> {
@@ -403,9 +403,9 @@ fn write_episode(w: &mut Out, e: &ExportEpisode, base_ns: u64) -> Result<Episode
     for f in &e.frames {
         let ns = ns_of(f.time);
         end_ns = ns;
-        let js = joint_state(&e.joint_names, &f.state, ns).map_err(enc)?;
+        let js = joint_state(&e.joint_names, &f.state, ns).map_err(|x| enc(x.to_string()))?;
         w.write(JOINT_STATES, "sensor_msgs/msg/JointState", ns, &js)?;
-        let jc = joint_state(&e.joint_names, &f.action, ns).map_err(enc)?;
+        let jc = joint_state(&e.joint_names, &f.action, ns).map_err(|x| enc(x.to_string()))?;
         w.write(JOINT_COMMANDS, "sensor_msgs/msg/JointState", ns, &jc)?;
         if let Some(c) = &f.cloud {
             w.write(POINT_CLOUD, "foxglove.PointCloud", ns, &point_cloud(c, ns))?;

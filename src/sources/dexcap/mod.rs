@@ -110,9 +110,19 @@ pub fn quat_wxyz_to_rot6d(q: [f64; 4]) -> Option<[f64; 6]> {
     ])
 }
 
+/// A wrist quaternion that is not a rotation (zero or not finite).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{side} wrist quaternion {quaternion:?} is not a rotation")]
+pub struct QuaternionError {
+    /// `right` or `left`.
+    pub side: &'static str,
+    /// The quaternion (w, x, y, z).
+    pub quaternion: [f64; 4],
+}
+
 /// Turns one frame's pos (6), quat (8), hand (32) into the `dexcap` joint order of [`DexcapSource`]
 /// (left wrist 9, left LEAP 16, right wrist 9, right LEAP 16), or says which value is bad.
-pub fn frame_values(pos: &[f64], quat: &[f64], hand: &[f64]) -> Result<Vec<f64>, String> {
+pub fn frame_values(pos: &[f64], quat: &[f64], hand: &[f64]) -> Result<Vec<f64>, QuaternionError> {
     let mut out = Vec::with_capacity(50);
     // Blocks are right first; the embodiment is left first.
     for side in [1usize, 0] {
@@ -123,11 +133,9 @@ pub fn frame_values(pos: &[f64], quat: &[f64], hand: &[f64]) -> Result<Vec<f64>,
             quat[side * 4 + 2],
             quat[side * 4 + 3],
         ];
-        let r = quat_wxyz_to_rot6d(q).ok_or_else(|| {
-            format!(
-                "{} wrist quaternion {q:?} is not a rotation",
-                ["right", "left"][side]
-            )
+        let r = quat_wxyz_to_rot6d(q).ok_or(QuaternionError {
+            side: ["right", "left"][side],
+            quaternion: q,
         })?;
         out.extend_from_slice(&r);
         out.extend(hand[side * 16..side * 16 + 16].iter().map(|v| 2.0 * v));
@@ -189,7 +197,6 @@ impl DexcapSource {
 
     fn episode(&self, file: &Path, demo: &str, id: String) -> Result<Episode, SourceError> {
         let d = read_demo(file, demo, self.options.clouds)?;
-        let bad = |m: String| SourceError::format(file, format!("data/{demo}: {m}"));
         let mut positions = JointMatrix::new(50);
         for k in 0..d.frames {
             let v = frame_values(
@@ -197,7 +204,10 @@ impl DexcapSource {
                 &d.quat[k * 8..k * 8 + 8],
                 &d.hand[k * 32..k * 32 + 32],
             )
-            .map_err(|m| bad(format!("obs, frame {k}: {m}")))?;
+            .map_err(SourceError::invalid(
+                file,
+                format!("data/{demo}: obs, frame {k}: "),
+            ))?;
             positions.push_frame(&v);
         }
         let actions = match &d.actions {
@@ -205,8 +215,9 @@ impl DexcapSource {
                 let mut m = JointMatrix::new(50);
                 for k in 0..d.frames {
                     let r = &a[k * 46..k * 46 + 46];
-                    let v = frame_values(&r[0..6], &r[6..14], &r[14..46])
-                        .map_err(|m| bad(format!("actions, frame {k}: {m}")))?;
+                    let v = frame_values(&r[0..6], &r[6..14], &r[14..46]).map_err(
+                        SourceError::invalid(file, format!("data/{demo}: actions, frame {k}: ")),
+                    )?;
                     m.push_frame(&v);
                 }
                 Some(m)

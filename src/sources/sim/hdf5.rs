@@ -269,7 +269,7 @@ impl Hdf5Store {
             .map_err(|e| err(&self.path, &k, e.message))?;
         let values = if is_bool(&ds) {
             read_bools(&ds, rows.clone(), n)
-                .map_err(|e| err(&self.path, &k, e))?
+                .map_err(|e| err(&self.path, &k, e.to_string()))?
                 .into_iter()
                 .map(|b| f64::from(u8::from(b)))
                 .collect()
@@ -357,11 +357,14 @@ fn is_bool(ds: &Dataset) -> bool {
         .is_ok_and(|d| matches!(d, hdf5::types::TypeDescriptor::Boolean))
 }
 
-fn read_bools(ds: &Dataset, rows: Option<Range<usize>>, n: usize) -> Result<Vec<bool>, String> {
+fn read_bools(
+    ds: &Dataset,
+    rows: Option<Range<usize>>,
+    n: usize,
+) -> Result<Vec<bool>, hdf5::Error> {
     let r = rows.unwrap_or(0..n);
     ds.read_slice_1d::<bool, _>(r)
         .map(|a| a.iter().copied().collect())
-        .map_err(|e| e.to_string())
 }
 
 fn read_string_attr(file: &File, name: &str) -> Option<String> {
@@ -391,7 +394,7 @@ fn d4rl_episodes(file: &File, path: &Path) -> Result<Vec<Range<usize>>, Hdf5Erro
                 .map_err(|e| err(path, name, e.to_string()))?;
             let flags: Vec<f64> = if is_bool(&ds) {
                 read_bools(&ds, None, n)
-                    .map_err(|e| err(path, name, e))?
+                    .map_err(|e| err(path, name, e.to_string()))?
                     .into_iter()
                     .map(|b| f64::from(u8::from(b)))
                     .collect()
