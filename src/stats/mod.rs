@@ -50,6 +50,7 @@ pub enum StatsError {
         message: String,
     },
     /// A stream of a partial statistics file is malformed.
+    #[cfg(feature = "stats")]
     #[error("{path}: {source}")]
     Partial {
         /// The partial statistics file.
