@@ -33,6 +33,8 @@ if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import pyarrow, polars, n
   .venv/bin/python -m pip install -q -r tests/requirements.txt
 fi
 export SATDATA_PYTHON="$PWD/.venv/bin/python"
+# A clean checkout gains nothing from incremental compilation, which would add gigabytes to target/.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
