@@ -209,6 +209,18 @@ fn human(p: &Path) -> Result<(), String> {
     load_all(&s)
 }
 
+/// ARCTIC's poses are relative to MANO's mean pose, which lives in the MANO model satdata does not ship:
+/// without a model the sample reads relative to the mean pose (`--arctic-without-mean`).
+fn human_arctic(p: &Path) -> Result<(), String> {
+    let options = satdata::sources::human::HumanOptions {
+        arctic_without_mean: true,
+        ..Default::default()
+    };
+    let s = satdata::sources::human::HumanSource::new(vec![p.to_path_buf()], options)
+        .map_err(|e| e.to_string())?;
+    load_all(&s)
+}
+
 #[test]
 fn mutated_human_inputs() {
     let mut cases = vec![
@@ -224,7 +236,7 @@ fn mutated_human_inputs() {
             sample("human/arctic"),
             &["s01/box_grab_01.mano.npy"],
             7,
-            &human,
+            &human_arctic,
         ),
         Case::new(
             "Aria MPS CSV",

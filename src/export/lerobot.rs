@@ -265,9 +265,9 @@ fn parquet_bytes(path: &Path, batch: &RecordBatch) -> Result<Vec<u8>, ExportErro
         .set_compression(Compression::SNAPPY)
         .set_created_by(format!("satdata {}", env!("CARGO_PKG_VERSION")))
         .build();
-    let enc = |e: parquet::errors::ParquetError| ExportError::Encode {
+    let enc = |source: parquet::errors::ParquetError| ExportError::Parquet {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        source,
     };
     let mut buf = Vec::new();
     let mut w = ArrowWriter::try_new(&mut buf, batch.schema(), Some(props)).map_err(enc)?;
@@ -277,9 +277,9 @@ fn parquet_bytes(path: &Path, batch: &RecordBatch) -> Result<Vec<u8>, ExportErro
 }
 
 fn batch(path: &Path, schema: Schema, columns: Vec<ArrayRef>) -> Result<RecordBatch, ExportError> {
-    RecordBatch::try_new(Arc::new(schema), columns).map_err(|e| ExportError::Encode {
+    RecordBatch::try_new(Arc::new(schema), columns).map_err(|source| ExportError::Arrow {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        source,
     })
 }
 

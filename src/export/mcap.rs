@@ -211,10 +211,10 @@ struct Out {
 }
 
 impl Out {
-    fn err(&self, e: mcap::McapError) -> ExportError {
-        ExportError::Encode {
+    fn err(&self, source: mcap::McapError) -> ExportError {
+        ExportError::Mcap {
             path: self.path.clone(),
-            message: format!("writing MCAP: {e}"),
+            source,
         }
     }
 
@@ -338,9 +338,9 @@ pub fn export(
         .library(format!("satdata {}", env!("CARGO_PKG_VERSION")))
         .compression(Some(mcap::Compression::Zstd))
         .create(Cursor::new(Vec::new()))
-        .map_err(|e| ExportError::Encode {
+        .map_err(|source| ExportError::Mcap {
             path: out.to_path_buf(),
-            message: format!("writing MCAP: {e}"),
+            source,
         })?;
     let mut w = Out {
         writer,

@@ -41,6 +41,30 @@ pub enum ExportError {
         /// What failed.
         message: String,
     },
+    /// Writing a Parquet file failed.
+    #[error("{path}: {source}")]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// What the Parquet writer reported.
+        source: parquet::errors::ParquetError,
+    },
+    /// Building an Arrow record batch failed.
+    #[error("{path}: {source}")]
+    Arrow {
+        /// The file the batch was for.
+        path: PathBuf,
+        /// What Arrow reported.
+        source: arrow_schema::ArrowError,
+    },
+    /// Writing an MCAP file failed.
+    #[error("{path}: writing MCAP: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// What the MCAP writer reported.
+        source: ::mcap::McapError,
+    },
     /// The output exists and replacing it was not asked for.
     #[error("{0} already exists (ask to overwrite it to replace it)")]
     Exists(PathBuf),

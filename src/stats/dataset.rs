@@ -270,16 +270,16 @@ fn run(
             Err(e) => {
                 for f in group {
                     let r = scan(std::slice::from_ref(f)).and_then(|lf| query(lf).collect());
-                    if let Err(e) = r {
-                        return Err(StatsError::Query {
+                    if let Err(source) = r {
+                        return Err(StatsError::Polars {
                             path: f.clone(),
-                            message: e.to_string(),
+                            source,
                         });
                     }
                 }
-                return Err(StatsError::Query {
+                return Err(StatsError::Polars {
                     path: o.dir.clone(),
-                    message: e.to_string(),
+                    source: e,
                 });
             }
         };
@@ -289,9 +289,9 @@ fn run(
 }
 
 fn query_err(path: &Path) -> impl Fn(PolarsError) -> StatsError + '_ {
-    move |e| StatsError::Query {
+    move |source| StatsError::Polars {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        source,
     }
 }
 
@@ -425,31 +425,24 @@ fn composition(opened: &[Opened], by: GroupBy) -> Result<Vec<CompositionRow>, St
     let mut acc: BTreeMap<String, (u64, u64, u64, f64)> = BTreeMap::new();
     let key = by.column();
     for o in opened {
-        run(
-            o,
-            |lf| lf.group_by([col(key)]).agg([len().alias("samples")]),
-            |samples| {
-                let groups = strings(samples, key, &o.dir)?;
-                let counts = numbers(samples, "samples", &o.dir)?;
-                for (g, n) in groups.into_iter().zip(counts) {
-                    acc.entry(g).or_default().0 += n as u64;
-                }
-                Ok(())
-            },
-        )?;
-        // episode -> (group, frames): an episode's rows may lie in several shards of different groups.
+        // episode -> (group, frames), and samples per group, in one pass: an episode has one source, domain
+        // and embodiment, but its rows may lie in several shards of different query groups.
         let mut episodes: BTreeMap<String, (String, f64)> = BTreeMap::new();
         run(
             o,
             |lf| {
-                lf.group_by([col(columns::EPISODE_ID)])
-                    .agg([col(key).first(), col(columns::SEGMENT_FRAMES).first()])
+                lf.group_by([col(columns::EPISODE_ID), col(key)]).agg([
+                    len().alias("samples"),
+                    col(columns::SEGMENT_FRAMES).first(),
+                ])
             },
             |segments| {
                 let ids = strings(segments, columns::EPISODE_ID, &o.dir)?;
                 let groups = strings(segments, key, &o.dir)?;
+                let counts = numbers(segments, "samples", &o.dir)?;
                 let frames = numbers(segments, columns::SEGMENT_FRAMES, &o.dir)?;
-                for ((id, g), f) in ids.into_iter().zip(groups).zip(frames) {
+                for (((id, g), n), f) in ids.into_iter().zip(groups).zip(counts).zip(frames) {
+                    acc.entry(g.clone()).or_default().0 += n as u64;
                     episodes.entry(id).or_insert((g, f));
                 }
                 Ok(())

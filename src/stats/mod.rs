@@ -41,13 +41,22 @@ pub enum StatsError {
         /// Version this build reads.
         expected: u32,
     },
-    /// The polars query failed on a file.
+    /// A statistics input is inconsistent (a partial file that does not match its dataset).
     #[error("{path}: {message}")]
     Query {
+        /// The file (or dataset directory).
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A polars query over a shard (or a group of shards) failed.
+    #[cfg(feature = "stats")]
+    #[error("{path}: {source}")]
+    Polars {
         /// The shard file (or dataset directory when no single file is at fault).
         path: PathBuf,
         /// What polars reported.
-        message: String,
+        source: polars::prelude::PolarsError,
     },
     /// A stream of a partial statistics file is malformed.
     #[cfg(feature = "stats")]

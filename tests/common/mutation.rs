@@ -184,6 +184,11 @@ impl<'a> Case<'a> {
         let name = self.template.file_name().unwrap();
         let copy = scratch.path().join(name);
         copy_tree(&self.template, &copy);
+        // The unmutated input must read: otherwise every mutant could fail for a reason of its own (a
+        // missing Python module, a wrong path) and the table would pass without testing the parser.
+        if let Err(e) = (self.parse)(&copy) {
+            panic!("{parser}: the unmutated input {} does not read: {e}", self.template.display());
+        }
         let mut rng = Rng(mix(self.seed));
         let mut t = Tally::default();
         for rel in &self.files {
