@@ -431,10 +431,8 @@ fn composition(opened: &[Opened], by: GroupBy) -> Result<Vec<CompositionRow>, St
         run(
             o,
             |lf| {
-                lf.group_by([col(columns::EPISODE_ID), col(key)]).agg([
-                    len().alias("samples"),
-                    col(columns::SEGMENT_FRAMES).first(),
-                ])
+                lf.group_by([col(columns::EPISODE_ID), col(key)])
+                    .agg([len().alias("samples"), col(columns::SEGMENT_FRAMES).first()])
             },
             |segments| {
                 let ids = strings(segments, columns::EPISODE_ID, &o.dir)?;

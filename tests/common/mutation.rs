@@ -187,7 +187,10 @@ impl<'a> Case<'a> {
         // The unmutated input must read: otherwise every mutant could fail for a reason of its own (a
         // missing Python module, a wrong path) and the table would pass without testing the parser.
         if let Err(e) = (self.parse)(&copy) {
-            panic!("{parser}: the unmutated input {} does not read: {e}", self.template.display());
+            panic!(
+                "{parser}: the unmutated input {} does not read: {e}",
+                self.template.display()
+            );
         }
         let mut rng = Rng(mix(self.seed));
         let mut t = Tally::default();
