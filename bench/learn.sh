@@ -8,7 +8,9 @@
 # The held-out figures are printed twice: K = 1 Euler step (the flow's estimate of the mean chunk given the
 # observation, the point prediction compared with the two point baselines) and K = 10 (a sample).
 # Usage: bench/learn.sh [OUT]   (default OUT = out/learn; PROFILE = cargo profile, default fast; STEPS,
-# BATCH, LR, WARMUP override the run's settings; MODEL = a config whose [model] is used instead of sat-d16's;
+# BATCH, LR, WARMUP, TAU (the flow-time distribution, default beta as in the shipped configs) and SEED
+# (initialisation, noise, batch order and the held-out split; the README figures are seed 0) override the
+# run's settings; MODEL = a config whose [model] is used instead of sat-d16's;
 # SKIP_INGEST=1 reuses OUT/samples; CANDLE_NUM_THREADS = candle's CPU threads, default 1 here: on a
 # machine shared with other jobs its spinning thread barrier costs twice the CPU time for no gain at d16).
 set -euo pipefail
@@ -19,6 +21,8 @@ steps="${STEPS:-400}"
 batch="${BATCH:-16}"
 lr="${LR:-1e-3}"
 warmup="${WARMUP:-50}"
+tau="${TAU:-beta}"
+seed="${SEED:-0}"
 export CANDLE_NUM_THREADS="${CANDLE_NUM_THREADS:-1}"
 target="${CARGO_TARGET_DIR:-target}"
 dir="$profile"; [ "$profile" = dev ] && dir=debug
@@ -53,11 +57,12 @@ lr = $lr
 min_lr = 1e-6
 finetune_lr = 1e-5
 grad_clip = 1.0
-seed = 0
+seed = $seed
 checkpoint_every = 200
 log_every = 1
 heldout = 0.15
 sample_steps = 10
+tau_distribution = "$tau"
 TOML
 rm -rf "$out/run"
 start=$(date +%s)

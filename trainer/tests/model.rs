@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use candle_core::{Device, Tensor};
 use satdata_trainer::model::batch::stack;
 use satdata_trainer::model::dit::attention_bias;
-use satdata_trainer::model::{ActionTarget, ModelBatch, Rng, Sat};
+use satdata_trainer::model::{ActionTarget, ModelBatch, Prediction, Rng, Sat, TauDistribution};
 use satdata_trainer::train::source::BatchSource;
 use satdata_trainer::train::{MemorySource, RunConfig, Trainer};
 
@@ -166,13 +166,13 @@ fn empty_clouds_are_masked() {
     assert_eq!(a, b);
 }
 
-fn mean_eval_loss(model: &Sat, batch: &ModelBatch, draws: usize) -> f32 {
+fn mean_eval_loss(model: &Sat, batch: &ModelBatch, draws: usize, dist: TauDistribution) -> f32 {
     let (b, d, t) = batch.actions.dims3().unwrap();
     let mut rng = Rng::new(1234);
     let mut sum = 0.0;
     for _ in 0..draws {
         let noise = rng.normals(b * d * t);
-        let tau: Vec<f32> = (0..b).map(|_| rng.uniform() as f32).collect();
+        let tau: Vec<f32> = (0..b).map(|_| dist.draw(&mut rng)).collect();
         sum += model
             .flow_loss(batch, &noise, &tau, None)
             .unwrap()
@@ -184,22 +184,28 @@ fn mean_eval_loss(model: &Sat, batch: &ModelBatch, draws: usize) -> f32 {
 }
 
 /// Learning test: a fixed batch of 8 samples (D_a 12 to 38) must reach a flow loss below 0.05 (see
-/// trainer/README.md, "Tests"): the tests' tiny model, AdamW at a peak of 2e-3 (20x the paper's) after 20
-/// warm-up steps, cosine over the 3,000-step bound, the loss checked every 50 steps. It fails if the model
-/// cannot fit (a broken tokenizer, mask or head), the loss does not point at A_1 - A_0, or the optimizer does
-/// not descend: the loss starts above 0.5 and must fall by more than 10x.
+/// trainer/README.md, "Tests"): the tests' tiny model with the shipped configs' flow (relative target,
+/// x-prediction head, pi0's tau distribution), AdamW at a peak of 3e-3 (30x the paper's, for one fixed
+/// batch) after 20 warm-up steps, cosine over the 1,000-step bound, the loss (mean of 4 noise and tau
+/// draws) checked every 25 steps. It fails if the model cannot fit (a broken tokenizer, mask or head), the
+/// loss does not point at A_1 - A_0, or the optimizer does not descend: the loss starts above 0.5 and must
+/// fall by more than 10x.
 #[test]
 fn overfits_a_fixed_batch_of_8() {
     let mut cfg = RunConfig {
         model: common::tiny_config(),
         train: Default::default(),
     };
-    cfg.train.lr = 2e-3;
-    cfg.train.min_lr = 1e-4;
+    cfg.model.action_target = ActionTarget::Relative;
+    cfg.model.prediction = Prediction::Sample;
+    cfg.train.tau_distribution = TauDistribution::Beta;
+    cfg.train.lr = 3e-3;
+    cfg.train.min_lr = 1.5e-4;
     cfg.train.warmup = 20;
-    cfg.train.steps = 3000;
+    cfg.train.steps = 1000;
     cfg.train.batch_size = 8;
     cfg.train.seed = 1;
+    let dist = cfg.train.tau_distribution;
     let mut rng = Rng::new(21);
     let samples: Vec<_> = [12usize, 24, 12, 38, 24, 12, 20, 16]
         .iter()
@@ -210,14 +216,14 @@ fn overfits_a_fixed_batch_of_8() {
     let dev = Device::Cpu;
     let mut trainer = Trainer::new(cfg.clone(), None, &dev, "").unwrap();
     let eval = ModelBatch::from_host(&fixed, cfg.model.points, &dev).unwrap();
-    let start = mean_eval_loss(&trainer.model, &eval, 4);
+    let start = mean_eval_loss(&trainer.model, &eval, 4, dist);
     assert!(start > 0.5, "an untrained model already fits: {start}");
     let t0 = std::time::Instant::now();
     let mut reached = None;
     for step in 1..=cfg.train.steps {
         trainer.train_step(&fixed).unwrap();
-        if step % 50 == 0 {
-            let l = mean_eval_loss(&trainer.model, &eval, 8);
+        if step % 25 == 0 {
+            let l = mean_eval_loss(&trainer.model, &eval, 4, dist);
             println!("step {step}: held-fixed flow loss {l:.4}");
             if l < 0.05 {
                 reached = Some((step, l));
@@ -327,4 +333,77 @@ fn relative_target_is_the_chunk_minus_the_anchor_position() {
         }
     }
     assert!(s_abs[0][0][0] != s_rel[0][0][0]);
+}
+
+/// The fused CPU GELU and layer norm (`model::fused`) against candle's composed ops, values and gradients:
+/// the composed versions are candle's own `gelu` (tanh approximation) and the layer norm written with
+/// candle tensor ops, differentiated by candle's autograd.
+#[test]
+fn fused_gelu_and_layer_norm_match_candles_composed_ops() {
+    use candle_core::Var;
+    use satdata_trainer::model::fused;
+    use satdata_trainer::model::nn::layer_norm_composed;
+    let dev = Device::Cpu;
+    let mut rng = Rng::new(31);
+    let values: Vec<f32> = (0..6 * 40).map(|_| (rng.normal() * 2.0) as f32).collect();
+    let weights: Vec<f32> = (0..6 * 40).map(|_| rng.normal() as f32).collect();
+    let w = Tensor::from_vec(weights, (6, 40), &dev).unwrap();
+    type Op = fn(&Tensor) -> candle_core::Result<Tensor>;
+    let cases: [(&str, Op, Op); 3] = [
+        ("gelu", fused::gelu, |x| x.gelu()),
+        ("relu", fused::relu, |x| x.relu()),
+        (
+            "layer norm",
+            |x| fused::layer_norm(x, 1e-6),
+            |x| layer_norm_composed(x, 1e-6),
+        ),
+    ];
+    for (name, fast, reference) in cases {
+        let mut out = Vec::new();
+        for op in [fast, reference] {
+            let x = Var::from_vec(values.clone(), (6, 40), &dev).unwrap();
+            let y = op(x.as_tensor()).unwrap();
+            // A weighted sum, so every output's gradient differs.
+            let grads = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let g = grads.get(x.as_tensor()).unwrap();
+            out.push((
+                y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                g.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            ));
+        }
+        for (what, a, b) in [
+            ("value", &out[0].0, &out[1].0),
+            ("gradient", &out[0].1, &out[1].1),
+        ] {
+            for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
+                assert!(
+                    (x - y).abs() < 1e-4 * (1.0 + y.abs()),
+                    "{name} {what} {i}: fused {x}, composed {y}"
+                );
+            }
+        }
+    }
+}
+
+/// pi0's flow-time distribution (`tau_distribution = "beta"`): tau = 0.999 (1 - u) with u ~ Beta(1.5, 1),
+/// whose published mean is 1.5 / 2.5 = 0.6 and CDF u^1.5; 100,000 draws against both.
+#[test]
+fn beta_flow_times_follow_pi0s_distribution() {
+    let mut rng = Rng::new(77);
+    let n = 100_000;
+    let draws: Vec<f64> = (0..n)
+        .map(|_| TauDistribution::Beta.draw(&mut rng) as f64)
+        .collect();
+    assert!(draws.iter().all(|&t| (0.0..=0.999).contains(&t)));
+    let mean = draws.iter().sum::<f64>() / n as f64;
+    assert!((mean - 0.999 * (1.0 - 0.6)).abs() < 0.005, "mean {mean}");
+    for x in [0.1, 0.3, 0.5, 0.8, 0.95] {
+        // P(tau <= x) = P(u >= 1 - x / 0.999) = 1 - (1 - x / 0.999)^1.5.
+        let want = 1.0 - (1.0 - x / 0.999f64).powf(1.5);
+        let got = draws.iter().filter(|&&t| t <= x).count() as f64 / n as f64;
+        assert!(
+            (got - want).abs() < 0.01,
+            "P(tau <= {x}) = {got}, expected {want}"
+        );
+    }
 }

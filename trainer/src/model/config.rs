@@ -58,9 +58,10 @@ pub struct SatConfig {
     /// Activation of the PointNets' point-wise layers (`relu` as in PointNet, or `gelu`).
     #[serde(default)]
     pub pointnet_activation: Activation,
-    /// What the network's head outputs: the velocity itself (`velocity`, the default) or the velocity plus
+    /// What the network's head outputs: the velocity itself (`velocity`, the default), the velocity plus
     /// A_tau (`skip`: v = head - A_tau, so at tau = 0 the head outputs the chunk and one Euler step returns
-    /// it); the loss is the velocity MSE either way.
+    /// it), or the clean chunk (`sample`: v = (head - A_tau) / (1 - tau)); the loss is the velocity MSE
+    /// in every case.
     #[serde(default)]
     pub prediction: Prediction,
 }
@@ -73,8 +74,45 @@ pub enum Prediction {
     #[default]
     Velocity,
     /// The head outputs v + A_tau (v = head - A_tau): the noisy input skips the network, so the network
-    /// never has to carry the noise through the d_feat-wide action tokens to cancel it.
+    /// never has to carry the noise through the d_feat-wide action tokens to cancel it (exact at tau = 0
+    /// only: at tau > 0 the head must output (A_1 - tau A_tau) / (1 - tau), the noisy input scaled).
     Skip,
+    /// The head outputs the clean chunk A_1 (x-prediction: DP3's `prediction_type = "sample"`; Li & He
+    /// 2025, "Back to Basics: Let Denoising Generative Models Denoise"): v = (head - A_tau) / (1 - tau), so
+    /// the network never carries the noise at any tau and every Euler step moves toward its estimate of
+    /// the chunk. 1 - tau is clamped at [`SAMPLE_MIN_1_MINUS_TAU`] in the loss and the sampler (JiT's
+    /// clamp): for tau above 0.95 the velocity MSE is down-weighted by ((1 - tau) / 0.05)^2.
+    Sample,
+}
+
+/// The clamp of 1 - tau of [`Prediction::Sample`] (JiT's 0.05).
+pub const SAMPLE_MIN_1_MINUS_TAU: f64 = 0.05;
+
+/// The distribution of the flow time tau in training (the paper does not say; trainer/README.md).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TauDistribution {
+    /// tau ~ U[0, 1).
+    #[default]
+    Uniform,
+    /// pi0's schedule (Black et al. 2024: a beta distribution that emphasizes the noisier times). pi0's
+    /// flow time, 1 at the noise, is 0.999 b + 0.001 with b ~ Beta(1.5, 1); here tau = 1 - that =
+    /// 0.999 (1 - b), in [0, 0.999) with density 1.5 sqrt(1 - tau / 0.999) / 0.999, highest at the noise.
+    Beta,
+}
+
+impl TauDistribution {
+    /// One flow time from `rng`.
+    pub fn draw(&self, rng: &mut super::Rng) -> f32 {
+        match self {
+            TauDistribution::Uniform => rng.uniform() as f32,
+            TauDistribution::Beta => {
+                // Beta(1.5, 1) by inversion: its CDF is u^1.5.
+                let u = rng.uniform().powf(1.0 / 1.5);
+                (0.999 * (1.0 - u)) as f32
+            }
+        }
+    }
 }
 
 /// The flow's target chunk (the paper does not say; trainer/README.md).

@@ -15,6 +15,7 @@ pub mod batch;
 pub mod config;
 pub mod dit;
 pub mod flops;
+pub mod fused;
 pub mod language;
 pub mod nn;
 pub mod point;
@@ -25,7 +26,7 @@ pub mod synthetic;
 use std::path::PathBuf;
 
 pub use batch::{HostBatch, ModelBatch};
-pub use config::{ActionTarget, Activation, Prediction, SatConfig};
+pub use config::{ActionTarget, Activation, Prediction, SatConfig, TauDistribution};
 pub use rng::Rng;
 pub use sat::{FlowLoss, Sat};
 

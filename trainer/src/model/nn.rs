@@ -56,8 +56,8 @@ impl Module for Mlp {
             h = l.forward(&h)?;
             if i + 1 < self.layers.len() {
                 h = match self.activation {
-                    Activation::Gelu => h.gelu()?,
-                    Activation::Relu => h.relu()?,
+                    Activation::Gelu => super::fused::gelu(&h)?,
+                    Activation::Relu => super::fused::relu(&h)?,
                 };
             }
         }
@@ -65,8 +65,14 @@ impl Module for Mlp {
     }
 }
 
-/// Layer norm over the last dimension without learned scale or shift (adaLN supplies them).
+/// Layer norm over the last dimension without learned scale or shift (adaLN supplies them): the fused
+/// CPU kernel of [`super::fused`], or [`layer_norm_composed`] on other devices.
 pub fn layer_norm(x: &Tensor, eps: f64) -> candle_core::Result<Tensor> {
+    super::fused::layer_norm(x, eps)
+}
+
+/// The same layer norm composed from candle tensor ops (other devices; the fused kernel's reference).
+pub fn layer_norm_composed(x: &Tensor, eps: f64) -> candle_core::Result<Tensor> {
     let mean = x.mean_keepdim(D::Minus1)?;
     let xc = x.broadcast_sub(&mean)?;
     let var = xc.sqr()?.mean_keepdim(D::Minus1)?;

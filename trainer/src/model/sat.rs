@@ -7,7 +7,7 @@ use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{Linear, Module, VarBuilder, VarMap};
 
 use super::action::ActionTokenizer;
-use super::config::{ActionTarget, Prediction, SatConfig};
+use super::config::{ActionTarget, Prediction, SAMPLE_MIN_1_MINUS_TAU, SatConfig};
 use super::dit::{Block, attention_bias, modulate};
 use super::language::Language;
 use super::nn::{Mlp, init_vars, layer_norm, linear};
@@ -174,11 +174,21 @@ impl Sat {
         let h = modulate(&layer_norm(&x.narrow(1, n_obs, dm)?, 1e-6)?, &m[0], &m[1])?;
         let out = self
             .final_out
-            .forward(&self.final_hidden.forward(&h)?.gelu()?)?;
+            .forward(&super::fused::gelu(&self.final_hidden.forward(&h)?)?)?;
         Ok(match self.cfg.prediction {
             Prediction::Velocity => out,
             Prediction::Skip => (out - a_tau)?,
+            Prediction::Sample => (out - a_tau)?.broadcast_div(&self.one_minus_tau(tau)?)?,
         })
+    }
+
+    /// [B, 1, 1]: max(1 - tau, [`SAMPLE_MIN_1_MINUS_TAU`]) per sample (the x-prediction's divisor).
+    fn one_minus_tau(&self, tau: &[f32]) -> Result<Tensor, ModelError> {
+        let v: Vec<f32> = tau
+            .iter()
+            .map(|&t| (1.0 - t as f64).max(SAMPLE_MIN_1_MINUS_TAU) as f32)
+            .collect();
+        Ok(Tensor::from_vec(v, (tau.len(), 1, 1), &self.device)?)
     }
 
     /// The flow's A_1 of a batch: the normalized chunks, minus the anchor position with a relative target.
@@ -191,7 +201,9 @@ impl Sat {
 
     /// Flow-matching loss with given noise A_0 ([B * D_max * T] values) and flow times tau ([B]):
     /// A_tau = (1 - tau) A_0 + tau A_1, target A_1 - A_0, MSE masked by action_mask x token_mask.
-    /// A_1 is [`Sat::target_chunks`].
+    /// A_1 is [`Sat::target_chunks`]. With [`Prediction::Sample`] the target is written
+    /// (A_1 - A_tau) / max(1 - tau, 0.05), which is A_1 - A_0 up to tau = 0.95 and that scaled by
+    /// (1 - tau) / 0.05 above (the clamp of the prediction's divisor, applied to both sides as JiT does).
     pub fn flow_loss(
         &self,
         batch: &ModelBatch,
@@ -204,7 +216,10 @@ impl Sat {
         let tt = Tensor::from_vec(tau.to_vec(), (b, 1, 1), &self.device)?;
         let a1 = &self.target_chunks(batch)?;
         let a_tau = (a0.broadcast_mul(&tt.affine(-1.0, 1.0)?)? + a1.broadcast_mul(&tt)?)?;
-        let target = (a1 - &a0)?;
+        let target = match self.cfg.prediction {
+            Prediction::Sample => (a1 - &a_tau)?.broadcast_div(&self.one_minus_tau(tau)?)?,
+            _ => (a1 - &a0)?,
+        };
         let v = self.velocity(batch, &a_tau, tau, shuffle)?;
         let mask = batch.loss_mask()?;
         let err = ((v - target)?.sqr()? * &mask)?;

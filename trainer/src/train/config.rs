@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::TrainError;
 use super::optim::AdamWParams;
-use crate::model::SatConfig;
+use crate::model::{SatConfig, TauDistribution};
 
 /// Training hyper-parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,6 +36,10 @@ pub struct TrainConfig {
     pub heldout: f64,
     /// Euler steps K of the sampler (the paper's default 10).
     pub sample_steps: usize,
+    /// Distribution of the flow time tau in training and in `eval`'s flow loss (`uniform`, the default,
+    /// or pi0's `beta`).
+    #[serde(default)]
+    pub tau_distribution: TauDistribution,
     /// AdamW settings.
     #[serde(default)]
     pub adamw: AdamWParams,
@@ -56,6 +60,7 @@ impl Default for TrainConfig {
             log_every: 10,
             heldout: 0.1,
             sample_steps: 10,
+            tau_distribution: TauDistribution::Uniform,
             adamw: AdamWParams::default(),
         }
     }

@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::TrainError;
 use super::data::{domain_name, embodiment_names, host_batch};
 use crate::loader::{Batch, Loader};
-use crate::model::{HostBatch, ModelBatch, Rng, Sat};
+use crate::model::{HostBatch, ModelBatch, Rng, Sat, TauDistribution};
 
 /// Errors of one group of samples.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -141,6 +141,7 @@ pub fn evaluate(
     train: &mut Loader,
     steps: usize,
     seed: u64,
+    tau_distribution: TauDistribution,
 ) -> Result<EvalReport, TrainError> {
     let mean = MeanChunk::fit(train)?;
     let names = embodiment_names(heldout);
@@ -160,7 +161,7 @@ pub fn evaluate(
         let mb = ModelBatch::from_host(&host, model.cfg.points, model.device())?;
         let noise = flow_rng.normals(host.batch_size * host.d_max * host.horizon);
         let tau: Vec<f32> = (0..host.batch_size)
-            .map(|_| flow_rng.uniform() as f32)
+            .map(|_| tau_distribution.draw(&mut flow_rng))
             .collect();
         let flows = model
             .flow_loss(&mb, &noise, &tau, None)?

@@ -209,7 +209,8 @@ impl Trainer {
         let mb = ModelBatch::from_host(batch, self.cfg.model.points, self.model.device())?;
         let (b, d, t) = (batch.batch_size, batch.d_max, batch.horizon);
         let noise = self.rng.normals(b * d * t);
-        let tau: Vec<f32> = (0..b).map(|_| self.rng.uniform() as f32).collect();
+        let dist = self.cfg.train.tau_distribution;
+        let tau: Vec<f32> = (0..b).map(|_| dist.draw(&mut self.rng)).collect();
         let fl = self
             .model
             .flow_loss(&mb, &noise, &tau, Some(&mut self.rng))?;

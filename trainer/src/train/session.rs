@@ -288,7 +288,14 @@ pub fn eval_run(
     let mut train = loader_for(&run, datasets, train)?;
     let t = &run.cfg.train;
     let steps = sample_steps.unwrap_or(t.sample_steps);
-    evaluate(&run.model, &mut held, &mut train, steps, t.seed)
+    evaluate(
+        &run.model,
+        &mut held,
+        &mut train,
+        steps,
+        t.seed,
+        t.tau_distribution,
+    )
 }
 
 /// `predict`: samples chunks for `rows` (sample ids of the first dataset; every row of every dataset when
