@@ -280,8 +280,11 @@ fn bench(a: &BenchArgs, json: bool, quiet: bool) -> anyhow::Result<()> {
 }
 
 fn main() -> anyhow::Result<()> {
-    satdata_trainer::loader::tune_allocator();
     let cli = Cli::parse();
+    match cli.command {
+        Command::Info { .. } | Command::LoaderBench(_) => satdata_trainer::loader::tune_allocator(),
+        _ => satdata_trainer::train::tune_allocator(),
+    }
     // CPU in the default build; GPU 0 in the CUDA build (trainer/cuda), where candle has its CUDA backend.
     let device = candle_core::Device::cuda_if_available(0).context("opening the CUDA device")?;
     match cli.command {

@@ -28,7 +28,7 @@ use std::path::PathBuf;
 pub use batch::{HostBatch, ModelBatch};
 pub use config::{ActionTarget, Activation, Prediction, SatConfig, TauDistribution};
 pub use rng::Rng;
-pub use sat::{FlowLoss, Sat};
+pub use sat::{FlowLoss, Observation, Sat};
 
 /// Errors of building or running the model.
 #[derive(Debug, thiserror::Error)]

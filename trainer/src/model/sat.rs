@@ -44,6 +44,15 @@ impl std::fmt::Debug for Sat {
     }
 }
 
+/// What [`Sat::observe`] computes once per batch: the observation tokens and the attention mask.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    /// [B, 1 + M + L, width]: the point tokens then the language tokens, projected to the width.
+    pub tokens: Tensor,
+    /// [B, 1, S, S]: the additive attention mask over the observation and action tokens.
+    pub bias: Tensor,
+}
+
 /// The flow-matching loss of a batch.
 #[derive(Debug, Clone)]
 pub struct FlowLoss {
@@ -140,7 +149,19 @@ impl Sat {
         tau: &[f32],
         shuffle: Option<&mut Rng>,
     ) -> Result<Tensor, ModelError> {
-        let (b, dm, _) = a_tau.dims3()?;
+        let obs = self.observe(batch, shuffle)?;
+        self.velocity_given(&obs, batch, a_tau, tau)
+    }
+
+    /// The parts of the input that do not depend on A_tau or tau: the observation tokens (point cloud and
+    /// language, projected to the width) and the attention mask. The sampler computes them once per
+    /// chunk, not once per Euler step.
+    pub fn observe(
+        &self,
+        batch: &ModelBatch,
+        shuffle: Option<&mut Rng>,
+    ) -> Result<Observation, ModelError> {
+        let (b, dm, _) = batch.actions.dims3()?;
         let pts = self.points.forward(batch, shuffle)?;
         let obs = self.obs_proj.forward(&pts.tokens)?;
         let lang = self.language.forward(
@@ -148,9 +169,6 @@ impl Sat {
             &batch.instruction_ids,
             batch.instructions.as_deref(),
         )?;
-        let act =
-            self.act_proj
-                .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
         let n_pts = obs.dims()[1];
         let n_obs = n_pts + lang.len;
         let s = n_obs + dm;
@@ -160,11 +178,30 @@ impl Sat {
             valid.extend_from_slice(&lang.valid[i * lang.len..(i + 1) * lang.len]);
             valid.extend_from_slice(&batch.token_mask_host[i * dm..(i + 1) * dm]);
         }
-        let bias = attention_bias(&valid, b, s, n_obs, &self.device)?;
+        Ok(Observation {
+            tokens: Tensor::cat(&[&obs, &lang.tokens], 1)?,
+            bias: attention_bias(&valid, b, s, n_obs, &self.device)?,
+        })
+    }
+
+    /// The velocity field given the batch's [`Observation`] (from [`Sat::observe`] on the same batch).
+    pub fn velocity_given(
+        &self,
+        observation: &Observation,
+        batch: &ModelBatch,
+        a_tau: &Tensor,
+        tau: &[f32],
+    ) -> Result<Tensor, ModelError> {
+        let (_, dm, _) = a_tau.dims3()?;
+        let n_obs = observation.tokens.dims()[1];
+        let bias = &observation.bias;
+        let act =
+            self.act_proj
+                .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
         let c = self.time.forward(&self.time_embedding(tau)?)?.silu()?;
-        let mut x = Tensor::cat(&[&obs, &lang.tokens, &act], 1)?;
+        let mut x = Tensor::cat(&[&observation.tokens, &act], 1)?;
         for block in &self.blocks {
-            x = block.forward(&x, &c, &bias)?;
+            x = block.forward(&x, &c, bias)?;
         }
         let m = self
             .final_ada
@@ -244,9 +281,10 @@ impl Sat {
         let steps = steps.max(1);
         let mut a = Tensor::from_vec(rng.normals(b * d * t), (b, d, t), &self.device)?;
         let dt = 1.0 / steps as f64;
+        let observation = self.observe(batch, None)?;
         for k in 0..steps {
             let tau = vec![(k as f64 * dt) as f32; b];
-            let v = self.velocity(batch, &a, &tau, None)?;
+            let v = self.velocity_given(&observation, batch, &a, &tau)?;
             a = (a + (v * dt)?)?;
         }
         if self.cfg.action_target == ActionTarget::Relative {

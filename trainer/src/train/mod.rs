@@ -123,6 +123,20 @@ impl From<candle_core::Error> for TrainError {
     }
 }
 
+/// Allocator settings for the policy commands (train, eval, predict, policy-bench): glibc serves every
+/// allocation from its heap (no `mmap`, whose pages the kernel zeroes on first touch) and keeps up to
+/// 1 GiB of freed memory before trimming. A d64 training step at batch 64 allocates and frees tensors of
+/// up to 67 MB many times over, above the largest mmap threshold glibc accepts (32 MiB); each was a fresh
+/// mapping. No effect on other platforms.
+pub fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: `mallopt` only sets allocator parameters, here with valid parameter numbers and values.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
+
 /// What one optimizer step did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepStats {

@@ -97,11 +97,33 @@ impl AdamW {
         let bc2 = 1.0 - p.beta2.powi(self.t as i32);
         for (i, (_, var)) in self.vars.iter().enumerate() {
             let Some(g) = &grads[i] else { continue };
+            let theta = var.as_tensor();
+            if theta.device().is_cpu() && theta.dtype() == candle_core::DType::F32 {
+                // One pass over the parameter, its moments and its gradient (the tensor ops below make
+                // about fifteen, each a fresh tensor): the same update, element by element.
+                let host = |t: &Tensor| t.flatten_all().and_then(|t| t.to_vec1::<f32>());
+                let (mut x, mut m, mut v) = (host(theta)?, host(&self.m[i])?, host(&self.v[i])?);
+                let g = host(g)?;
+                let (b1, b2) = (p.beta1 as f32, p.beta2 as f32);
+                let (c1, c2) = ((1.0 - p.beta1) as f32, (1.0 - p.beta2) as f32);
+                let (bc1, bc2, eps) = (bc1 as f32, bc2 as f32, p.eps as f32);
+                let (decay, lr32) = ((1.0 - lr * p.weight_decay) as f32, lr as f32);
+                for k in 0..x.len() {
+                    m[k] = m[k] * b1 + g[k] * c1;
+                    v[k] = v[k] * b2 + g[k] * g[k] * c2;
+                    let update = (m[k] / bc1) / ((v[k] / bc2).sqrt() + eps);
+                    x[k] = x[k] * decay - update * lr32;
+                }
+                let (shape, dev) = (theta.shape().clone(), theta.device().clone());
+                var.set(&Tensor::from_vec(x, shape.clone(), &dev)?)?;
+                self.m[i] = Tensor::from_vec(m, shape.clone(), &dev)?;
+                self.v[i] = Tensor::from_vec(v, shape, &dev)?;
+                continue;
+            }
             let m = ((&self.m[i] * p.beta1)? + (g * (1.0 - p.beta1))?)?;
             let v = ((&self.v[i] * p.beta2)? + (g.sqr()? * (1.0 - p.beta2))?)?;
             let mhat = (&m / bc1)?;
             let vhat = (&v / bc2)?;
-            let theta = var.as_tensor();
             let decayed = (theta * (1.0 - lr * p.weight_decay))?;
             let update = (mhat / (vhat.sqrt()? + p.eps)?)?;
             var.set(&(decayed - (update * lr)?)?)?;
