@@ -35,10 +35,50 @@ pub struct SpeedReport {
     pub matmul_peak_gflop_s: f64,
     /// achieved / peak.
     pub fraction_of_peak: f64,
+    /// CPU seconds (user + system, every thread of the process) per training step: on a machine shared with
+    /// other jobs the wall-clock time includes the waits for a core, this does not.
+    pub train_cpu_s_per_step: f64,
+    /// The matmul peak per CPU second (the best product's FLOPs over the CPU time it took), GFLOP/s.
+    pub matmul_peak_gflop_per_cpu_s: f64,
+    /// FLOPs per CPU second of a training step over the matmul's FLOPs per CPU second.
+    pub fraction_of_peak_cpu: f64,
     /// Sampling latency of one chunk (D_a 24), ms, by K.
     pub sample_latency_ms: BTreeMap<String, f64>,
     /// Cores available.
     pub threads: usize,
+}
+
+/// CPU time (user + system) of this process so far, seconds (0 where `getrusage` is not available).
+pub fn process_cpu_s() -> f64 {
+    #[cfg(unix)]
+    {
+        // SAFETY: getrusage writes into the zero-initialised struct it is given.
+        let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } == 0 {
+            let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+            return tv(u.ru_utime) + tv(u.ru_stime);
+        }
+    }
+    0.0
+}
+
+/// f32 GEMM peak of candle's CPU matmul per CPU second: the best of `reps` runs of 4 n x n products (long
+/// enough for the kernel's CPU accounting), FLOPs per CPU second of the process.
+pub fn matmul_peak_cpu(n: usize, reps: usize) -> Result<f64, TrainError> {
+    let dev = Device::Cpu;
+    let a = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
+    let b = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
+    let mut best = 0f64;
+    for _ in 0..reps {
+        let t = process_cpu_s();
+        for _ in 0..4 {
+            let c = a.matmul(&b)?;
+            let _ = c.sum_all()?.to_scalar::<f32>()?;
+        }
+        let cpu = (process_cpu_s() - t).max(1e-6);
+        best = best.max(4.0 * 2.0 * (n * n * n) as f64 / cpu);
+    }
+    Ok(best)
 }
 
 /// f32 GEMM peak of candle's CPU matmul: the best of `reps` n x n products, FLOP/s.
@@ -66,6 +106,7 @@ pub fn run(
 ) -> Result<SpeedReport, TrainError> {
     let dev = Device::Cpu;
     let peak = matmul_peak(1024, reps.max(3))?;
+    let peak_cpu = matmul_peak_cpu(1024, reps.max(3))?;
     let mut trainer = Trainer::new(cfg.clone(), None, &dev, "")?;
     let mut rng = Rng::new(0);
     // D_a of a heterogeneous mixture: xHand (12), Shadow (24), the SAT rig (38), bimanual hands (54).
@@ -76,11 +117,12 @@ pub fn run(
     let refs: Vec<&HostBatch> = parts.iter().collect();
     let batch = stack(&refs)?;
     trainer.train_step(&batch)?;
-    let t = Instant::now();
+    let (t, cpu0) = (Instant::now(), process_cpu_s());
     for _ in 0..steps.max(1) {
         trainer.train_step(&batch)?;
     }
     let step_s = t.elapsed().as_secs_f64() / steps.max(1) as f64;
+    let cpu_step = (process_cpu_s() - cpu0) / steps.max(1) as f64;
     // Training ~ 3x the forward work (forward, and the backward's two products per layer).
     let flops = 3.0 * forward_flops(&cfg.model, batch_size, batch.d_max, 1);
     let achieved = flops / step_s;
@@ -108,6 +150,9 @@ pub fn run(
         achieved_gflop_s: achieved / 1e9,
         matmul_peak_gflop_s: peak / 1e9,
         fraction_of_peak: achieved / peak,
+        train_cpu_s_per_step: cpu_step,
+        matmul_peak_gflop_per_cpu_s: peak_cpu / 1e9,
+        fraction_of_peak_cpu: flops / cpu_step.max(1e-9) / peak_cpu,
         sample_latency_ms: latency,
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
     })
