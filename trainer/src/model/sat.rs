@@ -7,7 +7,7 @@ use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{Linear, Module, VarBuilder, VarMap};
 
 use super::action::ActionTokenizer;
-use super::config::{ActionTarget, Prediction, SatConfig};
+use super::config::{ActionTarget, Prediction, SAMPLE_MIN_1_MINUS_TAU, SatConfig};
 use super::dit::{Block, attention_bias, modulate};
 use super::language::Language;
 use super::nn::{Mlp, init_vars, layer_norm, linear};
@@ -42,6 +42,15 @@ impl std::fmt::Debug for Sat {
             self.cfg.d_feat, self.cfg.depth, self.language
         )
     }
+}
+
+/// What [`Sat::observe`] computes once per batch: the observation tokens and the attention mask.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    /// [B, 1 + M + L, width]: the point tokens then the language tokens, projected to the width.
+    pub tokens: Tensor,
+    /// [B, 1, S, S]: the additive attention mask over the observation and action tokens.
+    pub bias: Tensor,
 }
 
 /// The flow-matching loss of a batch.
@@ -140,7 +149,19 @@ impl Sat {
         tau: &[f32],
         shuffle: Option<&mut Rng>,
     ) -> Result<Tensor, ModelError> {
-        let (b, dm, _) = a_tau.dims3()?;
+        let obs = self.observe(batch, shuffle)?;
+        self.velocity_given(&obs, batch, a_tau, tau)
+    }
+
+    /// The parts of the input that do not depend on A_tau or tau: the observation tokens (point cloud and
+    /// language, projected to the width) and the attention mask. The sampler computes them once per
+    /// chunk, not once per Euler step.
+    pub fn observe(
+        &self,
+        batch: &ModelBatch,
+        shuffle: Option<&mut Rng>,
+    ) -> Result<Observation, ModelError> {
+        let (b, dm, _) = batch.actions.dims3()?;
         let pts = self.points.forward(batch, shuffle)?;
         let obs = self.obs_proj.forward(&pts.tokens)?;
         let lang = self.language.forward(
@@ -148,9 +169,6 @@ impl Sat {
             &batch.instruction_ids,
             batch.instructions.as_deref(),
         )?;
-        let act =
-            self.act_proj
-                .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
         let n_pts = obs.dims()[1];
         let n_obs = n_pts + lang.len;
         let s = n_obs + dm;
@@ -160,11 +178,30 @@ impl Sat {
             valid.extend_from_slice(&lang.valid[i * lang.len..(i + 1) * lang.len]);
             valid.extend_from_slice(&batch.token_mask_host[i * dm..(i + 1) * dm]);
         }
-        let bias = attention_bias(&valid, b, s, n_obs, &self.device)?;
+        Ok(Observation {
+            tokens: Tensor::cat(&[&obs, &lang.tokens], 1)?,
+            bias: attention_bias(&valid, b, s, n_obs, &self.device)?,
+        })
+    }
+
+    /// The velocity field given the batch's [`Observation`] (from [`Sat::observe`] on the same batch).
+    pub fn velocity_given(
+        &self,
+        observation: &Observation,
+        batch: &ModelBatch,
+        a_tau: &Tensor,
+        tau: &[f32],
+    ) -> Result<Tensor, ModelError> {
+        let (_, dm, _) = a_tau.dims3()?;
+        let n_obs = observation.tokens.dims()[1];
+        let bias = &observation.bias;
+        let act =
+            self.act_proj
+                .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
         let c = self.time.forward(&self.time_embedding(tau)?)?.silu()?;
-        let mut x = Tensor::cat(&[&obs, &lang.tokens, &act], 1)?;
+        let mut x = Tensor::cat(&[&observation.tokens, &act], 1)?;
         for block in &self.blocks {
-            x = block.forward(&x, &c, &bias)?;
+            x = block.forward(&x, &c, bias)?;
         }
         let m = self
             .final_ada
@@ -174,11 +211,21 @@ impl Sat {
         let h = modulate(&layer_norm(&x.narrow(1, n_obs, dm)?, 1e-6)?, &m[0], &m[1])?;
         let out = self
             .final_out
-            .forward(&self.final_hidden.forward(&h)?.gelu()?)?;
+            .forward(&super::fused::gelu(&self.final_hidden.forward(&h)?)?)?;
         Ok(match self.cfg.prediction {
             Prediction::Velocity => out,
             Prediction::Skip => (out - a_tau)?,
+            Prediction::Sample => (out - a_tau)?.broadcast_div(&self.one_minus_tau(tau)?)?,
         })
+    }
+
+    /// [B, 1, 1]: max(1 - tau, [`SAMPLE_MIN_1_MINUS_TAU`]) per sample (the x-prediction's divisor).
+    fn one_minus_tau(&self, tau: &[f32]) -> Result<Tensor, ModelError> {
+        let v: Vec<f32> = tau
+            .iter()
+            .map(|&t| (1.0 - t as f64).max(SAMPLE_MIN_1_MINUS_TAU) as f32)
+            .collect();
+        Ok(Tensor::from_vec(v, (tau.len(), 1, 1), &self.device)?)
     }
 
     /// The flow's A_1 of a batch: the normalized chunks, minus the anchor position with a relative target.
@@ -191,7 +238,9 @@ impl Sat {
 
     /// Flow-matching loss with given noise A_0 ([B * D_max * T] values) and flow times tau ([B]):
     /// A_tau = (1 - tau) A_0 + tau A_1, target A_1 - A_0, MSE masked by action_mask x token_mask.
-    /// A_1 is [`Sat::target_chunks`].
+    /// A_1 is [`Sat::target_chunks`]. With [`Prediction::Sample`] the target is written
+    /// (A_1 - A_tau) / max(1 - tau, 0.05), which is A_1 - A_0 up to tau = 0.95 and that scaled by
+    /// (1 - tau) / 0.05 above (the clamp of the prediction's divisor, applied to both sides as JiT does).
     pub fn flow_loss(
         &self,
         batch: &ModelBatch,
@@ -204,7 +253,10 @@ impl Sat {
         let tt = Tensor::from_vec(tau.to_vec(), (b, 1, 1), &self.device)?;
         let a1 = &self.target_chunks(batch)?;
         let a_tau = (a0.broadcast_mul(&tt.affine(-1.0, 1.0)?)? + a1.broadcast_mul(&tt)?)?;
-        let target = (a1 - &a0)?;
+        let target = match self.cfg.prediction {
+            Prediction::Sample => (a1 - &a_tau)?.broadcast_div(&self.one_minus_tau(tau)?)?,
+            _ => (a1 - &a0)?,
+        };
         let v = self.velocity(batch, &a_tau, tau, shuffle)?;
         let mask = batch.loss_mask()?;
         let err = ((v - target)?.sqr()? * &mask)?;
@@ -229,9 +281,10 @@ impl Sat {
         let steps = steps.max(1);
         let mut a = Tensor::from_vec(rng.normals(b * d * t), (b, d, t), &self.device)?;
         let dt = 1.0 / steps as f64;
+        let observation = self.observe(batch, None)?;
         for k in 0..steps {
             let tau = vec![(k as f64 * dt) as f32; b];
-            let v = self.velocity(batch, &a, &tau, None)?;
+            let v = self.velocity_given(&observation, batch, &a, &tau)?;
             a = (a + (v * dt)?)?;
         }
         if self.cfg.action_target == ActionTarget::Relative {
