@@ -57,6 +57,62 @@ pub fn batch_bytes(b: &Batch) -> u64 {
         + b.size * (8 * 5 + 1)) as u64
 }
 
+/// A SHA-256 over every array of the batches served (shapes, then values little-endian, in field order), to
+/// check that two runs, builds or thread counts serve byte-identical batches.
+#[derive(Default)]
+pub struct BatchDigest {
+    hasher: sha2::Sha256,
+}
+
+impl BatchDigest {
+    /// Adds one batch.
+    pub fn update(&mut self, b: &Batch) {
+        use sha2::Digest;
+        let h = &mut self.hasher;
+        for n in [b.size, b.max_joints, b.horizon, b.obs_horizon, b.points_per_frame] {
+            h.update((n as u64).to_le_bytes());
+        }
+        let f32s = |h: &mut sha2::Sha256, v: &[f32]| v.iter().for_each(|x| h.update(x.to_le_bytes()));
+        let i64s = |h: &mut sha2::Sha256, v: &[i64]| v.iter().for_each(|x| h.update(x.to_le_bytes()));
+        let bools = |h: &mut sha2::Sha256, v: &[bool]| v.iter().for_each(|&x| h.update([u8::from(x)]));
+        f32s(h, &b.actions);
+        bools(h, &b.token_mask);
+        i64s(h, &b.ids);
+        i64s(h, &b.joint_index);
+        bools(h, &b.action_mask);
+        f32s(h, &b.state);
+        f32s(h, &b.points);
+        if let Some(c) = &b.colors {
+            h.update(c);
+        }
+        b.point_counts.iter().for_each(|x| h.update(x.to_le_bytes()));
+        for s in &b.instruction {
+            match s {
+                Some(s) => {
+                    h.update((s.len() as u64).to_le_bytes());
+                    h.update(s.as_bytes());
+                }
+                None => h.update(u64::MAX.to_le_bytes()),
+            }
+        }
+        i64s(h, &b.instruction_id);
+        i64s(h, &b.embodiment);
+        h.update(&b.domain);
+        i64s(h, &b.sample_id);
+        i64s(h, &b.dataset);
+    }
+
+    /// The digest, hex.
+    pub fn finish(self) -> String {
+        use sha2::Digest;
+        self.hasher
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+}
+
 /// Peak resident set size of this process in bytes (Linux `VmHWM`), if known.
 pub fn peak_rss_bytes() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;

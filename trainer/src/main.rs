@@ -185,6 +185,9 @@ struct BenchArgs {
     /// Do not measure the shuffle quality (it reads every episode id first).
     #[arg(long)]
     no_shuffle_quality: bool,
+    /// Also print a SHA-256 of every batch served (to compare runs; hashing slows the loop).
+    #[arg(long)]
+    digest: bool,
 }
 
 impl From<&BenchArgs> for LoaderOptions {
@@ -229,12 +232,18 @@ fn bench(a: &BenchArgs, json: bool, quiet: bool) -> anyhow::Result<()> {
         );
         b
     };
+    let mut digest = a.digest.then(satdata_trainer::bench::BatchDigest::default);
     let report = satdata_trainer::bench::run(
         &mixture,
         LoaderOptions::from(a),
         a.epochs,
         !a.no_shuffle_quality,
-        |b| bar.inc(b.size as u64),
+        |b| {
+            bar.inc(b.size as u64);
+            if let Some(d) = digest.as_mut() {
+                d.update(b);
+            }
+        },
     )?;
     bar.finish_and_clear();
     if json {
@@ -263,6 +272,9 @@ fn bench(a: &BenchArgs, json: bool, quiet: bool) -> anyhow::Result<()> {
     }
     if let (Some(s), Some(f)) = (report.same_episode_share, report.full_shuffle_share) {
         println!("consecutive samples from the same episode: {s:.4} (full shuffle: {f:.4})");
+    }
+    if let Some(d) = digest {
+        println!("batches SHA-256 {}", d.finish());
     }
     let st = &report.stats;
     if !st.bad_shards.is_empty() || !st.bad_row_groups.is_empty() {
