@@ -79,6 +79,12 @@ impl ShardReader {
         self.metadata.schema()
     }
 
+    /// The Parquet footer (row groups and their column chunks), for readers that decode column chunks
+    /// themselves.
+    pub fn parquet_metadata(&self) -> &parquet::file::metadata::ParquetMetaData {
+        self.metadata.metadata()
+    }
+
     /// Rows in the shard.
     pub fn num_rows(&self) -> u64 {
         self.metadata.metadata().file_metadata().num_rows() as u64

@@ -5,14 +5,15 @@
 use std::path::Path;
 use std::sync::Arc;
 
+use arrow_array::Array;
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Int32Type, UInt16Type, UInt32Type, UInt64Type};
-use arrow_array::{Array, FixedSizeBinaryArray};
 use arrow_buffer::{BooleanBuffer, NullBuffer, ScalarBuffer};
 use arrow_schema::DataType;
 use satdata_format::shard::{SampleView, ShardReader, columns};
 
 use super::error::LoaderError;
+use super::raw::{Blobs, RowGroupFile};
 
 /// The columns the loader reads.
 pub const COLUMNS: [&str; 15] = [
@@ -52,6 +53,14 @@ pub(crate) struct Lists<T: arrow_buffer::ArrowNativeType> {
 }
 
 impl<T: arrow_buffer::ArrowNativeType> Lists<T> {
+    /// Lists of `width`-value tokens: row `i` holds tokens `offsets[i]..offsets[i + 1]`.
+    pub(crate) fn new(offsets: ScalarBuffer<i32>, values: ScalarBuffer<T>, width: usize) -> Self {
+        Lists {
+            offsets,
+            values,
+            width,
+        }
+    }
     /// Tokens in row `i`.
     pub(crate) fn count(&self, i: usize) -> usize {
         (self.offsets[i + 1] - self.offsets[i]).max(0) as usize
@@ -94,8 +103,8 @@ pub struct DecodedBlock {
     pub(crate) function: Lists<u16>,
     pub(crate) rotation: Lists<u16>,
     pub(crate) point_counts: Option<(ScalarBuffer<u32>, Option<NullBuffer>)>,
-    pub(crate) points: Option<FixedSizeBinaryArray>,
-    pub(crate) colors: Option<FixedSizeBinaryArray>,
+    pub(crate) points: Option<Blobs>,
+    pub(crate) colors: Option<Blobs>,
     /// Per row: index into `instructions`.
     pub(crate) instruction: Vec<Option<u32>>,
     /// Distinct instructions of the block with their stable ids.
@@ -109,15 +118,12 @@ impl DecodedBlock {
     }
     /// Whether row `i` has a point cloud.
     pub(crate) fn points_row(&self, i: usize) -> Option<&[u8]> {
-        let p = self.points.as_ref()?;
-        if p.is_null(i) {
-            return None;
-        }
+        let p = self.points.as_ref()?.value(i)?;
         let (counts, nulls) = self.point_counts.as_ref()?;
         if nulls.as_ref().is_some_and(|n| n.is_null(i)) || counts.is_empty() {
             return None;
         }
-        Some(p.value(i))
+        Some(p)
     }
     /// Row `i`'s T_o point counts (validated <= N).
     pub(crate) fn counts_row(&self, i: usize, obs: usize) -> &[u32] {
@@ -128,8 +134,7 @@ impl DecodedBlock {
     }
     /// Row `i`'s colours, if any.
     pub(crate) fn colors_row(&self, i: usize) -> Option<&[u8]> {
-        let c = self.colors.as_ref()?;
-        (!c.is_null(i)).then(|| c.value(i))
+        self.colors.as_ref()?.value(i)
     }
 }
 
@@ -200,24 +205,38 @@ fn domain_code(s: &str) -> Option<u8> {
     }
 }
 
-/// The columns read when colours are not wanted ([`COLUMNS`] without `colors`, the second largest column:
-/// decoding it would cost a fifth of the row's bytes for nothing).
-const COLUMNS_NO_COLORS: [&str; 14] = [
-    "sample_id",
-    "domain",
-    "embodiment_id",
-    "num_joints",
-    "actions",
-    "action_mask",
-    "state",
-    "joint_index",
-    "joint_embodiment",
-    "joint_function",
-    "joint_rotation",
-    "point_counts",
-    "points",
-    "instruction",
+/// The columns read through Arrow: [`COLUMNS`] without `actions`, `points` and `colors`, the three largest,
+/// which [`RowGroupFile`] decodes from their pages.
+const ARROW_COLUMNS: [&str; 12] = [
+    columns::SAMPLE_ID,
+    columns::DOMAIN,
+    columns::EMBODIMENT_ID,
+    columns::NUM_JOINTS,
+    columns::ACTION_MASK,
+    columns::STATE,
+    columns::JOINT_INDEX,
+    columns::JOINT_EMBODIMENT,
+    columns::JOINT_FUNCTION,
+    columns::JOINT_ROTATION,
+    columns::POINT_COUNTS,
+    columns::INSTRUCTION,
 ];
+
+/// Runs `f`, turning a panic of the Parquet decoder (on a hostile file) into an error.
+fn guarded<T>(
+    path: &Path,
+    group: usize,
+    f: impl FnOnce() -> Result<T, String>,
+) -> Result<T, LoaderError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .map_err(|_| {
+            LoaderError::bad_shard(
+                path,
+                format!("row group {group}: the Parquet decoder failed"),
+            )
+        })?
+        .map_err(|e| LoaderError::bad_shard(path, format!("row group {group}: {e}")))
+}
 
 /// Reads row group `group` of `reader` and checks every row against `shape`; `colors` also reads the
 /// colours (otherwise [`DecodedBlock`] holds none).
@@ -228,18 +247,12 @@ pub fn decode(
     colors: bool,
 ) -> Result<DecodedBlock, LoaderError> {
     let path = reader.path();
-    let columns: &[&str] = if colors { &COLUMNS } else { &COLUMNS_NO_COLORS };
     // A decoder bug on a hostile file must not take the process down: turn a panic into an error.
-    let batch = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        reader.read_row_group(group, Some(columns))
-    }))
-    .map_err(|_| {
-        LoaderError::bad_shard(
-            path,
-            format!("row group {group}: the Parquet decoder failed"),
-        )
-    })?
-    .map_err(|e| LoaderError::bad_shard(path, format!("row group {group}: {e}")))?;
+    let batch = guarded(path, group, || {
+        reader
+            .read_row_group(group, Some(&ARROW_COLUMNS))
+            .map_err(|e| e.to_string())
+    })?;
     let at = |m: String| LoaderError::bad_shard(path, format!("row group {group}: {m}"));
     let view = SampleView::new(&batch, path);
     let rows = view.rows();
@@ -273,7 +286,18 @@ pub fn decode(
             })
         })
         .collect::<Result<Vec<u8>, _>>()?;
-    let actions = lists::<Float32Type>(&view, columns::ACTIONS, path)?;
+    let frame = shape.obs_horizon * shape.points;
+    let (actions, points, colors) = guarded(path, group, || {
+        let mut file = RowGroupFile::open(path, reader.parquet_metadata(), group)?;
+        let actions = file.nested_f32(columns::ACTIONS, shape.horizon)?;
+        let points = file.blobs(columns::POINTS, frame * 12)?;
+        let colors = if colors {
+            Some(file.blobs(columns::COLORS, frame * 3)?)
+        } else {
+            None
+        };
+        Ok((actions, points, colors))
+    })?;
     let state = lists::<Float32Type>(&view, columns::STATE, path)?;
     let joint_index = lists::<UInt16Type>(&view, columns::JOINT_INDEX, path)?;
     let joint_embodiment = lists::<UInt16Type>(&view, columns::JOINT_EMBODIMENT, path)?;
@@ -292,12 +316,6 @@ pub fn decode(
         })?;
     if mask.len() != rows * shape.horizon {
         return Err(at("action_mask has the wrong length".to_string()));
-    }
-    if actions.width != shape.horizon {
-        return Err(at(format!(
-            "actions hold trajectories of {} steps, the dataset's T is {}",
-            actions.width, shape.horizon
-        )));
     }
     let counts_col = view.column(columns::POINT_COUNTS)?;
     let point_counts = match counts_col.as_fixed_size_list_opt() {
@@ -318,26 +336,7 @@ pub fn decode(
             )));
         }
     };
-    let points = view.binary(columns::POINTS)?.clone();
-    let colors = if colors {
-        Some(view.binary(columns::COLORS)?.clone())
-    } else {
-        None
-    };
-    let frame = shape.obs_horizon * shape.points;
-    let colors_len = colors
-        .as_ref()
-        .map_or(frame * 3, |c| c.value_length() as usize);
-    if points.value_length() as usize != frame * 12 || colors_len != frame * 3 {
-        return Err(at(format!(
-            "points are {} bytes and colours {colors_len} per row, expected {} and {} (T_o = {}, N = {})",
-            points.value_length(),
-            frame * 12,
-            frame * 3,
-            shape.obs_horizon,
-            shape.points
-        )));
-    }
+    debug_assert_eq!(points.width(), frame * 12);
     // Instructions: dictionary keys resolved once per block.
     let instr_col = view.column(columns::INSTRUCTION)?;
     let (instruction, instructions) = match instr_col.data_type() {

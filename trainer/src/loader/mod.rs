@@ -25,6 +25,7 @@ pub mod inputs;
 pub mod mixture;
 pub mod normalize;
 pub mod partition;
+mod raw;
 mod rng;
 pub mod shuffle;
 pub mod state;
