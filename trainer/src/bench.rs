@@ -69,12 +69,21 @@ impl BatchDigest {
     pub fn update(&mut self, b: &Batch) {
         use sha2::Digest;
         let h = &mut self.hasher;
-        for n in [b.size, b.max_joints, b.horizon, b.obs_horizon, b.points_per_frame] {
+        for n in [
+            b.size,
+            b.max_joints,
+            b.horizon,
+            b.obs_horizon,
+            b.points_per_frame,
+        ] {
             h.update((n as u64).to_le_bytes());
         }
-        let f32s = |h: &mut sha2::Sha256, v: &[f32]| v.iter().for_each(|x| h.update(x.to_le_bytes()));
-        let i64s = |h: &mut sha2::Sha256, v: &[i64]| v.iter().for_each(|x| h.update(x.to_le_bytes()));
-        let bools = |h: &mut sha2::Sha256, v: &[bool]| v.iter().for_each(|&x| h.update([u8::from(x)]));
+        let f32s =
+            |h: &mut sha2::Sha256, v: &[f32]| v.iter().for_each(|x| h.update(x.to_le_bytes()));
+        let i64s =
+            |h: &mut sha2::Sha256, v: &[i64]| v.iter().for_each(|x| h.update(x.to_le_bytes()));
+        let bools =
+            |h: &mut sha2::Sha256, v: &[bool]| v.iter().for_each(|&x| h.update([u8::from(x)]));
         f32s(h, &b.actions);
         bools(h, &b.token_mask);
         i64s(h, &b.ids);
@@ -85,7 +94,9 @@ impl BatchDigest {
         if let Some(c) = &b.colors {
             h.update(c);
         }
-        b.point_counts.iter().for_each(|x| h.update(x.to_le_bytes()));
+        b.point_counts
+            .iter()
+            .for_each(|x| h.update(x.to_le_bytes()));
         for s in &b.instruction {
             match s {
                 Some(s) => {
