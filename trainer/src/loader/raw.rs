@@ -223,10 +223,11 @@ fn token_offsets(rep: &[i16], def: &[i16], rows: usize, width: usize) -> Result<
         }
         loop {
             let end = pos + width;
+            // Folds without an early exit, so that the compiler vectorizes the checks.
             let whole = width > 0
                 && end <= n
-                && def[pos..end].iter().all(|&l| l == 2)
-                && rep[pos + 1..end].iter().all(|&l| l == 2)
+                && def[pos..end].iter().fold(true, |ok, &l| ok & (l == 2))
+                && rep[pos + 1..end].iter().fold(true, |ok, &l| ok & (l == 2))
                 && (end == n || rep[end] != 2);
             if !whole {
                 return Err(format!(
