@@ -175,7 +175,9 @@ impl<'a> RowGroupFile<'a> {
                 d.max_def_level()
             ));
         }
-        let levels = chunk.num_values().max(0) as usize;
+        // The footer's level count sizes the buffers, capped so that a hostile footer cannot ask for an
+        // allocation the data does not back (the buffers grow past it if the pages really hold more).
+        let levels = (chunk.num_values().max(0) as usize).min(self.rows.saturating_mul(4096));
         let pages = SerializedPageReader::new(self.file.clone(), chunk, self.rows, None)
             .map_err(|e| format!("`{column}`: {e}"))?;
         let mut reader = ColumnReaderImpl::<FloatType>::new(d.clone(), Box::new(pages));
