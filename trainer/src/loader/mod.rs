@@ -8,6 +8,7 @@
 //! - [`partition`]: the split of an epoch between ranks and workers, the remainder policy;
 //! - [`state`]: the resumable state;
 //! - [`block`]: decoding and validating a row group;
+//! - `raw` (private): the largest columns (`actions`, `points`, `colors`) decoded from their Parquet pages;
 //! - [`batch`]: the [`Batch`] type and its assembly (padding, FPS prefix, normalization);
 //! - [`normalize`]: the per-(embodiment, joint) affine maps and their inverse;
 //! - [`episodes`]: episode filters (serve only, or leave out, a set of episodes: a held-out split).
