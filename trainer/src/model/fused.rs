@@ -34,16 +34,43 @@ fn gelu_derivative(x: f32) -> f32 {
     0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * GELU_C * (1.0 + 3.0 * GELU_A * x * x)
 }
 
-struct Gelu;
+/// An element-wise f32 activation and its gradient, each one pass over the data on CPU.
+#[derive(Clone, Copy)]
+struct Activation {
+    /// The forward op's name.
+    forward_op: &'static str,
+    /// The backward op's name.
+    backward_op: &'static str,
+    /// f(x).
+    value: fn(f32) -> f32,
+    /// The gradient with respect to x, given x and the output's gradient.
+    grad: fn(f32, f32) -> f32,
+}
 
-impl CustomOp1 for Gelu {
+/// The tanh-approximated GELU.
+const GELU: Activation = Activation {
+    forward_op: "fused-gelu",
+    backward_op: "fused-gelu-grad",
+    value: gelu_value,
+    grad: |x, g| g * gelu_derivative(x),
+};
+
+/// ReLU, with gradient 1 at 0 as candle's.
+const RELU: Activation = Activation {
+    forward_op: "fused-relu",
+    backward_op: "fused-relu-grad",
+    value: |x| x.max(0.0),
+    grad: |x, g| if x >= 0.0 { g } else { 0.0 },
+};
+
+impl CustomOp1 for Activation {
     fn name(&self) -> &'static str {
-        "fused-gelu"
+        self.forward_op
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let x = f32_slice(s, l, self.name())?;
-        let y: Vec<f32> = x.iter().map(|&v| gelu_value(v)).collect();
+        let x = f32_slice(s, l, self.forward_op)?;
+        let y: Vec<f32> = x.iter().map(|&v| (self.value)(v)).collect();
         Ok((CpuStorage::F32(y), l.shape().clone()))
     }
 
@@ -53,19 +80,19 @@ impl CustomOp1 for Gelu {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<Option<Tensor>> {
-        Ok(Some(
-            arg.contiguous()?
-                .apply_op2_no_bwd(&grad.contiguous()?, &GeluGrad)?,
-        ))
+        Ok(Some(arg.contiguous()?.apply_op2_no_bwd(
+            &grad.contiguous()?,
+            &ActivationGrad(*self),
+        )?))
     }
 }
 
-/// grad * GELU'(x), elementwise (x first, grad second).
-struct GeluGrad;
+/// The backward pass of an [`Activation`] (input first, output gradient second).
+struct ActivationGrad(Activation);
 
-impl CustomOp2 for GeluGrad {
+impl CustomOp2 for ActivationGrad {
     fn name(&self) -> &'static str {
-        "fused-gelu-grad"
+        self.0.backward_op
     }
 
     fn cpu_fwd(
@@ -75,22 +102,15 @@ impl CustomOp2 for GeluGrad {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (x, g) = (
-            f32_slice(s1, l1, self.name())?,
-            f32_slice(s2, l2, self.name())?,
-        );
+        let name = self.0.backward_op;
+        let (x, g) = (f32_slice(s1, l1, name)?, f32_slice(s2, l2, name)?);
         if x.len() != g.len() {
-            candle_core::bail!(
-                "{}: {} values and {} gradients",
-                self.name(),
-                x.len(),
-                g.len()
-            );
+            candle_core::bail!("{name}: {} values and {} gradients", x.len(), g.len());
         }
         let out: Vec<f32> = x
             .iter()
             .zip(g)
-            .map(|(&x, &g)| g * gelu_derivative(x))
+            .map(|(&x, &g)| (self.0.grad)(x, g))
             .collect();
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
@@ -99,78 +119,16 @@ impl CustomOp2 for GeluGrad {
 /// The tanh-approximated GELU (candle's `gelu`), fused on CPU for f32 tensors.
 pub fn gelu(x: &Tensor) -> candle_core::Result<Tensor> {
     if x.device().is_cpu() && x.dtype() == candle_core::DType::F32 {
-        x.contiguous()?.apply_op1(Gelu)
+        x.contiguous()?.apply_op1(GELU)
     } else {
         x.gelu()
-    }
-}
-
-struct Relu;
-
-impl CustomOp1 for Relu {
-    fn name(&self) -> &'static str {
-        "fused-relu"
-    }
-
-    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
-        let x = f32_slice(s, l, self.name())?;
-        let y: Vec<f32> = x.iter().map(|&v| v.max(0.0)).collect();
-        Ok((CpuStorage::F32(y), l.shape().clone()))
-    }
-
-    fn bwd(
-        &self,
-        arg: &Tensor,
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<Option<Tensor>> {
-        Ok(Some(
-            arg.contiguous()?
-                .apply_op2_no_bwd(&grad.contiguous()?, &ReluGrad)?,
-        ))
-    }
-}
-
-/// grad where the ReLU's input is >= 0 (as candle's ReLU gradient), 0 elsewhere (input first, grad second).
-struct ReluGrad;
-
-impl CustomOp2 for ReluGrad {
-    fn name(&self) -> &'static str {
-        "fused-relu-grad"
-    }
-
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (x, g) = (
-            f32_slice(s1, l1, self.name())?,
-            f32_slice(s2, l2, self.name())?,
-        );
-        if x.len() != g.len() {
-            candle_core::bail!(
-                "{}: {} values and {} gradients",
-                self.name(),
-                x.len(),
-                g.len()
-            );
-        }
-        let out: Vec<f32> = x
-            .iter()
-            .zip(g)
-            .map(|(&x, &g)| if x >= 0.0 { g } else { 0.0 })
-            .collect();
-        Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 }
 
 /// ReLU, fused on CPU for f32 tensors (gradient 1 at 0, as candle's).
 pub fn relu(x: &Tensor) -> candle_core::Result<Tensor> {
     if x.device().is_cpu() && x.dtype() == candle_core::DType::F32 {
-        x.contiguous()?.apply_op1(Relu)
+        x.contiguous()?.apply_op1(RELU)
     } else {
         x.relu()
     }
