@@ -65,33 +65,34 @@ pub fn process_cpu_s() -> f64 {
 /// f32 GEMM peak of candle's CPU matmul per CPU second: the best of `reps` runs of 4 n x n products (long
 /// enough for the kernel's CPU accounting), FLOPs per CPU second of the process.
 pub fn matmul_peak_cpu(n: usize, reps: usize) -> Result<f64, TrainError> {
-    let dev = Device::Cpu;
-    let a = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
-    let b = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
-    let mut best = 0f64;
-    for _ in 0..reps {
-        let t = process_cpu_s();
-        for _ in 0..4 {
-            let c = a.matmul(&b)?;
-            let _ = c.sum_all()?.to_scalar::<f32>()?;
-        }
-        let cpu = (process_cpu_s() - t).max(1e-6);
-        best = best.max(4.0 * 2.0 * (n * n * n) as f64 / cpu);
-    }
-    Ok(best)
+    best_matmul_rate(n, reps, 4, process_cpu_s)
 }
 
 /// f32 GEMM peak of candle's CPU matmul: the best of `reps` n x n products, FLOP/s.
 pub fn matmul_peak(n: usize, reps: usize) -> Result<f64, TrainError> {
+    let start = Instant::now();
+    best_matmul_rate(n, reps, 1, || start.elapsed().as_secs_f64())
+}
+
+/// The best over `reps` runs of `products` n x n f32 products of FLOPs per unit of `clock` (seconds).
+fn best_matmul_rate(
+    n: usize,
+    reps: usize,
+    products: usize,
+    clock: impl Fn() -> f64,
+) -> Result<f64, TrainError> {
     let dev = Device::Cpu;
     let a = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
     let b = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
     let mut best = 0f64;
     for _ in 0..reps {
-        let t = Instant::now();
-        let c = a.matmul(&b)?;
-        let _ = c.sum_all()?.to_scalar::<f32>()?;
-        best = best.max(2.0 * (n * n * n) as f64 / t.elapsed().as_secs_f64());
+        let t = clock();
+        for _ in 0..products {
+            let c = a.matmul(&b)?;
+            let _ = c.sum_all()?.to_scalar::<f32>()?;
+        }
+        let spent = (clock() - t).max(1e-9);
+        best = best.max(products as f64 * 2.0 * (n * n * n) as f64 / spent);
     }
     Ok(best)
 }
