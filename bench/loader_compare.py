@@ -4,20 +4,26 @@ Stages, each in its own process (so each peak RSS is its own). Every stage is ti
 imports, and reports wall time and CPU time (user + system, all threads): on a machine shared with other
 work only the CPU time is the stage's own.
   read_pyarrow   read-only: pyarrow reads every shard (all columns), no shuffle, no batches; one untimed
-                 pass first (page cache, thread pool), then the timed pass
+                 pass first (page cache, thread pool), then REPS timed passes, the fastest reported
   read_polars    read-only: polars reads every shard, the same way
   read_polars_loader_columns
                  read-only: polars reads only the 14 columns the loader reads when colours are not asked for
   pipeline       a pyarrow + NumPy pipeline doing the loader's job: row groups in a shuffled order, windows
                  of 16 row groups (4,096 rows) shuffled in memory, batches of 256 padded to D_max,
                  q01/q99-normalized, points cut to M, as NumPy arrays
-  satdata        satdata.Loader (the Rust loader through the Python binding) into NumPy, same job
+  satdata        satdata.Loader (the Rust loader through the Python binding) into NumPy, same job, 4 epochs a
+                 pass, the fastest of REPS passes after an untimed one
   check          satdata.Loader's first batches against the same rows read and processed by pyarrow + NumPy
+
+With several stages, a summary follows: each loader's rate over the fastest read-only rate (the goals), with
+the Rust loader's runs read from the file named by RUST_LOADER_RUNS (`satdata-trainer loader-bench --json`
+lines; bench/run.sh loader writes it).
 
 Usage: python bench/loader_compare.py DATASET [stage ...]   (all stages by default)
 """
 
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -30,6 +36,8 @@ BATCH, WINDOW_GROUPS = 256, 16
 
 
 EPOCHS = 4
+# Timed passes per stage (the best is reported); the pyarrow + NumPy pipeline, 20 times slower, runs once.
+REPS = 5
 
 
 def peak_mib() -> float:
@@ -55,24 +63,33 @@ def normalization(ds: Path):
     return lut
 
 
+def best_pass(read, passes=None):
+    """One untimed pass of `read()` (page cache, thread pool), then `passes` timed ones (REPS by default): the
+    fastest, as (rows, seconds, CPU seconds). Every stage reports its best pass, so that noise on a shared
+    machine does not favour one side."""
+    read()
+    best = None
+    for _ in range(passes or REPS):
+        t0, c0 = time.perf_counter(), cpu_s()
+        rows = read()
+        run = (rows, time.perf_counter() - t0, cpu_s() - c0)
+        if best is None or run[1] < best[1]:
+            best = run
+    return best
+
+
 def read_pyarrow(ds):
     import pyarrow.parquet as pq
 
     m, files = shards(ds)
-    sum(pq.read_table(f).num_rows for f in files)
-    t0, c0 = time.perf_counter(), cpu_s()
-    rows = sum(pq.read_table(f).num_rows for f in files)
-    return rows, time.perf_counter() - t0, cpu_s() - c0
+    return best_pass(lambda: sum(pq.read_table(f).num_rows for f in files))
 
 
 def read_polars(ds):
     import polars as pl
 
     m, files = shards(ds)
-    sum(pl.read_parquet(f).height for f in files)
-    t0, c0 = time.perf_counter(), cpu_s()
-    rows = sum(pl.read_parquet(f).height for f in files)
-    return rows, time.perf_counter() - t0, cpu_s() - c0
+    return best_pass(lambda: sum(pl.read_parquet(f).height for f in files))
 
 
 # The columns satdata's loader decodes without colours (trainer/src/loader/block.rs).
@@ -85,10 +102,7 @@ def read_polars_loader_columns(ds):
     import polars as pl
 
     m, files = shards(ds)
-    sum(pl.read_parquet(f, columns=LOADER_COLUMNS).height for f in files)
-    t0, c0 = time.perf_counter(), cpu_s()
-    rows = sum(pl.read_parquet(f, columns=LOADER_COLUMNS).height for f in files)
-    return rows, time.perf_counter() - t0, cpu_s() - c0
+    return best_pass(lambda: sum(pl.read_parquet(f, columns=LOADER_COLUMNS).height for f in files))
 
 
 def group_arrays(table, T, To, N, M):
@@ -177,13 +191,20 @@ def satdata_loader(ds, M=1024):
     import satdata
 
     t0 = time.perf_counter()
-    loader = satdata.Loader(str(ds), batch_size=BATCH, points=M, normalize=True)
-    t1, c1 = time.perf_counter(), cpu_s()
-    served = 0
-    for _ in range(EPOCHS):
-        for b in loader:
-            served += len(b["sample_id"])
-    return served, time.perf_counter() - t1, cpu_s() - c1, t1 - t0
+    satdata.Loader(str(ds), batch_size=BATCH, points=M, normalize=True)
+    open_s = time.perf_counter() - t0
+
+    def run():
+        # A fresh loader per pass (its opening is not timed: `open_s` reports it).
+        loader = satdata.Loader(str(ds), batch_size=BATCH, points=M, normalize=True)
+        served = 0
+        for _ in range(EPOCHS):
+            for b in loader:
+                served += len(b["sample_id"])
+        return served
+
+    best = best_pass(run)
+    return (*best, open_s)
 
 
 def check(ds, M=1024, batches=4):
@@ -219,14 +240,40 @@ def check(ds, M=1024, batches=4):
     return len(got) * BATCH, worst
 
 
+def summary(results, rust_file):
+    """The loader's rates against the fastest read-only rate of the same run (the issue's ratios)."""
+    read_only = {k: v for k, v in results.items() if k.startswith("read_")}
+    if not read_only:
+        return
+    fastest = max(read_only, key=lambda k: read_only[k])
+    limit = read_only[fastest]
+    print(f"fastest read-only rate: {fastest} {limit:.0f} rows/s")
+    if rust_file and Path(rust_file).is_file():
+        runs = [json.loads(line) for line in Path(rust_file).read_text().splitlines() if line.strip()]
+        best = max(r["rows_per_second"] for r in runs)
+        print(f"Rust loader (best of {len(runs)} runs): {best:.0f} rows/s = {best / limit:.2f}x the fastest "
+              f"read-only rate (goal 0.7x, floor 25,000 rows/s)")
+    if "satdata" in results:
+        py = results["satdata"]
+        print(f"satdata.Loader into NumPy: {py:.0f} rows/s = {py / limit:.2f}x (goal 0.6x)")
+
+
 def main():
     ds = Path(sys.argv[1])
     stages = sys.argv[2:] or ["read_pyarrow", "read_polars", "read_polars_loader_columns", "pipeline", "satdata",
                               "check"]
     if len(stages) > 1:
+        results = {}
         for s in stages:
             out = subprocess.run([sys.executable, __file__, str(ds), s], check=True, capture_output=True, text=True)
-            print(out.stdout.strip())
+            lines = out.stdout.strip().splitlines()
+            for line in lines:
+                if line.startswith("RESULT "):
+                    results[s] = float(line.split()[1])
+                else:
+                    print(line)
+        # RUST_LOADER_RUNS: a file of `satdata-trainer loader-bench --json` lines from the same run.
+        summary(results, os.environ.get("RUST_LOADER_RUNS"))
         return
     s = stages[0]
     if s == "check":
@@ -237,12 +284,15 @@ def main():
     extra = ""
     if s == "satdata":
         n, secs, cpu, open_s = satdata_loader(ds)
-        extra = f" ({EPOCHS} epochs; open + SHA-256 verify {open_s:.2f} s)"
+        extra = f" ({EPOCHS} epochs, best of {REPS} passes; opening + SHA-256 verify {open_s:.2f} s)"
     else:
         n, secs, cpu = {"read_pyarrow": read_pyarrow, "read_polars": read_polars,
                         "read_polars_loader_columns": read_polars_loader_columns, "pipeline": pipeline}[s](ds)
+        if s != "pipeline":
+            extra = f" (best of {REPS} passes)"
     print(f"{s:26s} {n:7d} rows in {secs:6.2f} s: {n / secs:8.0f} rows/s, CPU {cpu * 1e6 / n:6.1f} us/row, "
           f"peak RSS {peak_mib():5.0f} MiB{extra}")
+    print(f"RESULT {n / secs}")
 
 
 if __name__ == "__main__":

@@ -66,8 +66,16 @@ if [ "$what" = loader ]; then
     --target "$py" ./python
   echo "== satdata-trainer loader-bench (Rust), batches of 256, normalized, 4 epochs"
   "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --epochs 4 --quiet
+  # Five more runs, one JSON line each, for the summary's best-of-5 rate (as every Python stage's best pass).
+  runs="${CARGO_TARGET_DIR:-target}/bench-data/loader/rust-runs.jsonl"
+  : > "$runs"
+  for _ in 1 2 3 4 5; do
+    "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --epochs 4 --quiet --json \
+      --no-shuffle-quality | .venv/bin/python -c 'import json, sys; print(json.dumps(json.load(sys.stdin)))' \
+      >> "$runs"
+  done
   echo "== Python (each stage its own process, timed in-process after its imports)"
-  PYTHONPATH="$py" .venv/bin/python bench/loader_compare.py "$data"
+  RUST_LOADER_RUNS="$runs" PYTHONPATH="$py" .venv/bin/python bench/loader_compare.py "$data"
   exit 0
 fi
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fpsample, pyarrow, polars, rosbags, zarr, PIL" 2>/dev/null; then

@@ -35,7 +35,7 @@ class Loader:
         temperature: float = 1.0,
         epoch_samples: Optional[int] = None,
         window_rows: int = 4096,
-        prefetch: int = 1,
+        prefetch: int = 2,
         threads: int = 0,
         colors: bool = False,
         remainder: str = "drop",

@@ -134,6 +134,42 @@ fn order_ignores_threads_prefetch_and_batch_size() {
 }
 
 #[test]
+fn the_next_epoch_is_decoded_ahead() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = common::mixed(&tmp.path().join("a"));
+    let b = common::mixed(&tmp.path().join("b"));
+    for (paths, world, rank) in [(vec![&a], 1, 0), (vec![&a], 3, 2), (vec![&a, &b], 2, 1)] {
+        let m = mixture(&paths.iter().map(|p| p.as_path()).collect::<Vec<_>>());
+        let o = LoaderOptions {
+            world_size: world,
+            rank,
+            weighting: if paths.len() > 1 {
+                satdata_trainer::loader::Weighting::Datasets(vec![1.0, 3.0])
+            } else {
+                satdata_trainer::loader::Weighting::Natural
+            },
+            ..opts(8)
+        };
+        let mut l = Loader::open(&m, o.clone()).unwrap();
+        let streams = l.streams().len() as u64;
+        let epochs: Vec<_> = (0..3).map(|_| epoch_ids(&mut l)).collect();
+        // Only the first window of each stream is waited for; every later one, the first windows of
+        // epochs 1 and 2 included, was decoding while the one before it was served.
+        assert_eq!(
+            l.stats().windows_on_demand,
+            streams,
+            "{} dataset(s), rank {rank} of {world}",
+            paths.len()
+        );
+        // And what is decoded ahead is what the next epoch serves: the same as without prefetching.
+        let mut plain = Loader::open(&m, LoaderOptions { prefetch: 0, ..o }).unwrap();
+        let expect: Vec<_> = (0..3).map(|_| epoch_ids(&mut plain)).collect();
+        assert_eq!(epochs, expect);
+        assert!(plain.stats().windows_on_demand > 3 * streams);
+    }
+}
+
+#[test]
 fn exact_resume_gives_byte_identical_batches() {
     let tmp = tempfile::tempdir().unwrap();
     let d = common::mixed(&tmp.path().join("a"));
@@ -948,4 +984,41 @@ fn episode_filters_split_an_epoch_by_episode() {
     let mut want: Vec<(i64, i64)> = truth.keys().map(|&s| (0, s)).collect();
     want.sort();
     assert_eq!(ids, want);
+}
+
+#[test]
+fn row_groups_read_in_one_piece_equal_the_file_reads() {
+    use satdata_format::shard::ShardReader;
+    let tmp = tempfile::tempdir().unwrap();
+    let d = common::mixed(&tmp.path().join("a"));
+    let shard = Dataset::open(&d).unwrap().shard_paths()[0].clone();
+    let r = ShardReader::open(&shard).unwrap();
+    assert!(r.num_row_groups() > 1);
+    let some = ["sample_id", "actions", "points"];
+    for g in 0..r.num_row_groups() {
+        let all = r.row_group_bytes(g, None).unwrap();
+        assert_eq!(
+            r.read_row_group_from(&all, g, None).unwrap(),
+            r.read_row_group(g, None).unwrap()
+        );
+        let part = r.row_group_bytes(g, Some(&some)).unwrap();
+        assert_eq!(
+            r.read_row_group_from(&part, g, Some(&some)).unwrap(),
+            r.read_row_group(g, Some(&some)).unwrap()
+        );
+    }
+    // A column whose chunk was not read is an error, not a misread or a panic.
+    let first = r.row_group_bytes(0, Some(&["sample_id"])).unwrap();
+    let err = r
+        .read_row_group_from(&first, 0, Some(&["instruction"]))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("outside the row group's bytes"), "{err}");
+    assert!(r.read_row_group_from(&first, 999, None).is_err());
+    // A shard truncated after its footer was read: the error names the file.
+    let bytes = std::fs::read(&shard).unwrap();
+    std::fs::write(&shard, &bytes[..bytes.len() / 2]).unwrap();
+    let last = r.num_row_groups() - 1;
+    let err = r.row_group_bytes(last, None).err().unwrap().to_string();
+    assert!(err.contains(&shard.display().to_string()), "{err}");
 }

@@ -92,7 +92,8 @@ impl Assembly<'_> {
             horizon: t,
             obs_horizon: to,
             points_per_frame: m,
-            actions: vec![0.0; b * d * t],
+            // Filled in order below, tokens then padding (no zeroing pass first).
+            actions: Vec::with_capacity(b * d * t),
             token_mask: vec![false; b * d],
             ids: vec![0; b * d * 3],
             joint_index: vec![0; b * d],
@@ -125,22 +126,20 @@ impl Assembly<'_> {
                 out.ids[tok * 3] = i64::from(e);
                 out.ids[tok * 3 + 1] = i64::from(func[k]);
                 out.ids[tok * 3 + 2] = i64::from(rot[k]);
-                let dst = &mut out.actions[tok * t..(tok + 1) * t];
                 let src = &acts[k * t..(k + 1) * t];
                 match norm {
                     Some(nz) => {
                         let a = nz.action(e, joints[k])?;
-                        for (o, &x) in dst.iter_mut().zip(src) {
-                            *o = a.apply(x);
-                        }
+                        out.actions.extend(src.iter().map(|&x| a.apply(x)));
                         out.state[tok] = nz.state(e, joints[k])?.apply(state[k]);
                     }
                     None => {
-                        dst.copy_from_slice(src);
+                        out.actions.extend_from_slice(src);
                         out.state[tok] = state[k];
                     }
                 }
             }
+            out.actions.resize(out.actions.len() + (d - dj) * t, 0.0);
             for s in 0..t {
                 out.action_mask[i * t + s] = blk.action_mask.value(r * t + s);
             }

@@ -247,11 +247,21 @@ pub fn decode(
     colors: bool,
 ) -> Result<DecodedBlock, LoaderError> {
     let path = reader.path();
+    // Every column chunk this decode reads, in one read of the file.
+    let mut wanted: Vec<&str> = ARROW_COLUMNS.to_vec();
+    wanted.extend([columns::ACTIONS, columns::POINTS]);
+    if colors {
+        wanted.push(columns::COLORS);
+    }
     // A decoder bug on a hostile file must not take the process down: turn a panic into an error.
-    let batch = guarded(path, group, || {
-        reader
-            .read_row_group(group, Some(&ARROW_COLUMNS))
-            .map_err(|e| e.to_string())
+    let (bytes, batch) = guarded(path, group, || {
+        let bytes = reader
+            .row_group_bytes(group, Some(&wanted))
+            .map_err(|e| e.to_string())?;
+        let batch = reader
+            .read_row_group_from(&bytes, group, Some(&ARROW_COLUMNS))
+            .map_err(|e| e.to_string())?;
+        Ok((bytes, batch))
     })?;
     let at = |m: String| LoaderError::bad_shard(path, format!("row group {group}: {m}"));
     let view = SampleView::new(&batch, path);
@@ -288,7 +298,7 @@ pub fn decode(
         .collect::<Result<Vec<u8>, _>>()?;
     let frame = shape.obs_horizon * shape.points;
     let (actions, points, colors) = guarded(path, group, || {
-        let mut file = RowGroupFile::open(path, reader.parquet_metadata(), group)?;
+        let mut file = RowGroupFile::new(bytes, reader.parquet_metadata(), group)?;
         let actions = file.nested_f32(columns::ACTIONS, shape.horizon)?;
         let points = file.blobs(columns::POINTS, frame * 12)?;
         let colors = if colors {

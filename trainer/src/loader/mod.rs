@@ -34,6 +34,7 @@ pub mod state;
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, sync_channel};
 
 use rayon::prelude::*;
@@ -93,7 +94,8 @@ pub struct LoaderOptions {
     pub epoch_samples: Option<u64>,
     /// Samples per shuffle window (4096): the in-memory level of the shuffle.
     pub window_rows: usize,
-    /// Windows decoded ahead of the one being served, per stream (1).
+    /// Windows decoded ahead of the one being served, per stream (2: with one, the decoding threads idle
+    /// while the last row groups of a window finish).
     pub prefetch: usize,
     /// Decoding threads (0 = one per core).
     pub threads: usize,
@@ -131,7 +133,7 @@ impl Default for LoaderOptions {
             temperature: 1.0,
             epoch_samples: None,
             window_rows: 4096,
-            prefetch: 1,
+            prefetch: 2,
             threads: 0,
             points: None,
             colors: false,
@@ -159,6 +161,9 @@ pub struct LoaderStats {
     pub bad_row_groups: Vec<BadShard>,
     /// Epoch positions skipped because their row group was bad.
     pub skipped_samples: u64,
+    /// Windows that were not decoded ahead (prefetched), so serving waited for all of their decoding: one
+    /// per stream at the start, more after a jump (`set_epoch`, `load_state`) or with `prefetch` 0.
+    pub windows_on_demand: u64,
 }
 
 type BlockResult = Result<Arc<DecodedBlock>, (PathBuf, String)>;
@@ -172,12 +177,33 @@ struct Window {
     blocks: Vec<BlockResult>,
 }
 
+/// A window of the next epoch decoding while the current epoch ends (see [`Loader::prefetch_next_epoch`]).
+struct Ahead {
+    epoch: u64,
+    key: WindowKey,
+    layout: Arc<CycleLayout>,
+    job: WindowJob,
+}
+
+/// A window being decoded, whose result arrives on `rx`. Dropping it (the window is no longer wanted: the
+/// loader jumped elsewhere or was dropped) makes the decoding job skip the row groups it has not started.
+struct WindowJob {
+    rx: Receiver<Window>,
+    cancelled: Arc<AtomicBool>,
+}
+
+impl Drop for WindowJob {
+    fn drop(&mut self) {
+        self.cancelled.store(true, Ordering::Relaxed);
+    }
+}
+
 #[derive(Default)]
 struct Cursor {
     /// The layouts of the cycle being served and of the next one (prefetch may reach into it).
     layouts: Vec<Arc<CycleLayout>>,
     current: Option<(WindowKey, Arc<Window>)>,
-    pending: VecDeque<(WindowKey, Receiver<Window>)>,
+    pending: VecDeque<(WindowKey, WindowJob)>,
 }
 
 /// The loader of one rank (and worker).
@@ -200,6 +226,14 @@ pub struct Loader {
     counts: Vec<u64>,
     counts_pos: u64,
     cursors: Vec<Cursor>,
+    /// Per stream: the first window of the next epoch, when its decoding already started.
+    ahead: Vec<Option<Ahead>>,
+    /// The epoch of [`Loader::ahead`]'s windows and, per stream, the stream-local index of its first sample
+    /// in this rank and worker's part of that epoch.
+    ahead_starts: Option<(u64, Vec<u64>)>,
+    /// Per stream: the last window this rank and worker serves in the current epoch (computed once per
+    /// epoch or plan, see [`Loader::last_windows`]).
+    last_windows: Option<Vec<Option<WindowKey>>>,
     stats: LoaderStats,
     reported_bad: std::collections::HashSet<(u16, u32, u32)>,
 }
@@ -371,6 +405,9 @@ impl Loader {
             counts: vec![0; n_streams],
             counts_pos: 0,
             cursors: (0..n_streams).map(|_| Cursor::default()).collect(),
+            ahead: (0..n_streams).map(|_| None).collect(),
+            ahead_starts: None,
+            last_windows: None,
             stats,
             reported_bad: Default::default(),
             datasets: datasets.into_iter().map(Arc::new).collect(),
@@ -440,8 +477,16 @@ impl Loader {
         self.consumed = 0;
         self.counts.iter_mut().for_each(|c| *c = 0);
         self.counts_pos = 0;
-        for c in &mut self.cursors {
+        self.last_windows = None;
+        for (c, ahead) in self.cursors.iter_mut().zip(&mut self.ahead) {
             *c = Cursor::default();
+            // A window of this epoch decoded ahead is kept; one of another epoch is dropped.
+            if let Some(a) = ahead.take()
+                && a.epoch == epoch
+            {
+                c.layouts.push(a.layout);
+                c.pending.push_back((a.key, a.job));
+            }
         }
     }
 
@@ -505,6 +550,7 @@ impl Loader {
                 .remaining(state.parts, state.remainder, state.consumed);
             self.consumed = 0;
         }
+        self.last_windows = None;
         Ok(())
     }
 
@@ -593,14 +639,7 @@ impl Loader {
         if let Some(l) = self.cursors[s].layouts.iter().find(|l| l.cycle == cycle) {
             return l.clone();
         }
-        let l = Arc::new(CycleLayout::new(
-            self.options.seed,
-            self.epoch,
-            s,
-            &self.streams[s],
-            cycle,
-            self.options.window_rows,
-        ));
+        let l = Arc::new(self.new_layout(self.epoch, s, cycle));
         let layouts = &mut self.cursors[s].layouts;
         if layouts.len() >= 2 {
             layouts.remove(0);
@@ -609,8 +648,121 @@ impl Loader {
         l
     }
 
-    fn spawn_window(&self, s: usize, layout: &CycleLayout, key: WindowKey) -> Receiver<Window> {
+    fn new_layout(&self, epoch: u64, s: usize, cycle: u64) -> CycleLayout {
+        CycleLayout::new(
+            self.options.seed,
+            epoch,
+            s,
+            &self.streams[s],
+            cycle,
+            self.options.window_rows,
+        )
+    }
+
+    /// Per stream, the window holding the last sample that this rank and worker serves from it in the
+    /// current epoch and plan (`None`: it serves none). Found by walking the chooser's draws up to the part's
+    /// last position, once per epoch or plan. A padded part that wraps around to the plan's start is
+    /// followed up to the wrap only (the repeated samples at its end may then wait for their window).
+    fn last_windows(&mut self) -> &[Option<WindowKey>] {
+        if self.last_windows.is_none() {
+            let computed = self.compute_last_windows();
+            self.last_windows = Some(computed);
+        }
+        self.last_windows.as_deref().unwrap_or(&[])
+    }
+
+    fn compute_last_windows(&mut self) -> Vec<Option<WindowKey>> {
+        let n = self.streams.len();
+        let mut last_local: Vec<Option<u64>> = vec![None; n];
+        let o = &self.options;
+        let part = (o.rank * o.num_workers + o.worker) as u64;
+        let len = self.part_len();
+        let first = part * len;
+        let served = len.min(self.plan.len().saturating_sub(first));
+        if served > 0 {
+            if self.pooled {
+                last_local[0] = Some(self.plan.position(first + served - 1));
+            } else {
+                // counts[s]: draws of stream s at the positions before `cursor`.
+                let (mut counts, mut cursor) = (vec![0u64; n], 0u64);
+                for j in 0..served {
+                    let p = self.plan.position(first + j);
+                    while cursor < p {
+                        counts[self.chooser.choose(o.seed, self.epoch, cursor)] += 1;
+                        cursor += 1;
+                    }
+                    let s = self.chooser.choose(o.seed, self.epoch, p);
+                    last_local[s] = Some(counts[s]);
+                    counts[s] += 1;
+                    cursor = p + 1;
+                }
+            }
+        }
+        (0..n)
+            .map(|s| {
+                let k = last_local[s]?;
+                let rows = self.streams[s].rows.max(1);
+                let cycle = k / rows;
+                let (window, _) = self.new_layout(self.epoch, s, cycle).locate(k % rows);
+                Some(WindowKey { cycle, window })
+            })
+            .collect()
+    }
+
+    /// Starts decoding the window of stream `s` that the next epoch serves first for this rank and worker,
+    /// so that the epoch boundary does not wait for it. It is called when the stream's last window of this
+    /// epoch is being served, so the memory bound holds (that stream decodes nothing else then). What the
+    /// next epoch serves does not depend on it: a window is a function of (seed, epoch, stream, key) only.
+    fn prefetch_next_epoch(&mut self, s: usize) {
+        let epoch = self.epoch + 1;
+        if self.ahead[s].as_ref().is_some_and(|a| a.epoch == epoch) || self.options.prefetch == 0 {
+            return;
+        }
+        let o = &self.options;
+        let (parts, remainder) = ((o.world_size * o.num_workers) as u64, o.remainder);
+        let part = (o.rank * o.num_workers + o.worker) as u64;
+        let plan = Plan::full(self.epoch_len);
+        if plan.part_len(parts, remainder) == 0 {
+            return;
+        }
+        if self.ahead_starts.as_ref().is_none_or(|(e, _)| *e != epoch) {
+            let start = plan.part_position(part, parts, remainder, 0);
+            // Each stream's first local index in this part: its draws before `start`.
+            let mut starts = vec![0u64; self.streams.len()];
+            if self.pooled {
+                starts[0] = start;
+            } else {
+                for p in 0..start {
+                    starts[self.chooser.choose(o.seed, epoch, p)] += 1;
+                }
+            }
+            self.ahead_starts = Some((epoch, starts));
+        }
+        let k = self.ahead_starts.as_ref().map_or(0, |(_, v)| v[s]);
+        let rows = self.streams[s].rows.max(1);
+        let cycle = k / rows;
+        let layout = Arc::new(self.new_layout(epoch, s, cycle));
+        let (window, _) = layout.locate(k % rows);
+        let key = WindowKey { cycle, window };
+        let job = self.spawn_window(s, epoch, &layout, key);
+        self.ahead[s] = Some(Ahead {
+            epoch,
+            key,
+            layout,
+            job,
+        });
+    }
+
+    fn spawn_window(
+        &self,
+        s: usize,
+        epoch: u64,
+        layout: &CycleLayout,
+        key: WindowKey,
+    ) -> WindowJob {
         let (tx, rx) = sync_channel(1);
+        let cancelled = Arc::new(AtomicBool::new(false));
+        let skip = cancelled.clone();
         let (a, b) = layout.windows[key.window];
         let ids: Vec<u32> = layout.blocks[a..b].to_vec();
         let streams = self.streams.clone();
@@ -624,12 +776,7 @@ impl Loader {
                     .clone()
             })
             .collect();
-        let (seed, epoch, shape, colors) = (
-            self.options.seed,
-            self.epoch,
-            self.shape,
-            self.options.colors,
-        );
+        let (seed, shape, colors) = (self.options.seed, self.shape, self.options.colors);
         let pool = self.pool.clone();
         pool.spawn(move || {
             let stream = &streams[s];
@@ -645,6 +792,10 @@ impl Loader {
                 .zip(readers.par_iter())
                 .map(|(&i, reader)| {
                     let blk = &stream.blocks[i as usize];
+                    if skip.load(Ordering::Relaxed) {
+                        // Nobody will receive this window.
+                        return Err((reader.path().to_path_buf(), "not wanted".to_string()));
+                    }
                     block::decode(reader, blk.group as usize, shape, colors)
                         .map(Arc::new)
                         .map_err(|e| {
@@ -655,6 +806,9 @@ impl Loader {
                         })
                 })
                 .collect();
+            if skip.load(Ordering::Relaxed) {
+                return;
+            }
             let perm = window_permutation(seed, epoch, s, key, rows);
             let _ = tx.send(Window {
                 perm,
@@ -663,7 +817,7 @@ impl Loader {
                 blocks,
             });
         });
-        rx
+        WindowJob { rx, cancelled }
     }
 
     fn next_key(&mut self, s: usize, key: WindowKey) -> Option<(Arc<CycleLayout>, WindowKey)> {
@@ -694,32 +848,40 @@ impl Loader {
         }
         // Drop prefetched windows before `key`; keep the one that is `key`.
         let mut found = None;
-        while let Some((k, rx)) = self.cursors[s].pending.pop_front() {
+        while let Some((k, job)) = self.cursors[s].pending.pop_front() {
             if k == key {
-                found = Some(rx);
+                found = Some(job);
                 break;
             }
         }
-        let rx = match found {
-            Some(rx) => rx,
+        let job = match found {
+            Some(job) => job,
             None => {
+                self.stats.windows_on_demand += 1;
                 self.cursors[s].pending.clear();
                 let layout = self.layout(s, key.cycle);
-                self.spawn_window(s, &layout, key)
+                self.spawn_window(s, self.epoch, &layout, key)
             }
         };
-        let w = Arc::new(rx.recv().map_err(|_| LoaderError::Empty {
+        let w = Arc::new(job.rx.recv().map_err(|_| LoaderError::Empty {
             message: "a decoding thread stopped".to_string(),
         })?);
         self.cursors[s].current = Some((key, w.clone()));
         // Keep `prefetch` windows decoding ahead.
         let mut last = self.cursors[s].pending.back().map_or(key, |(k, _)| *k);
+        let last_needed = self.last_windows().get(s).copied().flatten();
         while self.cursors[s].pending.len() < self.options.prefetch {
-            let Some((layout, k)) = self.next_key(s, last) else {
+            // Past the last window this part serves, the next epoch's first one is decoded instead.
+            let next = match last_needed {
+                Some(l) if last >= l => None,
+                _ => self.next_key(s, last),
+            };
+            let Some((layout, k)) = next else {
+                self.prefetch_next_epoch(s);
                 break;
             };
-            let rx = self.spawn_window(s, &layout, k);
-            self.cursors[s].pending.push_back((k, rx));
+            let job = self.spawn_window(s, self.epoch, &layout, k);
+            self.cursors[s].pending.push_back((k, job));
             last = k;
         }
         Ok(w)

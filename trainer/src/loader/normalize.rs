@@ -10,7 +10,7 @@
 //! inverse map: `x = y / scale + center`, exact up to the f32 rounding of y (a relative error of at most a
 //! few units in the last place of x; the loader's tests check 4 ulp).
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -120,8 +120,23 @@ impl Affine {
 pub struct Normalizer {
     /// The file it came from.
     pub path: PathBuf,
-    state: HashMap<(u16, u16), Affine>,
-    action: HashMap<(u16, u16), Affine>,
+    /// Per `key(embodiment, joint)`, sorted: a binary search per token is cheaper than hashing the pair,
+    /// and the tables take memory in proportion to the file.
+    state: Vec<(u32, Affine)>,
+    action: Vec<(u32, Affine)>,
+}
+
+/// The sort key of (embodiment, joint).
+fn key(embodiment: u16, joint: u16) -> u32 {
+    (u32::from(embodiment) << 16) | u32::from(joint)
+}
+
+/// The map of `k` in a sorted table.
+fn find(table: &[(u32, Affine)], k: u32) -> Option<&Affine> {
+    table
+        .binary_search_by_key(&k, |&(t, _)| t)
+        .ok()
+        .map(|i| &table[i].1)
 }
 
 impl Normalizer {
@@ -140,45 +155,43 @@ impl Normalizer {
                 f.format, f.version
             )));
         }
-        let mut n = Normalizer {
-            path: path.to_path_buf(),
-            ..Normalizer::default()
-        };
+        // A later entry for the same joint replaces an earlier one.
+        let (mut state, mut action) = (BTreeMap::new(), BTreeMap::new());
         for e in &f.embodiments {
             for j in &e.joints {
                 if let Some(b) = &j.position {
-                    n.state.insert((e.id, j.index), Affine::from_block(b, mode));
+                    state.insert(key(e.id, j.index), Affine::from_block(b, mode));
                 }
                 if let Some(b) = &j.action {
-                    n.action
-                        .insert((e.id, j.index), Affine::from_block(b, mode));
+                    action.insert(key(e.id, j.index), Affine::from_block(b, mode));
                 }
             }
         }
+        let n = Normalizer {
+            path: path.to_path_buf(),
+            state: state.into_iter().collect(),
+            action: action.into_iter().collect(),
+        };
         Ok(n)
     }
 
     /// The map of a joint's actions.
     pub fn action(&self, embodiment: u16, joint: u16) -> Result<&Affine, LoaderError> {
-        self.action
-            .get(&(embodiment, joint))
-            .ok_or(LoaderError::MissingStatistics {
-                path: self.path.clone(),
-                embodiment,
-                joint,
-                block: "action",
-            })
+        find(&self.action, key(embodiment, joint)).ok_or_else(|| LoaderError::MissingStatistics {
+            path: self.path.clone(),
+            embodiment,
+            joint,
+            block: "action",
+        })
     }
 
     /// The map of a joint's state.
     pub fn state(&self, embodiment: u16, joint: u16) -> Result<&Affine, LoaderError> {
-        self.state
-            .get(&(embodiment, joint))
-            .ok_or(LoaderError::MissingStatistics {
-                path: self.path.clone(),
-                embodiment,
-                joint,
-                block: "position",
-            })
+        find(&self.state, key(embodiment, joint)).ok_or_else(|| LoaderError::MissingStatistics {
+            path: self.path.clone(),
+            embodiment,
+            joint,
+            block: "position",
+        })
     }
 }

@@ -5,8 +5,6 @@
 //! level). Every read is checked against the column's Parquet layout and the dataset's shape, so a file
 //! that differs is an error naming the column, never a misread.
 
-use std::fs::File;
-use std::path::Path;
 use std::sync::Arc;
 
 use arrow_buffer::ScalarBuffer;
@@ -14,7 +12,10 @@ use parquet::basic::Type as PhysicalType;
 use parquet::column::reader::ColumnReaderImpl;
 use parquet::data_type::{FixedLenByteArray, FixedLenByteArrayType, FloatType};
 use parquet::file::metadata::{ColumnChunkMetaData, ParquetMetaData};
+use parquet::file::reader::Length;
 use parquet::file::serialized_reader::SerializedPageReader;
+
+use satdata_format::shard::RowGroupBytes;
 
 use super::block::Lists;
 
@@ -69,9 +70,9 @@ impl Blobs {
     }
 }
 
-/// An open shard file for the column chunks of one row group.
+/// The column chunks of one row group, read from its shard in one piece.
 pub(crate) struct RowGroupFile<'a> {
-    file: Arc<File>,
+    bytes: Arc<RowGroupBytes>,
     len: u64,
     meta: &'a ParquetMetaData,
     group: usize,
@@ -79,19 +80,17 @@ pub(crate) struct RowGroupFile<'a> {
 }
 
 impl<'a> RowGroupFile<'a> {
-    /// Opens `path` for row group `group` of `meta`.
-    pub(crate) fn open(
-        path: &Path,
+    /// Reads row group `group` of `meta` from `bytes` (which must hold the columns read).
+    pub(crate) fn new(
+        bytes: RowGroupBytes,
         meta: &'a ParquetMetaData,
         group: usize,
     ) -> Result<RowGroupFile<'a>, String> {
-        let file = File::open(path).map_err(|e| e.to_string())?;
-        let len = file.metadata().map_err(|e| e.to_string())?.len();
         let rows = usize::try_from(meta.row_group(group).num_rows())
             .map_err(|_| "a negative row count in the footer".to_string())?;
         Ok(RowGroupFile {
-            file: Arc::new(file),
-            len,
+            len: bytes.len(),
+            bytes: Arc::new(bytes),
             meta,
             group,
             rows,
@@ -116,7 +115,7 @@ impl<'a> RowGroupFile<'a> {
                 d.max_def_level()
             ));
         }
-        let pages = SerializedPageReader::new(self.file.clone(), chunk, self.rows, None)
+        let pages = SerializedPageReader::new(self.bytes.clone(), chunk, self.rows, None)
             .map_err(|e| format!("`{column}`: {e}"))?;
         let mut reader = ColumnReaderImpl::<FixedLenByteArrayType>::new(d.clone(), Box::new(pages));
         let mut def = Vec::with_capacity(self.rows);
@@ -178,7 +177,7 @@ impl<'a> RowGroupFile<'a> {
         // The footer's level count sizes the buffers, capped so that a hostile footer cannot ask for an
         // allocation the data does not back (the buffers grow past it if the pages really hold more).
         let levels = (chunk.num_values().max(0) as usize).min(self.rows.saturating_mul(4096));
-        let pages = SerializedPageReader::new(self.file.clone(), chunk, self.rows, None)
+        let pages = SerializedPageReader::new(self.bytes.clone(), chunk, self.rows, None)
             .map_err(|e| format!("`{column}`: {e}"))?;
         let mut reader = ColumnReaderImpl::<FloatType>::new(d.clone(), Box::new(pages));
         let mut def = Vec::with_capacity(levels);

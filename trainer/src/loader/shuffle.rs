@@ -12,8 +12,8 @@
 use super::mixture::Stream;
 use super::rng::{Rng, permutation};
 
-/// Which window of which cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// Which window of which cycle (ordered as served: by cycle, then window).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct WindowKey {
     /// Cycle of the stream within the epoch.
     pub cycle: u64,
