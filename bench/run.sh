@@ -66,11 +66,12 @@ if [ "$what" = loader ]; then
     --target "$py" ./python
   echo "== satdata-trainer loader-bench (Rust), batches of 256, normalized, 4 epochs"
   "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --epochs 4 --quiet
-  # Five more runs, one JSON line each, for the summary's best-of-5 rate (as every Python stage's best pass).
+  # Five more runs, each after an untimed epoch (--warmup), one JSON line each: the summary takes the best,
+  # as every Python stage reports its best pass after an untimed one.
   runs="${CARGO_TARGET_DIR:-target}/bench-data/loader/rust-runs.jsonl"
   : > "$runs"
   for _ in 1 2 3 4 5; do
-    "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --epochs 4 --quiet --json \
+    "$bin/satdata-trainer" loader-bench "$data" --normalize quantile --epochs 4 --quiet --json --warmup \
       --no-shuffle-quality | .venv/bin/python -c 'import json, sys; print(json.dumps(json.load(sys.stdin)))' \
       >> "$runs"
   done

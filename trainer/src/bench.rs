@@ -176,6 +176,14 @@ fn episodes(loader: &Loader) -> Result<HashMap<(i64, i64), u32>, LoaderError> {
     Ok(out)
 }
 
+/// Streams one epoch of `mixture` with `options` and drops the loader: what a timed [`run`] after it finds
+/// warm (the page cache, the process's decoding threads, the allocator's free memory).
+pub fn warm_up(mixture: &Mixture, options: LoaderOptions) -> Result<(), LoaderError> {
+    let mut loader = Loader::open(mixture, options)?;
+    while loader.next_batch()?.is_some() {}
+    Ok(())
+}
+
 /// Opens `mixture` with `options` and streams `epochs` epochs; `on_batch` sees every batch (for progress).
 pub fn run(
     mixture: &Mixture,

@@ -188,6 +188,10 @@ struct BenchArgs {
     /// Also print a SHA-256 of every batch served (to compare runs; hashing slows the loop).
     #[arg(long)]
     digest: bool,
+    /// First stream one epoch untimed, with a loader of the same options (page cache, decoding threads,
+    /// allocator warm), as the read-only comparisons of `bench/run.sh loader` do.
+    #[arg(long)]
+    warmup: bool,
 }
 
 impl From<&BenchArgs> for LoaderOptions {
@@ -233,6 +237,9 @@ fn bench(a: &BenchArgs, json: bool, quiet: bool) -> anyhow::Result<()> {
         b
     };
     let mut digest = a.digest.then(satdata_trainer::bench::BatchDigest::default);
+    if a.warmup {
+        satdata_trainer::bench::warm_up(&mixture, LoaderOptions::from(a))?;
+    }
     let report = satdata_trainer::bench::run(
         &mixture,
         LoaderOptions::from(a),

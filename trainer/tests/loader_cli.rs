@@ -20,14 +20,24 @@ fn loader_bench_reports_and_counts_bad_shards() {
     let ds = satdata::shard::Dataset::open(&d).unwrap();
     let rows = ds.manifest.totals.samples;
     let path = d.to_str().unwrap();
-    let out = bench(&[path, "--json", "--batch-size", "32", "--epochs", "2"]);
+    let out = bench(&[
+        path,
+        "--json",
+        "--batch-size",
+        "32",
+        "--epochs",
+        "2",
+        "--warmup",
+    ]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // The warm-up epoch is not counted: only the two timed ones.
     assert_eq!(r["rows"], 2 * rows);
+    assert_eq!(r["stats"]["samples"], 2 * rows);
     assert!(r["rows_per_second"].as_f64().unwrap() > 0.0);
     assert!(r["same_episode_share"].as_f64().unwrap() < 0.5);
     let text = bench(&[path, "--quiet"]);

@@ -71,6 +71,37 @@ pub fn tune_allocator() {
     }
 }
 
+/// The decoding threads of every loader of the process with `threads` threads: created on first use and kept.
+/// Loaders made one after another (a PyTorch `IterableDataset` makes one per epoch) then reuse the same
+/// threads, and with them the same allocator arenas: a fresh pool per loader would leave each dead
+/// thread's arena holding up to the trim threshold of freed memory, and RSS would grow with every loader.
+fn decoding_pool(threads: usize) -> Result<Arc<rayon::ThreadPool>, LoaderError> {
+    static POOLS: std::sync::OnceLock<std::sync::Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> =
+        std::sync::OnceLock::new();
+    let pools = POOLS.get_or_init(Default::default);
+    // A poisoned lock only means another thread panicked while inserting: the map is still usable.
+    let mut pools = pools
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(p) = pools.get(&threads) {
+        return Ok(p.clone());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("satdata-loader-{i}"))
+        .build()
+        .map_err(|e| {
+            invalid(
+                "threads",
+                threads,
+                &format!("a thread count the system allows ({e})"),
+            )
+        })?;
+    let pool = Arc::new(pool);
+    pools.insert(threads, pool.clone());
+    Ok(pool)
+}
+
 /// Everything that shapes what the loader serves. `Default` gives the documented defaults.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoaderOptions {
@@ -280,17 +311,7 @@ impl Loader {
         } else {
             o.threads
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("satdata-loader-{i}"))
-            .build()
-            .map_err(|e| {
-                invalid(
-                    "threads",
-                    threads,
-                    &format!("a thread count the system allows ({e})"),
-                )
-            })?;
+        let pool = decoding_pool(threads)?;
         let datasets: Vec<OpenDataset> = pool.install(|| {
             mixture
                 .datasets
@@ -393,7 +414,7 @@ impl Loader {
             chooser: Chooser::new(&streams),
             pooled,
             shape,
-            pool: Arc::new(pool),
+            pool,
             normalizers,
             epoch_len,
             fingerprint,
