@@ -394,5 +394,73 @@ fn partial_statistics_of_three_parts_merge_to_the_single_pass_statistics() {
         .unwrap()
         .to_string();
     assert!(e.contains("cut.bin"), "{e}");
+
+    // With an exact-values budget that holds only some streams: the shortest stay exact, the others are
+    // sketched in every part alike, and the parts still merge to the single pass bit for bit.
+    let sketched = |st: &satdata::stats::dataset::DatasetStats| -> (usize, usize) {
+        let all: Vec<bool> = st
+            .normalization
+            .embodiments
+            .iter()
+            .flat_map(|e| e.joints.iter())
+            .flat_map(|j| [Some(&j.position), j.action.as_ref(), j.delta.as_ref()])
+            .flatten()
+            .map(|s| s.sketched)
+            .collect();
+        (all.iter().filter(|&&x| x).count(), all.len())
+    };
+    assert_eq!(
+        sketched(&whole).0,
+        0,
+        "the default budget holds this dataset"
+    );
+    // Room for every position (one per sample: the shortest streams) and for the shortest action stream.
+    let joints = || {
+        whole
+            .normalization
+            .embodiments
+            .iter()
+            .flat_map(|e| e.joints.iter())
+    };
+    let positions: u64 = joints().map(|j| j.position.count).sum();
+    let shortest_action = joints()
+        .filter_map(|j| j.action.as_ref().map(|a| a.count))
+        .min()
+        .unwrap();
+    let budget = positions + shortest_action;
+    let budgeted = StatsOptions {
+        exact_budget: budget,
+        ..options
+    };
+    let whole_b = compute(&datasets, &budgeted).unwrap();
+    let (n, all) = sketched(&whole_b);
+    assert!(
+        n > 0 && n + joints().count() < all,
+        "{n} of {all} streams sketched"
+    );
+    // Positions (one value per sample) are the shortest streams: they stay exact.
+    assert!(
+        whole_b
+            .normalization
+            .embodiments
+            .iter()
+            .flat_map(|e| e.joints.iter())
+            .all(|j| !j.position.sketched)
+    );
+    let parts_b: Vec<PartialStats> = (0..3)
+        .map(|i| compute_partial(&datasets, &budgeted, i, 3).unwrap())
+        .collect();
+    assert_eq!(
+        compute_from_partials(&datasets, &budgeted, parts_b).unwrap(),
+        whole_b
+    );
+    // Parts computed with another budget are refused.
+    let parts_default: Vec<PartialStats> = (0..3)
+        .map(|i| compute_partial(&datasets, &options, i, 3).unwrap())
+        .collect();
+    let e = compute_from_partials(&datasets, &budgeted, parts_default)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(&budget.to_string()), "{e}");
     std::fs::remove_dir_all(dir).ok();
 }

@@ -67,6 +67,11 @@ pub struct StatsCommand {
     /// --part and --from-partials runs must use the same value.
     #[arg(long, value_name = "VALUES", default_value_t = 1 << 20)]
     sketch_above: u64,
+    /// Values held exactly over all streams together: streams are kept exact shortest first while they fit,
+    /// the longer ones are sketched, so memory stays flat however large the datasets (about 4 bytes times
+    /// this, plus 1 MiB per sketched stream). A split run's parts must use the same value.
+    #[arg(long, value_name = "VALUES", default_value_t = 1 << 24)]
+    exact_budget: u64,
 }
 
 pub fn run(cli: &Cli, cmd: &StatsCommand, out: &Output) -> anyhow::Result<ExitCode> {
@@ -141,6 +146,7 @@ fn dataset_stats(cmd: &StatsCommand, _format: Format, _out: &Output) -> anyhow::
         &cmd.partial_out,
         &cmd.from_partials,
         cmd.sketch_above,
+        cmd.exact_budget,
     );
     anyhow::bail!(
         "statistics over datasets need the `stats` feature (polars): build with `cargo build --features stats` \
@@ -159,6 +165,7 @@ fn dataset_stats(cmd: &StatsCommand, format: Format, out: &Output) -> anyhow::Re
         by,
         allow_missing: cmd.allow_missing,
         exact_limit: cmd.sketch_above,
+        exact_budget: cmd.exact_budget,
     };
     if let (Some(part), Some(path)) = (cmd.part, &cmd.partial_out) {
         let partial = satdata::stats::dataset::compute_partial(

@@ -14,7 +14,7 @@ use polars::prelude::*;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use super::values::DEFAULT_EXACT_LIMIT;
+pub use super::values::{DEFAULT_EXACT_BUDGET, DEFAULT_EXACT_LIMIT};
 use super::values::{JointValues, ShardFile, Tally, tally};
 pub use super::{Health, StatsError, Summary};
 
@@ -179,6 +179,10 @@ pub struct StatsOptions {
     /// summarised by the streaming sketch. Bounds the memory of the value pass to about 4 bytes times
     /// this per stream, plus 1 MiB per sketched stream.
     pub exact_limit: u64,
+    /// Values held exactly over all streams: streams are kept exact shortest first while they fit (see
+    /// `stats::values::ExactPlan`), the rest are sketched. Bounds the value pass to 4 bytes times this
+    /// plus 1 MiB per sketched stream, whatever the size of the datasets.
+    pub exact_budget: u64,
 }
 
 impl Default for StatsOptions {
@@ -187,6 +191,7 @@ impl Default for StatsOptions {
             by: GroupBy::Source,
             allow_missing: false,
             exact_limit: DEFAULT_EXACT_LIMIT,
+            exact_budget: DEFAULT_EXACT_BUDGET,
         }
     }
 }
@@ -306,7 +311,9 @@ fn names(cols: &[&str]) -> Selector {
 
 /// Computes the statistics of `datasets` (one dataset or a mixture).
 pub fn compute(datasets: &[PathBuf], options: &StatsOptions) -> Result<DatasetStats, StatsError> {
-    compute_with(datasets, options, |files| tally(files, options.exact_limit))
+    compute_with(datasets, options, |files| {
+        tally(files, options.exact_limit, options.exact_budget)
+    })
 }
 
 /// The value pass of part `index` of `count` of the row groups of `datasets`, for a split run (merge the
@@ -323,7 +330,14 @@ pub fn compute_partial(
         .map(|d| self::opened(d, options, &mut missing))
         .collect::<Result<_, _>>()?;
     let files = shard_files(&opened);
-    super::partial::tally_part(&files, datasets, index, count, options.exact_limit)
+    super::partial::tally_part(
+        &files,
+        datasets,
+        index,
+        count,
+        options.exact_limit,
+        options.exact_budget,
+    )
 }
 
 /// [`compute`], with the value pass taken from the parts of a split run instead of read here: the same
@@ -334,7 +348,13 @@ pub fn compute_from_partials(
     parts: Vec<super::partial::PartialStats>,
 ) -> Result<DatasetStats, StatsError> {
     compute_with(datasets, options, |files| {
-        super::partial::merge_parts(files, datasets, parts, options.exact_limit)
+        super::partial::merge_parts(
+            files,
+            datasets,
+            parts,
+            options.exact_limit,
+            options.exact_budget,
+        )
     })
 }
 
@@ -376,7 +396,7 @@ fn compute_with(
     let files = shard_files(&opened);
     let tally = pass(&files)?;
     let health = tally.health();
-    let normalization = normalization(&opened, datasets, tally.joints, options.exact_limit);
+    let normalization = normalization(&opened, datasets, tally.joints, options);
     Ok(DatasetStats {
         datasets: datasets.iter().map(|d| d.display().to_string()).collect(),
         missing_shards: missing,
@@ -564,7 +584,7 @@ fn normalization(
     opened: &[Opened],
     datasets: &[PathBuf],
     joints: BTreeMap<(u16, u16), JointValues>,
-    exact_limit: u64,
+    options: &StatsOptions,
 ) -> Normalization {
     type Summaries = (Option<Summary>, Option<Summary>, Option<Summary>);
     let mut joints: Vec<((u16, u16), JointValues)> = joints.into_iter().collect();
@@ -609,7 +629,7 @@ fn normalization(
     Normalization {
         format: "satdata-normalization".into(),
         version: 1,
-        quantiles: quantiles_method(exact_limit, sketched),
+        quantiles: quantiles_method(options.exact_limit, options.exact_budget, sketched),
         datasets: datasets.iter().map(|d| d.display().to_string()).collect(),
         embodiments: embodiments.into_values().collect(),
     }
@@ -617,14 +637,14 @@ fn normalization(
 
 /// The `quantiles` text of the normalization file: the exact rule, and the sketch's bound when a stream
 /// was sketched (those summaries say `"sketched": true`).
-fn quantiles_method(exact_limit: u64, sketched: bool) -> String {
+fn quantiles_method(exact_limit: u64, exact_budget: u64, sketched: bool) -> String {
     if !sketched {
         return "exact: linear interpolation between order statistics (numpy's default)".into();
     }
     format!(
         "exact: linear interpolation between order statistics (numpy's default), for streams of at most \
-         {exact_limit} values; longer streams (marked sketched) estimate each order statistic within \
-         max(2^-8 |x|, 2^-134) of the exact x"
+         {exact_limit} values, the shortest first while all of them hold at most {exact_budget}; the others \
+         (marked sketched) estimate each order statistic within max(2^-8 |x|, 2^-134) of the exact x"
     )
 }
 

@@ -9,7 +9,7 @@
 //! counters, the instruction set, and the point-fill sum of each row group separately, because adding
 //! floating-point sums in another grouping would change their last bits.
 //!
-//! File layout: the 8 bytes `SATSTAT2`, a little-endian u64 header length, the header as JSON, then for each
+//! File layout: the 8 bytes `SATSTAT3`, a little-endian u64 header length, the header as JSON, then for each
 //! stream of each joint of the header, in order: its values as little-endian f32, then, for a sketched
 //! stream, its buckets (u16 bucket, u64 count, f32 smallest, f32 largest), its non-zero mantissa sums (u16
 //! exponent, i128) and its non-zero square sums (u16 exponent, i128), all little-endian.
@@ -23,9 +23,9 @@ use serde::{Deserialize, Serialize};
 
 use super::dataset::StatsError;
 use super::sketch::{BUCKETS, EXPONENTS, SQUARE_EXPONENTS, Sketch, bucket};
-use super::values::{JointValues, ShardFile, Stream, Tally, row_group};
+use super::values::{JointValues, ShardFile, Stream, Tally, exact_plan, row_group, row_groups};
 
-const MAGIC: &[u8; 8] = b"SATSTAT2";
+const MAGIC: &[u8; 8] = b"SATSTAT3";
 /// Largest header read (a bound on hostile files).
 const MAX_HEADER_BYTES: u64 = 256 << 20;
 /// Bytes of a bucket record, and of a sum record.
@@ -70,6 +70,8 @@ struct Header {
     end_group: usize,
     /// Values per stream up to which quantiles are exact.
     exact_limit: u64,
+    /// Values held exactly over all streams (the [`super::values::ExactPlan`] of the whole split).
+    exact_budget: u64,
     samples: u64,
     steps: u64,
     valid_steps: u64,
@@ -413,6 +415,7 @@ pub(super) fn tally_part(
     index: usize,
     count: usize,
     exact_limit: u64,
+    exact_budget: u64,
 ) -> Result<PartialStats, StatsError> {
     if count == 0 || index >= count {
         return Err(StatsError::Query {
@@ -420,10 +423,10 @@ pub(super) fn tally_part(
             message: format!("part {index}/{count}: expected 0 <= I < N"),
         });
     }
-    let groups: Vec<(&ShardFile<'_>, usize)> = files
-        .iter()
-        .flat_map(|f| (0..f.reader.num_row_groups()).map(move |g| (f, g)))
-        .collect();
+    let groups = row_groups(files);
+    // The plan of the whole split (every part reads the lengths of all row groups), so that each stream is
+    // exact or sketched in every part alike.
+    let plan = exact_plan(files, exact_limit, exact_budget)?;
     let (first, end) = group_range(groups.len(), index, count);
     let window = rayon::current_num_threads().max(1) * 2;
     let mut tally = Tally::default();
@@ -436,7 +439,7 @@ pub(super) fn tally_part(
         for mut part in parts {
             fills.push(part.fill);
             part.fill = 0.0;
-            tally.merge(part, exact_limit);
+            tally.merge(part, &plan, exact_limit);
         }
     }
     let header = Header {
@@ -447,6 +450,7 @@ pub(super) fn tally_part(
         first_group: first,
         end_group: end,
         exact_limit,
+        exact_budget,
         samples: tally.samples,
         steps: tally.steps,
         valid_steps: tally.valid_steps,
@@ -483,6 +487,7 @@ pub(super) fn merge_parts(
     datasets: &[PathBuf],
     mut parts: Vec<PartialStats>,
     exact_limit: u64,
+    exact_budget: u64,
 ) -> Result<Tally, StatsError> {
     let total: usize = files.iter().map(|f| f.reader.num_row_groups()).sum();
     let names: Vec<String> = datasets.iter().map(|d| d.display().to_string()).collect();
@@ -501,6 +506,7 @@ pub(super) fn merge_parts(
             "expected parts 0..{count} of one split once each, got {got:?}"
         )));
     }
+    let plan = exact_plan(files, exact_limit, exact_budget)?;
     let mut merged = Tally::default();
     for p in parts {
         let h = &p.header;
@@ -510,17 +516,19 @@ pub(super) fn merge_parts(
             || (h.first_group, h.end_group) != (first, end)
             || h.datasets != names
             || h.exact_limit != exact_limit
+            || h.exact_budget != exact_budget
         {
             return Err(bad(format!(
                 "part {}/{} was computed over {} row groups of {:?} with exact quantiles up to {} \
-                 values; these datasets have {total}, and this run's exact limit is {exact_limit}",
-                h.index, h.count, h.groups_total, h.datasets, h.exact_limit
+                 values per stream and {} in all; these datasets have {total}, and this run's limits \
+                 are {exact_limit} and {exact_budget}",
+                h.index, h.count, h.groups_total, h.datasets, h.exact_limit, h.exact_budget
             )));
         }
         let fills = h.fills.clone();
         let mut tally = p.tally;
         tally.fill = 0.0;
-        merged.merge(tally, exact_limit);
+        merged.merge(tally, &plan, exact_limit);
         for f in fills {
             merged.fill += f;
         }

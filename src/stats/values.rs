@@ -31,6 +31,116 @@ const COLUMNS: [&str; 7] = [
 
 /// Values per stream up to which quantiles are exact by default (4 MiB of f32 per stream).
 pub const DEFAULT_EXACT_LIMIT: u64 = 1 << 20;
+/// Values held exactly over all streams by default (64 MiB of f32).
+pub const DEFAULT_EXACT_BUDGET: u64 = 1 << 24;
+
+/// Which streams keep their values (exact quantiles) and which are summarised by a sketch from their first
+/// value. Decided before the value pass from an upper bound of each stream's length (one position per
+/// sample, one action and one delta per valid step of each joint, before non-finite values are dropped):
+/// streams are taken shortest first (then by embodiment, joint and kind) and kept exact while each holds at
+/// most `limit` values and all of them together at most `budget`. The plan depends only on the datasets,
+/// not on the order or the grouping of the row groups (a split run computes the same one in every part),
+/// and it bounds the value pass's memory to `4 budget` bytes plus 1 MiB per sketched stream, however large
+/// the datasets.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(super) struct ExactPlan {
+    sketched: BTreeSet<((u16, u16), u8)>,
+}
+
+/// Kinds of value, in the order of [`JointValues`]' fields.
+const POSITION: u8 = 0;
+const ACTION: u8 = 1;
+const DELTA: u8 = 2;
+
+impl ExactPlan {
+    /// The plan for streams of at most `lengths[(embodiment, joint)][kind]` values.
+    pub(super) fn new(lengths: &BTreeMap<(u16, u16), [u64; 3]>, limit: u64, budget: u64) -> Self {
+        let mut streams: Vec<(u64, (u16, u16), u8)> = lengths
+            .iter()
+            .flat_map(|(&key, n)| (0..3u8).map(move |kind| (n[kind as usize], key, kind)))
+            .collect();
+        streams.sort_unstable();
+        let mut held = 0u64;
+        let mut sketched = BTreeSet::new();
+        for (n, key, kind) in streams {
+            match held.checked_add(n) {
+                Some(total) if n <= limit && total <= budget => held = total,
+                _ => {
+                    sketched.insert((key, kind));
+                }
+            }
+        }
+        ExactPlan { sketched }
+    }
+
+    fn sketched(&self, key: (u16, u16), kind: u8) -> bool {
+        self.sketched.contains(&(key, kind))
+    }
+}
+
+/// The upper bounds of [`ExactPlan`] over row groups `groups` (read in parallel: only the embodiment, the
+/// joint indices and the action masks).
+pub(super) fn stream_lengths(
+    groups: &[(&ShardFile<'_>, usize)],
+) -> Result<BTreeMap<(u16, u16), [u64; 3]>, StatsError> {
+    const LENGTH_COLUMNS: [&str; 3] = [
+        columns::EMBODIMENT_ID,
+        columns::JOINT_INDEX,
+        columns::ACTION_MASK,
+    ];
+    let parts: Vec<BTreeMap<(u16, u16), [u64; 3]>> = groups
+        .par_iter()
+        .map(|&(f, g)| {
+            let batch = f.reader.read_row_group(g, Some(&LENGTH_COLUMNS))?;
+            let view = SampleView::new(&batch, f.reader.path());
+            let embodiment = view.primitive::<UInt16Type>(columns::EMBODIMENT_ID)?;
+            let joints = view.tags(columns::JOINT_INDEX)?;
+            let masks = view.action_mask()?;
+            let mut out: BTreeMap<(u16, u16), [u64; 3]> = BTreeMap::new();
+            for (i, mask) in masks.iter().enumerate().take(view.rows()) {
+                let valid = mask.iter().filter(|&&m| m).count() as u64;
+                for &j in joints.row(i) {
+                    let n = out.entry((embodiment.value(i), j)).or_default();
+                    n[POSITION as usize] += 1;
+                    n[ACTION as usize] += valid;
+                    n[DELTA as usize] += valid;
+                }
+            }
+            Ok(out)
+        })
+        .collect::<Result<_, StatsError>>()?;
+    let mut total: BTreeMap<(u16, u16), [u64; 3]> = BTreeMap::new();
+    for part in parts {
+        for (key, n) in part {
+            let t = total.entry(key).or_default();
+            for k in 0..3 {
+                t[k] = t[k].saturating_add(n[k]);
+            }
+        }
+    }
+    Ok(total)
+}
+
+/// The plan of every row group of `files`.
+pub(super) fn exact_plan(
+    files: &[ShardFile<'_>],
+    limit: u64,
+    budget: u64,
+) -> Result<ExactPlan, StatsError> {
+    Ok(ExactPlan::new(
+        &stream_lengths(&row_groups(files))?,
+        limit,
+        budget,
+    ))
+}
+
+/// Every (shard, row group) of `files`, in file order.
+pub(super) fn row_groups<'a, 'b>(files: &'a [ShardFile<'b>]) -> Vec<(&'a ShardFile<'b>, usize)> {
+    files
+        .iter()
+        .flat_map(|f| (0..f.reader.num_row_groups()).map(move |g| (f, g)))
+        .collect()
+}
 
 /// The values of one stream: every value while there are at most the exact limit, else a sketch.
 #[derive(Default)]
@@ -40,8 +150,8 @@ pub(super) struct Stream {
 }
 
 impl Stream {
-    /// Adds `other`'s values; past `limit` values, the stream becomes a sketch.
-    fn absorb(&mut self, other: Stream, limit: u64) {
+    /// Adds `other`'s values; a `sketched` stream (or one past `limit` values) becomes a sketch.
+    fn absorb(&mut self, other: Stream, sketched: bool, limit: u64) {
         if let Some(s) = other.sketch {
             match &mut self.sketch {
                 Some(mine) => mine.merge(&s),
@@ -51,6 +161,9 @@ impl Stream {
         match &mut self.sketch {
             Some(s) => s.add_all(&other.values),
             None => self.values.extend_from_slice(&other.values),
+        }
+        if sketched {
+            self.sketch.get_or_insert_with(Box::default);
         }
         self.settle(limit);
     }
@@ -101,13 +214,16 @@ pub(super) struct Tally {
 }
 
 impl Tally {
-    /// Appends `other` (the row groups after this one's); streams past `limit` values become sketches.
-    pub(super) fn merge(&mut self, other: Tally, limit: u64) {
+    /// Appends `other` (the row groups after this one's); the streams `plan` sketches, and any past `limit`
+    /// values, become sketches.
+    pub(super) fn merge(&mut self, other: Tally, plan: &ExactPlan, limit: u64) {
         for (key, v) in other.joints {
             let mine = self.joints.entry(key).or_default();
-            mine.position.absorb(v.position, limit);
-            mine.action.absorb(v.action, limit);
-            mine.delta.absorb(v.delta, limit);
+            mine.position
+                .absorb(v.position, plan.sketched(key, POSITION), limit);
+            mine.action
+                .absorb(v.action, plan.sketched(key, ACTION), limit);
+            mine.delta.absorb(v.delta, plan.sketched(key, DELTA), limit);
         }
         self.samples += other.samples;
         self.steps += other.steps;
@@ -156,13 +272,11 @@ pub(super) struct ShardFile<'a> {
     pub points: usize,
 }
 
-/// Reads every row group of `files` in parallel and gathers values (exact up to `limit` per stream) and
-/// health counters.
-pub(super) fn tally(files: &[ShardFile<'_>], limit: u64) -> Result<Tally, StatsError> {
-    let groups: Vec<(&ShardFile<'_>, usize)> = files
-        .iter()
-        .flat_map(|f| (0..f.reader.num_row_groups()).map(move |g| (f, g)))
-        .collect();
+/// Reads every row group of `files` in parallel and gathers values (exact for the streams of
+/// [`ExactPlan`] with `limit` and `budget`, else sketched) and health counters.
+pub(super) fn tally(files: &[ShardFile<'_>], limit: u64, budget: u64) -> Result<Tally, StatsError> {
+    let groups = row_groups(files);
+    let plan = ExactPlan::new(&stream_lengths(&groups)?, limit, budget);
     // Windows of row groups: decoded in parallel, merged in order, so that at most one window's values are
     // held twice.
     let window = rayon::current_num_threads().max(1) * 2;
@@ -173,7 +287,7 @@ pub(super) fn tally(files: &[ShardFile<'_>], limit: u64) -> Result<Tally, StatsE
             .map(|&(f, g)| row_group(f.reader, g, f.points))
             .collect::<Result<_, _>>()?;
         for part in parts {
-            total.merge(part, limit);
+            total.merge(part, &plan, limit);
         }
     }
     Ok(total)
@@ -309,6 +423,23 @@ mod tests {
         let lo = pos.floor() as usize;
         let hi = pos.ceil() as usize;
         v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+    }
+
+    #[test]
+    fn the_plan_keeps_the_shortest_streams_exact_within_the_limit_and_the_budget() {
+        let mut lengths = BTreeMap::new();
+        lengths.insert((1, 0), [10, 600, 600]);
+        lengths.insert((1, 1), [10, 300, 2_000]);
+        // Budget 1,000: 10 + 10 + 300 + 600 = 920 fit, shortest first; the second 600 and 2,000 do not.
+        let plan = ExactPlan::new(&lengths, 1_000, 1_000);
+        let exact = |k: (u16, u16), kind| !plan.sketched(k, kind);
+        assert!(exact((1, 0), POSITION) && exact((1, 1), POSITION) && exact((1, 1), ACTION));
+        // Of the two streams of 600, the first in (embodiment, joint, kind) order is kept.
+        assert!(exact((1, 0), ACTION) && !exact((1, 0), DELTA));
+        assert!(!exact((1, 1), DELTA));
+        // The per-stream limit applies on its own: 2,000 > 1,500 even with room in the budget.
+        let plan = ExactPlan::new(&lengths, 1_500, 1 << 40);
+        assert!(plan.sketched((1, 1), DELTA) && !plan.sketched((1, 0), DELTA));
     }
 
     #[test]
