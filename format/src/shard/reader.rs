@@ -125,13 +125,8 @@ impl ShardReader {
             path: self.path.clone(),
             message,
         };
+        self.check_group(index)?;
         let meta = self.metadata.metadata();
-        if index >= meta.num_row_groups() {
-            return Err(bad(format!(
-                "row group {index} does not exist ({} row groups)",
-                meta.num_row_groups()
-            )));
-        }
         let mut file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
         let file_len = file.metadata().map_err(ShardError::io(&self.path))?.len();
         let (mut start, mut end) = (u64::MAX, 0u64);
@@ -188,25 +183,39 @@ impl ShardReader {
         index: usize,
         columns: Option<&[&str]>,
     ) -> Result<RecordBatch, ShardError> {
-        if index >= self.num_row_groups() {
-            return Err(ShardError::Parquet {
-                path: self.path.clone(),
-                message: format!(
-                    "row group {index} does not exist ({} row groups)",
-                    self.num_row_groups()
-                ),
-            });
+        self.read_one_group(bytes.clone(), index, columns)
+    }
+
+    /// An error unless row group `index` exists.
+    fn check_group(&self, index: usize) -> Result<(), ShardError> {
+        if index < self.num_row_groups() {
+            return Ok(());
         }
+        Err(ShardError::Parquet {
+            path: self.path.clone(),
+            message: format!(
+                "row group {index} does not exist ({} row groups)",
+                self.num_row_groups()
+            ),
+        })
+    }
+
+    /// Row group `index` (of `columns`) as one batch, read from `input`.
+    fn read_one_group<R: ChunkReader + 'static>(
+        &self,
+        input: R,
+        index: usize,
+        columns: Option<&[&str]>,
+    ) -> Result<RecordBatch, ShardError> {
+        self.check_group(index)?;
         let rows = self.row_group_rows(index).max(1) as usize;
-        let mut reader = ParquetRecordBatchReaderBuilder::new_with_metadata(
-            bytes.clone(),
-            self.metadata.clone(),
-        )
-        .with_projection(self.mask(columns)?)
-        .with_row_groups(vec![index])
-        .with_batch_size(rows)
-        .build()
-        .map_err(ShardError::parquet(&self.path))?;
+        let mut reader =
+            ParquetRecordBatchReaderBuilder::new_with_metadata(input, self.metadata.clone())
+                .with_projection(self.mask(columns)?)
+                .with_row_groups(vec![index])
+                .with_batch_size(rows)
+                .build()
+                .map_err(ShardError::parquet(&self.path))?;
         let schema = reader.schema();
         match reader.next() {
             Some(batch) => batch.map_err(ShardError::arrow(&self.path)),
@@ -291,28 +300,9 @@ impl ShardReader {
         index: usize,
         columns: Option<&[&str]>,
     ) -> Result<RecordBatch, ShardError> {
-        if index >= self.num_row_groups() {
-            return Err(ShardError::Parquet {
-                path: self.path.clone(),
-                message: format!(
-                    "row group {index} does not exist ({} row groups)",
-                    self.num_row_groups()
-                ),
-            });
-        }
-        let rows = self.row_group_rows(index).max(1) as usize;
-        let mut reader = self
-            .builder()?
-            .with_projection(self.mask(columns)?)
-            .with_row_groups(vec![index])
-            .with_batch_size(rows)
-            .build()
-            .map_err(ShardError::parquet(&self.path))?;
-        let schema = reader.schema();
-        match reader.next() {
-            Some(batch) => batch.map_err(ShardError::arrow(&self.path)),
-            None => Ok(RecordBatch::new_empty(schema)),
-        }
+        self.check_group(index)?;
+        let file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
+        self.read_one_group(file, index, columns)
     }
 
     /// Iterates over the shard in batches of up to `batch_size` rows.
