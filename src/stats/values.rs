@@ -45,6 +45,8 @@ pub const DEFAULT_EXACT_BUDGET: u64 = 1 << 24;
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(super) struct ExactPlan {
     sketched: BTreeSet<((u16, u16), u8)>,
+    /// The length bound of each exact stream: its values are reserved once, at that size.
+    exact: BTreeMap<((u16, u16), u8), u64>,
 }
 
 /// Kinds of value, in the order of [`JointValues`]' fields.
@@ -61,20 +63,30 @@ impl ExactPlan {
             .collect();
         streams.sort_unstable();
         let mut held = 0u64;
-        let mut sketched = BTreeSet::new();
+        let (mut sketched, mut exact) = (BTreeSet::new(), BTreeMap::new());
         for (n, key, kind) in streams {
             match held.checked_add(n) {
-                Some(total) if n <= limit && total <= budget => held = total,
+                Some(total) if n <= limit && total <= budget => {
+                    held = total;
+                    exact.insert((key, kind), n);
+                }
                 _ => {
                     sketched.insert((key, kind));
                 }
             }
         }
-        ExactPlan { sketched }
+        ExactPlan { sketched, exact }
     }
 
     fn sketched(&self, key: (u16, u16), kind: u8) -> bool {
         self.sketched.contains(&(key, kind))
+    }
+
+    /// Values to reserve for stream (`key`, `kind`) when it is exact (at most the budget over all).
+    fn reserve(&self, key: (u16, u16), kind: u8) -> usize {
+        self.exact
+            .get(&(key, kind))
+            .map_or(0, |&n| usize::try_from(n).unwrap_or(0))
     }
 }
 
@@ -150,8 +162,12 @@ pub(super) struct Stream {
 }
 
 impl Stream {
-    /// Adds `other`'s values; a `sketched` stream (or one past `limit` values) becomes a sketch.
-    fn absorb(&mut self, other: Stream, sketched: bool, limit: u64) {
+    /// Adds `other`'s values; a `sketched` stream (or one past `limit` values) becomes a sketch. An exact
+    /// stream's first values reserve room for `reserve` (its length bound), so it never grows by doubling.
+    fn absorb(&mut self, other: Stream, sketched: bool, reserve: usize, limit: u64) {
+        if !sketched && self.sketch.is_none() && self.values.capacity() == 0 {
+            self.values.reserve_exact(reserve.max(other.values.len()));
+        }
         if let Some(s) = other.sketch {
             match &mut self.sketch {
                 Some(mine) => mine.merge(&s),
@@ -219,11 +235,18 @@ impl Tally {
     pub(super) fn merge(&mut self, other: Tally, plan: &ExactPlan, limit: u64) {
         for (key, v) in other.joints {
             let mine = self.joints.entry(key).or_default();
-            mine.position
-                .absorb(v.position, plan.sketched(key, POSITION), limit);
-            mine.action
-                .absorb(v.action, plan.sketched(key, ACTION), limit);
-            mine.delta.absorb(v.delta, plan.sketched(key, DELTA), limit);
+            for (kind, (mine, theirs)) in [
+                (POSITION, (&mut mine.position, v.position)),
+                (ACTION, (&mut mine.action, v.action)),
+                (DELTA, (&mut mine.delta, v.delta)),
+            ] {
+                mine.absorb(
+                    theirs,
+                    plan.sketched(key, kind),
+                    plan.reserve(key, kind),
+                    limit,
+                );
+            }
         }
         self.samples += other.samples;
         self.steps += other.steps;
