@@ -16,7 +16,8 @@
 //! Memory: the loader holds, per stream, the window being served plus `prefetch` windows being decoded, each
 //! at most `window_rows + (rows of one row group - 1)` decoded samples, plus the batch being assembled:
 //! `streams * (1 + prefetch) * (window_rows + row_group_rows) * decoded_row_bytes + batch bytes`, whatever
-//! the size of the datasets (the index it keeps is a few dozen bytes per row group).
+//! the size of the datasets, plus what grows with them: the index (a few dozen bytes per row group) and the
+//! Parquet footers of the open shards (about 9.5 KB per row group of 256 rows).
 
 pub mod batch;
 pub mod block;
