@@ -520,8 +520,8 @@ pub(super) fn merge_parts(
         {
             return Err(bad(format!(
                 "part {}/{} was computed over {} row groups of {:?} with exact quantiles up to {} \
-                 values per stream and {} in all; these datasets have {total}, and this run's limits \
-                 are {exact_limit} and {exact_budget}",
+                 values per stream and {} in all; these datasets have {total}, and this run's exact \
+                 limit is {exact_limit} with an exact budget of {exact_budget}",
                 h.index, h.count, h.groups_total, h.datasets, h.exact_limit, h.exact_budget
             )));
         }
