@@ -645,11 +645,14 @@ impl Loader {
             self.counts.iter_mut().for_each(|c| *c = 0);
             self.counts_pos = 0;
         }
-        while self.counts_pos < pos {
-            let s = self.chooser.choose(seed, epoch, self.counts_pos);
-            self.counts[s] += 1;
-            self.counts_pos += 1;
-        }
+        count_draws(
+            &self.chooser,
+            seed,
+            epoch,
+            &mut self.counts,
+            self.counts_pos..pos,
+        );
+        self.counts_pos = self.counts_pos.max(pos);
         let s = self.chooser.choose(seed, epoch, pos);
         let k = self.counts[s];
         self.counts[s] += 1;
@@ -681,6 +684,16 @@ impl Loader {
         )
     }
 
+    /// The layout of the cycle holding stream-local sample `k` of stream `s` in `epoch`, and the key of
+    /// the window holding it.
+    fn window_of(&self, epoch: u64, s: usize, k: u64) -> (CycleLayout, WindowKey) {
+        let rows = self.streams[s].rows.max(1);
+        let cycle = k / rows;
+        let layout = self.new_layout(epoch, s, cycle);
+        let (window, _) = layout.locate(k % rows);
+        (layout, WindowKey { cycle, window })
+    }
+
     /// Per stream, the window holding the last sample that this rank and worker serves from it in the
     /// current epoch and plan (`None`: it serves none). Found by walking the chooser's draws up to the part's
     /// last position, once per epoch or plan. A padded part that wraps around to the plan's start is
@@ -709,10 +722,7 @@ impl Loader {
                 let (mut counts, mut cursor) = (vec![0u64; n], 0u64);
                 for j in 0..served {
                     let p = self.plan.position(first + j);
-                    while cursor < p {
-                        counts[self.chooser.choose(o.seed, self.epoch, cursor)] += 1;
-                        cursor += 1;
-                    }
+                    count_draws(&self.chooser, o.seed, self.epoch, &mut counts, cursor..p);
                     let s = self.chooser.choose(o.seed, self.epoch, p);
                     last_local[s] = Some(counts[s]);
                     counts[s] += 1;
@@ -721,13 +731,7 @@ impl Loader {
             }
         }
         (0..n)
-            .map(|s| {
-                let k = last_local[s]?;
-                let rows = self.streams[s].rows.max(1);
-                let cycle = k / rows;
-                let (window, _) = self.new_layout(self.epoch, s, cycle).locate(k % rows);
-                Some(WindowKey { cycle, window })
-            })
+            .map(|s| Some(self.window_of(self.epoch, s, last_local[s]?).1))
             .collect()
     }
 
@@ -754,18 +758,13 @@ impl Loader {
             if self.pooled {
                 starts[0] = start;
             } else {
-                for p in 0..start {
-                    starts[self.chooser.choose(o.seed, epoch, p)] += 1;
-                }
+                count_draws(&self.chooser, o.seed, epoch, &mut starts, 0..start);
             }
             self.ahead_starts = Some((epoch, starts));
         }
         let k = self.ahead_starts.as_ref().map_or(0, |(_, v)| v[s]);
-        let rows = self.streams[s].rows.max(1);
-        let cycle = k / rows;
-        let layout = Arc::new(self.new_layout(epoch, s, cycle));
-        let (window, _) = layout.locate(k % rows);
-        let key = WindowKey { cycle, window };
+        let (layout, key) = self.window_of(epoch, s, k);
+        let layout = Arc::new(layout);
         let job = self.spawn_window(s, epoch, &layout, key);
         self.ahead[s] = Some(Ahead {
             epoch,
@@ -950,6 +949,20 @@ impl Loader {
                 Ok(None)
             }
         }
+    }
+}
+
+/// Adds to `counts[s]` the draws of stream `s` at epoch positions `positions` (the mixture's stream choice
+/// of each position).
+fn count_draws(
+    chooser: &Chooser,
+    seed: u64,
+    epoch: u64,
+    counts: &mut [u64],
+    positions: std::ops::Range<u64>,
+) {
+    for p in positions {
+        counts[chooser.choose(seed, epoch, p)] += 1;
     }
 }
 
