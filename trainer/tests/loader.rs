@@ -996,25 +996,46 @@ fn row_groups_read_in_one_piece_equal_the_file_reads() {
     assert!(r.num_row_groups() > 1);
     let some = ["sample_id", "actions", "points"];
     for g in 0..r.num_row_groups() {
+        let footer = r.row_group_footer(g).unwrap();
+        assert_eq!((footer.index(), footer.rows()), (g, r.row_group_rows(g)));
+        // The footer rebuilt from the reader's compact index reads what the parquet crate reads through
+        // the whole footer of the file.
+        let direct = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(
+            std::fs::File::open(&shard).unwrap(),
+        )
+        .unwrap()
+        .with_row_groups(vec![g])
+        .with_batch_size(r.row_group_rows(g) as usize)
+        .build()
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+        assert_eq!(direct, r.read_row_group(g, None).unwrap());
         let all = r.row_group_bytes(g, None).unwrap();
         assert_eq!(
-            r.read_row_group_from(&all, g, None).unwrap(),
+            r.read_row_group_from(&all, &footer, None).unwrap(),
             r.read_row_group(g, None).unwrap()
         );
         let part = r.row_group_bytes(g, Some(&some)).unwrap();
         assert_eq!(
-            r.read_row_group_from(&part, g, Some(&some)).unwrap(),
+            r.read_row_group_from(&part, &footer, Some(&some)).unwrap(),
             r.read_row_group(g, Some(&some)).unwrap()
         );
     }
     // A column whose chunk was not read is an error, not a misread or a panic.
     let first = r.row_group_bytes(0, Some(&["sample_id"])).unwrap();
     let err = r
-        .read_row_group_from(&first, 0, Some(&["instruction"]))
+        .read_row_group_from(
+            &first,
+            &r.row_group_footer(0).unwrap(),
+            Some(&["instruction"]),
+        )
         .unwrap_err()
         .to_string();
     assert!(err.contains("outside the row group's bytes"), "{err}");
-    assert!(r.read_row_group_from(&first, 999, None).is_err());
+    assert!(r.row_group_footer(999).is_err());
+    assert!(r.row_group_bytes(999, None).is_err());
     // A shard truncated after its footer was read: the error names the file.
     let bytes = std::fs::read(&shard).unwrap();
     std::fs::write(&shard, &bytes[..bytes.len() / 2]).unwrap();

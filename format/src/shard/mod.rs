@@ -21,7 +21,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 pub use manifest::{Manifest, ShardEntry};
-pub use reader::{Dataset, RowGroupBytes, ShardReader};
+pub use reader::{Dataset, RowGroupBytes, RowGroupFooter, ShardReader};
 pub use schema::{SchemaDef, ShapeParams};
 pub use view::SampleView;
 pub use writer::{ShardWriter, ShardWriterOptions};

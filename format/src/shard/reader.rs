@@ -4,16 +4,23 @@
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, Weak};
 
 use bytes::Bytes;
 
 use arrow_array::{RecordBatch, RecordBatchReader};
-use arrow_schema::SchemaRef;
+use arrow_schema::{Schema, SchemaRef};
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{
-    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
+    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReader,
+    ParquetRecordBatchReaderBuilder,
+};
+use parquet::basic::Compression;
+use parquet::file::metadata::{
+    ColumnChunkMetaData, FileMetaData, ParquetMetaData, ParquetStatisticsPolicy, RowGroupMetaData,
 };
 use parquet::file::reader::{ChunkReader, Length};
+use parquet::schema::types::{SchemaDescPtr, SchemaDescriptor};
 
 use super::ShardError;
 use super::manifest::Manifest;
@@ -56,9 +63,57 @@ impl Dataset {
 
 /// One Parquet shard. The reader may be shared between threads: each read opens its own file handle
 /// (handles cloned from one `File` share a seek position, which would interleave concurrent reads).
+///
+/// It keeps a compact index of the footer rather than the parsed footer: per column chunk its byte range,
+/// codec and whether it starts with a dictionary page (24 bytes, where Parquet's `ColumnChunkMetaData` takes
+/// 424), and builds one row group's metadata when that row group is read. An open reader therefore costs
+/// about 0.6 KB per row group of 23 columns instead of 10 KB, so readers for terabytes of shards stay small.
 pub struct ShardReader {
     path: PathBuf,
+    /// The footer's file-level part: version, writer, Parquet schema (no row groups, no key-value pairs).
+    file: FileMetaData,
+    /// The Arrow schema stored in the shard.
+    schema: SchemaRef,
+    /// Rows of each row group.
+    group_rows: Vec<u64>,
+    /// Column chunks, row group after row group (`group * columns + column`).
+    chunks: Vec<ChunkPlace>,
+}
+
+/// Where one column chunk lies in its shard and how it is compressed: all that reading it needs.
+#[derive(Clone, Copy)]
+struct ChunkPlace {
+    /// Its first byte: the dictionary page's, or else the first data page's.
+    start: u64,
+    /// Its compressed length in bytes.
+    len: u64,
+    compression: Compression,
+    /// Whether it starts with a dictionary page.
+    dictionary: bool,
+}
+
+/// One row group's footer: a Parquet footer whose only row group (index 0) is that row group. Readers that
+/// decode column chunks themselves take its [`RowGroupFooter::parquet`] metadata.
+#[derive(Clone)]
+pub struct RowGroupFooter {
     metadata: ArrowReaderMetadata,
+    /// The row group's index in its shard.
+    index: usize,
+}
+
+impl RowGroupFooter {
+    /// The footer, with this row group as row group 0.
+    pub fn parquet(&self) -> &ParquetMetaData {
+        self.metadata.metadata()
+    }
+    /// The row group's index in its shard.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+    /// Its rows.
+    pub fn rows(&self) -> u64 {
+        self.parquet().row_group(0).num_rows().max(0) as u64
+    }
 }
 
 /// The column chunks of one row group, read from their shard with one positioned read: Parquet's page
@@ -112,7 +167,151 @@ impl ChunkReader for RowGroupBytes {
     }
 }
 
+/// The schemas of the open shards, each kept once: a dataset's shards have one schema, which costs about
+/// 12 KB (Arrow and Parquet forms) and would otherwise be held once per shard.
+fn shared_schema(schema: SchemaRef, descr: SchemaDescPtr) -> (SchemaRef, SchemaDescPtr) {
+    type Known = Vec<(Weak<Schema>, Weak<SchemaDescriptor>)>;
+    static KNOWN: Mutex<Known> = Mutex::new(Vec::new());
+    let mut known = KNOWN.lock().unwrap_or_else(|e| e.into_inner());
+    known.retain(|(a, b)| a.strong_count() > 0 && b.strong_count() > 0);
+    for (a, b) in known.iter() {
+        if let (Some(a), Some(b)) = (a.upgrade(), b.upgrade())
+            && a == schema
+            && b == descr
+        {
+            return (a, b);
+        }
+    }
+    known.push((Arc::downgrade(&schema), Arc::downgrade(&descr)));
+    (schema, descr)
+}
+
 impl ShardReader {
+    /// Opens a shard and reads its footer into the compact index.
+    pub fn open(path: &Path) -> Result<ShardReader, ShardError> {
+        let file = File::open(path).map_err(ShardError::io(path))?;
+        // Statistics are never read back: leave them undecoded.
+        let options = ArrowReaderOptions::new()
+            .with_column_stats_policy(ParquetStatisticsPolicy::SkipAll)
+            .with_size_stats_policy(ParquetStatisticsPolicy::SkipAll)
+            .with_encoding_stats_policy(ParquetStatisticsPolicy::SkipAll);
+        let full = ArrowReaderMetadata::load(&file, options).map_err(ShardError::parquet(path))?;
+        let meta = full.metadata();
+        let columns = meta.file_metadata().schema_descr().num_columns();
+        let mut group_rows = Vec::with_capacity(meta.num_row_groups());
+        let mut chunks = Vec::with_capacity(meta.num_row_groups().saturating_mul(columns));
+        for (g, group) in meta.row_groups().iter().enumerate() {
+            let rows = u64::try_from(group.num_rows()).map_err(|_| ShardError::Parquet {
+                path: path.to_path_buf(),
+                message: format!("row group {g}: {} rows in the footer", group.num_rows()),
+            })?;
+            group_rows.push(rows);
+            for chunk in group.columns() {
+                let (start, len) = chunk.byte_range();
+                chunks.push(ChunkPlace {
+                    start,
+                    len,
+                    compression: chunk.compression(),
+                    dictionary: chunk.dictionary_page_offset().is_some(),
+                });
+            }
+        }
+        let f = meta.file_metadata();
+        let (schema, descr) = shared_schema(full.schema().clone(), f.schema_descr_ptr());
+        let file_level = FileMetaData::new(
+            f.version(),
+            f.num_rows(),
+            f.created_by().map(str::to_string),
+            None,
+            descr,
+            f.column_orders().cloned(),
+        );
+        Ok(ShardReader {
+            path: path.to_path_buf(),
+            file: file_level,
+            schema,
+            group_rows,
+            chunks,
+        })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The Arrow schema stored in the shard.
+    pub fn schema(&self) -> &SchemaRef {
+        &self.schema
+    }
+
+    /// Rows in the shard.
+    pub fn num_rows(&self) -> u64 {
+        self.file.num_rows().max(0) as u64
+    }
+
+    /// Row groups in the shard.
+    pub fn num_row_groups(&self) -> usize {
+        self.group_rows.len()
+    }
+
+    /// Rows of one row group (0 for one that does not exist).
+    pub fn row_group_rows(&self, index: usize) -> u64 {
+        self.group_rows.get(index).copied().unwrap_or(0)
+    }
+
+    /// The column chunks of row group `index`.
+    fn group_chunks(&self, index: usize) -> Result<&[ChunkPlace], ShardError> {
+        self.check_group(index)?;
+        let columns = self.file.schema_descr().num_columns();
+        Ok(&self.chunks[index * columns..(index + 1) * columns])
+    }
+
+    /// Row group `index`'s footer, rebuilt from the index.
+    pub fn row_group_footer(&self, index: usize) -> Result<RowGroupFooter, ShardError> {
+        let chunks = self.group_chunks(index)?;
+        let rows = self.row_group_rows(index);
+        let schema = self.file.schema_descr_ptr();
+        let bad = |e: parquet::errors::ParquetError| ShardError::Parquet {
+            path: self.path.clone(),
+            message: format!("row group {index}: {e}"),
+        };
+        let signed = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
+        let columns = chunks
+            .iter()
+            .enumerate()
+            .map(|(c, place)| {
+                ColumnChunkMetaData::builder(schema.column(c))
+                    .set_compression(place.compression)
+                    .set_data_page_offset(signed(place.start))
+                    .set_dictionary_page_offset(place.dictionary.then(|| signed(place.start)))
+                    .set_total_compressed_size(signed(place.len))
+                    .build()
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(bad)?;
+        let group = RowGroupMetaData::builder(schema.clone())
+            .set_num_rows(signed(rows))
+            .set_column_metadata(columns)
+            .build()
+            .map_err(bad)?;
+        let file = FileMetaData::new(
+            self.file.version(),
+            signed(rows),
+            self.file.created_by().map(str::to_string),
+            None,
+            schema,
+            self.file.column_orders().cloned(),
+        );
+        let parquet = Arc::new(ParquetMetaData::new(file, vec![group]));
+        let metadata = ArrowReaderMetadata::try_new(
+            parquet,
+            ArrowReaderOptions::new().with_schema(self.schema.clone()),
+        )
+        .map_err(bad)?;
+        Ok(RowGroupFooter { metadata, index })
+    }
+
     /// Reads the column chunks of `columns` (all columns by default) of row group `index` in one read: the
     /// file range from the first chunk to the end of the last (chunks of other columns between them too).
     /// Every chunk must lie inside the file, so the read is at most the file's size.
@@ -125,17 +324,18 @@ impl ShardReader {
             path: self.path.clone(),
             message,
         };
-        self.check_group(index)?;
-        let meta = self.metadata.metadata();
+        let chunks = self.group_chunks(index)?;
+        let descr = self.file.schema_descr();
         let mut file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
         let file_len = file.metadata().map_err(ShardError::io(&self.path))?.len();
         let (mut start, mut end) = (u64::MAX, 0u64);
-        for chunk in meta.row_group(index).columns() {
-            let root = chunk.column_descr().path().parts().first();
+        for (c, place) in chunks.iter().enumerate() {
+            let column = descr.column(c);
+            let root = column.path().parts().first();
             if columns.is_some_and(|c| !root.is_some_and(|r| c.contains(&r.as_str()))) {
                 continue;
             }
-            let (a, len) = chunk.byte_range();
+            let (a, len) = (place.start, place.len);
             let b = a
                 .checked_add(len)
                 .filter(|&b| b <= file_len)
@@ -143,7 +343,7 @@ impl ShardReader {
                     bad(format!(
                         "row group {index}: column `{}` claims bytes {a}..+{len} of a {file_len}-byte \
                          file",
-                        chunk.column_path()
+                        column.path()
                     ))
                 })?;
             start = start.min(a);
@@ -175,15 +375,15 @@ impl ShardReader {
         })
     }
 
-    /// [`ShardReader::read_row_group`] from bytes [`ShardReader::row_group_bytes`] read (for `index` and
-    /// at least `columns`).
+    /// [`ShardReader::read_row_group`] from bytes [`ShardReader::row_group_bytes`] read (for the footer's
+    /// row group and at least `columns`).
     pub fn read_row_group_from(
         &self,
         bytes: &RowGroupBytes,
-        index: usize,
+        footer: &RowGroupFooter,
         columns: Option<&[&str]>,
     ) -> Result<RecordBatch, ShardError> {
-        self.read_one_group(bytes.clone(), index, columns)
+        self.read_one_group(bytes.clone(), footer, columns)
     }
 
     /// An error unless row group `index` exists.
@@ -200,22 +400,31 @@ impl ShardReader {
         })
     }
 
-    /// Row group `index` (of `columns`) as one batch, read from `input`.
+    /// A reader of the footer's row group (of `columns`), from `input`, in batches of `batch_size` rows.
+    fn group_reader<R: ChunkReader + 'static>(
+        &self,
+        input: R,
+        footer: &RowGroupFooter,
+        columns: Option<&[&str]>,
+        batch_size: usize,
+    ) -> Result<ParquetRecordBatchReader, ShardError> {
+        ParquetRecordBatchReaderBuilder::new_with_metadata(input, footer.metadata.clone())
+            .with_projection(self.mask(columns)?)
+            .with_row_groups(vec![0])
+            .with_batch_size(batch_size.max(1))
+            .build()
+            .map_err(ShardError::parquet(&self.path))
+    }
+
+    /// The footer's row group (of `columns`) as one batch, read from `input`.
     fn read_one_group<R: ChunkReader + 'static>(
         &self,
         input: R,
-        index: usize,
+        footer: &RowGroupFooter,
         columns: Option<&[&str]>,
     ) -> Result<RecordBatch, ShardError> {
-        self.check_group(index)?;
-        let rows = self.row_group_rows(index).max(1) as usize;
-        let mut reader =
-            ParquetRecordBatchReaderBuilder::new_with_metadata(input, self.metadata.clone())
-                .with_projection(self.mask(columns)?)
-                .with_row_groups(vec![index])
-                .with_batch_size(rows)
-                .build()
-                .map_err(ShardError::parquet(&self.path))?;
+        let rows = footer.rows().max(1) as usize;
+        let mut reader = self.group_reader(input, footer, columns, rows)?;
         let schema = reader.schema();
         match reader.next() {
             Some(batch) => batch.map_err(ShardError::arrow(&self.path)),
@@ -223,75 +432,21 @@ impl ShardReader {
         }
     }
 
-    /// Opens a shard and reads its footer.
-    pub fn open(path: &Path) -> Result<ShardReader, ShardError> {
-        let file = File::open(path).map_err(ShardError::io(path))?;
-        let metadata = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
-            .map_err(ShardError::parquet(path))?;
-        Ok(ShardReader {
-            path: path.to_path_buf(),
-            metadata,
-        })
-    }
-
-    /// The file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    /// The Arrow schema stored in the shard.
-    pub fn schema(&self) -> &SchemaRef {
-        self.metadata.schema()
-    }
-
-    /// The Parquet footer (row groups and their column chunks), for readers that decode column chunks
-    /// themselves.
-    pub fn parquet_metadata(&self) -> &parquet::file::metadata::ParquetMetaData {
-        self.metadata.metadata()
-    }
-
-    /// Rows in the shard.
-    pub fn num_rows(&self) -> u64 {
-        self.metadata.metadata().file_metadata().num_rows() as u64
-    }
-
-    /// Row groups in the shard.
-    pub fn num_row_groups(&self) -> usize {
-        self.metadata.metadata().num_row_groups()
-    }
-
-    /// Rows of one row group.
-    pub fn row_group_rows(&self, index: usize) -> u64 {
-        self.metadata.metadata().row_group(index).num_rows() as u64
-    }
-
     fn mask(&self, columns: Option<&[&str]>) -> Result<ProjectionMask, ShardError> {
         let Some(columns) = columns else {
             return Ok(ProjectionMask::all());
         };
-        let schema = self.schema();
         let roots = columns
             .iter()
             .map(|c| {
-                schema.index_of(c).map_err(|_| ShardError::Column {
+                self.schema.index_of(c).map_err(|_| ShardError::Column {
                     path: self.path.clone(),
                     column: (*c).to_string(),
                     message: "no such column".to_string(),
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(ProjectionMask::roots(
-            self.metadata.metadata().file_metadata().schema_descr(),
-            roots,
-        ))
-    }
-
-    fn builder(&self) -> Result<ParquetRecordBatchReaderBuilder<File>, ShardError> {
-        let file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
-        Ok(ParquetRecordBatchReaderBuilder::new_with_metadata(
-            file,
-            self.metadata.clone(),
-        ))
+        Ok(ProjectionMask::roots(self.file.schema_descr(), roots))
     }
 
     /// Reads one row group as a single batch, optionally only the named columns.
@@ -300,24 +455,37 @@ impl ShardReader {
         index: usize,
         columns: Option<&[&str]>,
     ) -> Result<RecordBatch, ShardError> {
-        self.check_group(index)?;
+        let footer = self.row_group_footer(index)?;
         let file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
-        self.read_one_group(file, index, columns)
+        self.read_one_group(file, &footer, columns)
     }
 
-    /// Iterates over the shard in batches of up to `batch_size` rows.
+    /// Iterates over the shard in batches of up to `batch_size` rows (a batch never spans two row groups).
     pub fn batches(
         &self,
         columns: Option<&[&str]>,
         batch_size: usize,
-    ) -> Result<impl Iterator<Item = Result<RecordBatch, ShardError>> + use<>, ShardError> {
+    ) -> Result<impl Iterator<Item = Result<RecordBatch, ShardError>> + use<'_>, ShardError> {
+        // Checked once here, so that a bad column name is an error before the first batch.
+        self.mask(columns)?;
+        let columns: Option<Vec<String>> =
+            columns.map(|c| c.iter().map(|s| s.to_string()).collect());
+        let groups = (0..self.num_row_groups()).map(move |g| {
+            let names: Option<Vec<&str>> = columns
+                .as_ref()
+                .map(|c| c.iter().map(String::as_str).collect());
+            let footer = self.row_group_footer(g)?;
+            let file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
+            self.group_reader(file, &footer, names.as_deref(), batch_size)
+        });
         let path = self.path.clone();
-        let reader = self
-            .builder()?
-            .with_projection(self.mask(columns)?)
-            .with_batch_size(batch_size.max(1))
-            .build()
-            .map_err(ShardError::parquet(&self.path))?;
-        Ok(reader.map(move |b| b.map_err(ShardError::arrow(&path))))
+        Ok(groups.flat_map(move |reader| {
+            let path = path.clone();
+            let batches: Box<dyn Iterator<Item = Result<RecordBatch, ShardError>>> = match reader {
+                Ok(r) => Box::new(r.map(move |b| b.map_err(ShardError::arrow(&path)))),
+                Err(e) => Box::new(std::iter::once(Err(e))),
+            };
+            batches
+        }))
     }
 }

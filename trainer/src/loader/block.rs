@@ -254,14 +254,15 @@ pub fn decode(
         wanted.push(columns::COLORS);
     }
     // A decoder bug on a hostile file must not take the process down: turn a panic into an error.
-    let (bytes, batch) = guarded(path, group, || {
+    let (bytes, footer, batch) = guarded(path, group, || {
+        let footer = reader.row_group_footer(group).map_err(|e| e.to_string())?;
         let bytes = reader
             .row_group_bytes(group, Some(&wanted))
             .map_err(|e| e.to_string())?;
         let batch = reader
-            .read_row_group_from(&bytes, group, Some(&ARROW_COLUMNS))
+            .read_row_group_from(&bytes, &footer, Some(&ARROW_COLUMNS))
             .map_err(|e| e.to_string())?;
-        Ok((bytes, batch))
+        Ok((bytes, footer, batch))
     })?;
     let at = |m: String| LoaderError::bad_shard(path, format!("row group {group}: {m}"));
     let view = SampleView::new(&batch, path);
@@ -298,7 +299,7 @@ pub fn decode(
         .collect::<Result<Vec<u8>, _>>()?;
     let frame = shape.obs_horizon * shape.points;
     let (actions, points, colors) = guarded(path, group, || {
-        let mut file = RowGroupFile::new(bytes, reader.parquet_metadata(), group)?;
+        let mut file = RowGroupFile::new(bytes, footer.parquet(), 0)?;
         let actions = file.nested_f32(columns::ACTIONS, shape.horizon)?;
         let points = file.blobs(columns::POINTS, frame * 12)?;
         let colors = if colors {
