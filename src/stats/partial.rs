@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::dataset::StatsError;
-use super::sketch::{BUCKETS, EXPONENTS, SQUARE_EXPONENTS, Sketch, bucket};
+use super::sketch::{EXPONENTS, SQUARE_EXPONENTS, Sketch, bucket};
 use super::values::{JointValues, ShardFile, Stream, Tally, exact_plan, row_group, row_groups};
 
 const MAGIC: &[u8; 8] = b"SATSTAT3";
@@ -99,7 +99,7 @@ fn stream_header(s: &Stream) -> StreamHeader {
         values: s.values.len() as u64,
         sketch: s.sketch.as_ref().map(|k| SketchHeader {
             count: k.count,
-            buckets: k.counts.iter().filter(|&&c| c > 0).count() as u64,
+            buckets: k.buckets().count() as u64,
             sums: k.sums.iter().filter(|&&c| c != 0).count() as u64,
             squares: k.squares.iter().filter(|&&c| c != 0).count() as u64,
         }),
@@ -111,13 +111,11 @@ fn write_stream(w: &mut impl Write, s: &Stream) -> std::io::Result<()> {
         w.write_all(&x.to_le_bytes())?;
     }
     let Some(k) = &s.sketch else { return Ok(()) };
-    for b in 0..BUCKETS {
-        if k.counts[b] > 0 {
-            w.write_all(&(b as u16).to_le_bytes())?;
-            w.write_all(&k.counts[b].to_le_bytes())?;
-            w.write_all(&k.low[b].to_le_bytes())?;
-            w.write_all(&k.high[b].to_le_bytes())?;
-        }
+    for (b, count, low, high) in k.buckets() {
+        w.write_all(&(b as u16).to_le_bytes())?;
+        w.write_all(&count.to_le_bytes())?;
+        w.write_all(&low.to_le_bytes())?;
+        w.write_all(&high.to_le_bytes())?;
     }
     for sums in [&k.sums, &k.squares] {
         for (i, v) in sums.iter().enumerate() {
@@ -225,7 +223,7 @@ fn read_stream(
         }
         previous = Some(b);
         total = total.saturating_add(count);
-        (k.counts[b], k.low[b], k.high[b]) = (count, low, high);
+        k.set_bucket(b, count, low, high);
     }
     if total != sh.count {
         return Ok(Err(StreamError::Count {
@@ -343,7 +341,7 @@ impl PartialStats {
                 size - 16 - header_len
             )));
         }
-        // A sketch takes 1 MiB in memory whatever its size in the file: bound their number.
+        // A sketch takes up to 1 MiB in memory whatever its size in the file: bound their number.
         let sketches = header
             .joints
             .iter()

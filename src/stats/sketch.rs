@@ -13,7 +13,10 @@
 //!
 //! The sketch is a function of the multiset of values only: merging adds counts and integer sums and takes
 //! minima and maxima, so the result does not depend on the order of the values, on the number of threads,
-//! or on how a split run cut the row groups. It holds 65,536 buckets (1 MiB) whatever the stream's length.
+//! or on how a split run cut the row groups. Its 65,536 buckets are kept in 512 pages of 128, one per sign and
+//! binary exponent, and a page is allocated when a value first falls into it: a stream of joint angles
+//! touches a few dozen exponents, so its sketch takes about 100 KB instead of the 1 MiB of all buckets, and
+//! never more than that whatever the stream's length.
 
 use super::Summary;
 
@@ -23,8 +26,14 @@ const MANTISSA_BITS: u32 = 7;
 const SHIFT: u32 = 23 - MANTISSA_BITS;
 /// Buckets.
 pub(super) const BUCKETS: usize = 1 << (32 - SHIFT);
-/// Bytes a sketch holds in memory.
-pub(super) const SKETCH_BYTES: u64 = (BUCKETS * 16 + (EXPONENTS + SQUARE_EXPONENTS) * 16) as u64;
+/// Buckets per page: those of one sign and binary exponent.
+const PAGE: usize = 1 << MANTISSA_BITS;
+/// Pages.
+const PAGES: usize = BUCKETS / PAGE;
+/// Bytes a sketch holds in memory at most (every page allocated).
+pub(super) const SKETCH_BYTES: u64 = (BUCKETS * 16
+    + PAGES * std::mem::size_of::<Option<Box<Page>>>()
+    + (EXPONENTS + SQUARE_EXPONENTS) * 16) as u64;
 /// Binary exponents of f32 values (subnormals share the lowest), for the exact sums.
 pub(super) const EXPONENTS: usize = 254;
 /// Exponents of the squares.
@@ -70,15 +79,32 @@ fn pow2(e: i32) -> f64 {
     f64::from_bits(((e + 1023) as u64) << 52)
 }
 
-/// Value statistics of one stream with bounded memory.
-#[derive(Clone, Debug, PartialEq)]
-pub(super) struct Sketch {
+/// The buckets of one sign and binary exponent.
+#[derive(Clone, Debug)]
+struct Page {
     /// Values per bucket.
-    pub counts: Vec<u64>,
+    counts: [u64; PAGE],
     /// Smallest value seen per bucket (+inf when empty).
-    pub low: Vec<f32>,
+    low: [f32; PAGE],
     /// Largest value seen per bucket (-inf when empty).
-    pub high: Vec<f32>,
+    high: [f32; PAGE],
+}
+
+impl Page {
+    fn empty() -> Box<Page> {
+        Box::new(Page {
+            counts: [0; PAGE],
+            low: [f32::INFINITY; PAGE],
+            high: [f32::NEG_INFINITY; PAGE],
+        })
+    }
+}
+
+/// Value statistics of one stream with bounded memory.
+#[derive(Clone, Debug)]
+pub(super) struct Sketch {
+    /// The pages of buckets, allocated when first used.
+    pages: Vec<Option<Box<Page>>>,
     /// Values.
     pub count: u64,
     /// Sum of the signed integer mantissas of the values of each binary exponent.
@@ -90,9 +116,7 @@ pub(super) struct Sketch {
 impl Default for Sketch {
     fn default() -> Self {
         Sketch {
-            counts: vec![0; BUCKETS],
-            low: vec![f32::INFINITY; BUCKETS],
-            high: vec![f32::NEG_INFINITY; BUCKETS],
+            pages: vec![None; PAGES],
             count: 0,
             sums: vec![0; EXPONENTS],
             squares: vec![0; SQUARE_EXPONENTS],
@@ -100,17 +124,60 @@ impl Default for Sketch {
     }
 }
 
+/// Two sketches are equal when they hold the same values: the same non-empty buckets, count and sums,
+/// whichever empty pages they allocated.
+impl PartialEq for Sketch {
+    fn eq(&self, other: &Sketch) -> bool {
+        self.count == other.count
+            && self.sums == other.sums
+            && self.squares == other.squares
+            && self.buckets().eq(other.buckets())
+    }
+}
+
 impl Sketch {
+    /// The page of bucket `k`, allocated if needed, and `k`'s place in it.
+    fn page_mut(&mut self, k: usize) -> (&mut Page, usize) {
+        let page = self.pages[k / PAGE].get_or_insert_with(Page::empty);
+        (page, k % PAGE)
+    }
+
+    /// The non-empty buckets in ascending order: (bucket, count, smallest value, largest value).
+    pub fn buckets(&self) -> impl Iterator<Item = (usize, u64, f32, f32)> + '_ {
+        self.pages.iter().enumerate().flat_map(|(p, page)| {
+            page.iter().flat_map(move |page| {
+                (0..PAGE).filter_map(move |i| {
+                    let n = page.counts[i];
+                    (n > 0).then(|| (p * PAGE + i, n, page.low[i], page.high[i]))
+                })
+            })
+        })
+    }
+
+    /// Sets bucket `k` (read back from a partial file).
+    pub fn set_bucket(&mut self, k: usize, count: u64, low: f32, high: f32) {
+        let (page, i) = self.page_mut(k);
+        (page.counts[i], page.low[i], page.high[i]) = (count, low, high);
+    }
+
+    /// Heap bytes held (pages allocated so far, the page table and the sums).
+    pub fn heap_bytes(&self) -> usize {
+        let pages = self.pages.iter().flatten().count() * std::mem::size_of::<Page>();
+        pages
+            + self.pages.len() * std::mem::size_of::<Option<Box<Page>>>()
+            + (self.sums.len() + self.squares.len()) * 16
+    }
+
     /// Adds finite values (non-finite ones are skipped).
     pub fn add_all(&mut self, values: &[f32]) {
         for &v in values {
             if !v.is_finite() {
                 continue;
             }
-            let k = bucket(v);
-            self.counts[k] += 1;
-            self.low[k] = self.low[k].min(v);
-            self.high[k] = self.high[k].max(v);
+            let (page, i) = self.page_mut(bucket(v));
+            page.counts[i] += 1;
+            page.low[i] = page.low[i].min(v);
+            page.high[i] = page.high[i].max(v);
             self.count += 1;
             let b = v.to_bits();
             let field = (b >> 23) & 0xFF;
@@ -129,12 +196,11 @@ impl Sketch {
 
     /// Adds the values of `other`.
     pub fn merge(&mut self, other: &Sketch) {
-        for k in 0..BUCKETS {
-            if other.counts[k] > 0 {
-                self.counts[k] = self.counts[k].wrapping_add(other.counts[k]);
-                self.low[k] = self.low[k].min(other.low[k]);
-                self.high[k] = self.high[k].max(other.high[k]);
-            }
+        for (k, n, low, high) in other.buckets() {
+            let (page, i) = self.page_mut(k);
+            page.counts[i] = page.counts[i].wrapping_add(n);
+            page.low[i] = page.low[i].min(low);
+            page.high[i] = page.high[i].max(high);
         }
         self.count = self.count.wrapping_add(other.count);
         for (a, b) in self.sums.iter_mut().zip(&other.sums) {
@@ -150,11 +216,7 @@ impl Sketch {
         let mut out = Vec::with_capacity(ranks.len());
         let mut below = 0u64;
         let mut next = ranks.iter().peekable();
-        for k in 0..BUCKETS {
-            let n = self.counts[k];
-            if n == 0 {
-                continue;
-            }
+        for (k, n, low, high) in self.buckets() {
             while let Some(&&r) = next.peek() {
                 if r >= below + n {
                     break;
@@ -162,7 +224,7 @@ impl Sketch {
                 let lo = f64::from(unordered((k as u32) << SHIFT));
                 let hi = f64::from(unordered(((k as u32) << SHIFT) | ((1 << SHIFT) - 1)));
                 let middle = (lo + hi) / 2.0;
-                out.push(middle.clamp(f64::from(self.low[k]), f64::from(self.high[k])));
+                out.push(middle.clamp(f64::from(low), f64::from(high)));
                 next.next();
             }
             below += n;
@@ -227,8 +289,8 @@ impl Sketch {
         if n == 0 {
             return None;
         }
-        let first = self.counts.iter().position(|&c| c > 0)?;
-        let last = self.counts.iter().rposition(|&c| c > 0)?;
+        let (_, _, min, _) = self.buckets().next()?;
+        let (_, _, _, max) = self.buckets().last()?;
         let (sum, squares) = self.sums();
         let mean = sum / n as f64;
         let std = if n > 1 {
@@ -239,8 +301,8 @@ impl Sketch {
         let q = self.quantiles(&[0.01, 0.5, 0.99]);
         Some(Summary {
             count: n,
-            min: f64::from(self.low[first]),
-            max: f64::from(self.high[last]),
+            min: f64::from(min),
+            max: f64::from(max),
             mean,
             std,
             q01: q[0],
@@ -319,5 +381,35 @@ mod tests {
             (c.q01, c.q50, c.q99, c.mean, c.std),
             (1.0, 1.0, 1.0, 1.0, 0.0)
         );
+    }
+
+    #[test]
+    fn pages_are_allocated_only_where_values_fall() {
+        // Joint angles in radians over [-3, 3], down to 1e-6 near zero: 2 x 22 exponents of 512.
+        let values: Vec<f32> = (0..200_000)
+            .map(|i| {
+                let x = ((i * 7919) % 200_003) as f32 / 200_003.0;
+                (x - 0.5) * 6.0
+            })
+            .chain([1e-6, -1e-6])
+            .collect();
+        let mut k = Sketch::default();
+        k.add_all(&values);
+        let pages = k.pages.iter().flatten().count();
+        assert!(pages <= 2 * 24, "{pages} pages");
+        assert!(k.heap_bytes() < 128 * 1024, "{} bytes", k.heap_bytes());
+        assert!(k.heap_bytes() as u64 <= SKETCH_BYTES);
+        // Every bucket allocated: the stated maximum.
+        let mut all = Sketch::default();
+        for p in 0..PAGES {
+            all.set_bucket(p * PAGE, 1, 0.0, 0.0);
+        }
+        assert_eq!(all.heap_bytes() as u64, SKETCH_BYTES);
+        // Empty pages do not make two sketches of the same values differ.
+        let mut a = Sketch::default();
+        a.add_all(&[1.0, 2.0]);
+        let mut b = a.clone();
+        b.page_mut(bucket(-5.0));
+        assert_eq!(a, b);
     }
 }
