@@ -161,6 +161,7 @@ impl Sketch {
     }
 
     /// Heap bytes held (pages allocated so far, the page table and the sums).
+    #[cfg(test)]
     pub fn heap_bytes(&self) -> usize {
         let pages = self.pages.iter().flatten().count() * std::mem::size_of::<Page>();
         pages
