@@ -251,8 +251,10 @@ fn opened(
 
 /// Shards per polars query. Composition and joint frequency run over groups of this many shards and are
 /// summed in Rust, so their memory is bounded by one group, not by the dataset (a query over every shard
-/// at once holds the exploded joint columns of the whole dataset: 1.7 GB at 20 GB of shards).
-const SHARDS_PER_QUERY: usize = 4;
+/// at once holds the exploded joint columns of the whole dataset: 1.7 GB at 20 GB of shards). One shard
+/// per query is as fast as four on the scale datasets (540 MB shards) and holds a quarter of the memory:
+/// the stats peak RSS at 5 and 19 GB fell from 272 and 306 MiB to 157 and 171 MiB.
+const SHARDS_PER_QUERY: usize = 1;
 
 fn scan(files: &[PathBuf]) -> PolarsResult<LazyFrame> {
     let paths: Vec<PlRefPath> = files
