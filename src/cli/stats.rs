@@ -65,13 +65,13 @@ pub struct StatsCommand {
     /// by a streaming sketch (each order statistic within max(2^-8 |x|, 2^-134) of the exact one) and its
     /// values are not kept, which bounds memory to about 4 bytes times this per stream. A split run's
     /// --part and --from-partials runs must use the same value.
-    #[arg(long, value_name = "VALUES", default_value_t = satdata::stats::dataset::DEFAULT_EXACT_LIMIT)]
+    #[arg(long, value_name = "VALUES", default_value_t = satdata::stats::DEFAULT_EXACT_LIMIT)]
     sketch_above: u64,
     /// Values held exactly over all streams together: streams are kept exact shortest first while they fit,
     /// the longer ones are sketched, so memory stays flat however large the datasets (about 4 bytes times
     /// this, plus one sketch of at most 1 MiB per sketched stream). A split run's parts must use the same
     /// value.
-    #[arg(long, value_name = "VALUES", default_value_t = satdata::stats::dataset::DEFAULT_EXACT_BUDGET)]
+    #[arg(long, value_name = "VALUES", default_value_t = satdata::stats::DEFAULT_EXACT_BUDGET)]
     exact_budget: u64,
 }
 

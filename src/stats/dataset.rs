@@ -14,8 +14,8 @@ use polars::prelude::*;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use super::values::{DEFAULT_EXACT_BUDGET, DEFAULT_EXACT_LIMIT};
 use super::values::{JointValues, ShardFile, Tally, tally};
+pub use super::{DEFAULT_EXACT_BUDGET, DEFAULT_EXACT_LIMIT};
 pub use super::{Health, StatsError, Summary};
 
 use crate::codebook::{CodebookSnapshot, Embodiment, Vocabulary};

@@ -19,6 +19,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::shard::ShardError;
 
+/// Values per stream up to which quantiles are exact by default (4 MiB of f32 per stream).
+pub const DEFAULT_EXACT_LIMIT: u64 = 1 << 20;
+/// Values held exactly over all streams by default (16 MiB of f32): a dataset's joint positions stay exact
+/// up to a few GB of 30 KB samples, and the value pass's memory is flat from there on.
+pub const DEFAULT_EXACT_BUDGET: u64 = 1 << 22;
+
 /// Errors of computing dataset statistics; each names the dataset or shard file at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum StatsError {

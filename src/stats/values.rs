@@ -29,12 +29,6 @@ const COLUMNS: [&str; 7] = [
     columns::INSTRUCTION,
 ];
 
-/// Values per stream up to which quantiles are exact by default (4 MiB of f32 per stream).
-pub const DEFAULT_EXACT_LIMIT: u64 = 1 << 20;
-/// Values held exactly over all streams by default (16 MiB of f32): a dataset's joint positions stay exact
-/// up to a few GB of 30 KB samples, and the value pass's memory is flat from there on.
-pub const DEFAULT_EXACT_BUDGET: u64 = 1 << 22;
-
 /// Which streams keep their values (exact quantiles) and which are summarised by a sketch from their first
 /// value. Decided before the value pass from an upper bound of each stream's length (one position per
 /// sample, one action and one delta per valid step of each joint, before non-finite values are dropped):
