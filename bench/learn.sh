@@ -11,8 +11,9 @@
 # BATCH, LR, WARMUP, TAU (the flow-time distribution, default beta as in the shipped configs) and SEED
 # (initialisation, noise, batch order and the held-out split; the README figures are seed 0) override the
 # run's settings; MODEL = a config whose [model] is used instead of sat-d16's;
-# SKIP_INGEST=1 reuses OUT/samples; CANDLE_NUM_THREADS = candle's CPU threads, default 1 here: on a
-# machine shared with other jobs its spinning thread barrier costs twice the CPU time for no gain at d16).
+# SKIP_INGEST=1 reuses OUT/samples; CANDLE_NUM_THREADS = the threads of candle's spinning barrier pool,
+# which runs its element-wise kernels, default 1 here: on a machine shared with other jobs that barrier
+# costs twice the CPU time for no gain at d16; the matmuls follow RAYON_NUM_THREADS).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-out/learn}"
@@ -72,4 +73,6 @@ norm=()
 echo "training: $steps steps of batch $batch in $(( $(date +%s) - start )) s"
 "$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 1 > "$out/eval-k1.json"
 "$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 10 > "$out/eval-k10.json"
-python3 bench/learn_report.py "$out/run" "$out/eval-k1.json" "$out/eval-k10.json" "${data[@]}"
+"$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 10 --sample-noise 0 > "$out/eval-k10-noise0.json"
+python3 bench/learn_report.py "$out/run" "$out/eval-k1.json" "$out/eval-k10.json" "$out/eval-k10-noise0.json" \
+  "${data[@]}"

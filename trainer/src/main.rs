@@ -91,6 +91,10 @@ enum Command {
         /// Euler steps K of the sampler (default: the run's `sample_steps`).
         #[arg(long = "sample-steps")]
         sample_steps: Option<usize>,
+        /// Scale of the sampler's starting noise (default: the run's `sample_noise`, 1; 0 samples
+        /// deterministically from the noise mean).
+        #[arg(long = "sample-noise")]
+        sample_noise: Option<f32>,
     },
     /// Sample action chunks for dataset rows and write them as Parquet.
     Predict {
@@ -408,8 +412,9 @@ fn main() -> anyhow::Result<()> {
             run,
             datasets,
             sample_steps,
+            sample_noise,
         } => {
-            let report = eval_run(&run, &datasets, sample_steps, &device)
+            let report = eval_run(&run, &datasets, sample_steps, sample_noise, &device)
                 .with_context(|| format!("evaluating {}", run.display()))?;
             if cli.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);

@@ -254,7 +254,7 @@ fn sampler_runs_with_one_and_ten_steps() {
     let batch = stack(&[&a, &b]).unwrap();
     let mb = ModelBatch::from_host(&batch, cfg.points, &dev).unwrap();
     for k in [1, 10] {
-        let out = model.sample(&mb, k, &mut Rng::new(1)).unwrap();
+        let out = model.sample(&mb, k, 1.0, &mut Rng::new(1)).unwrap();
         assert_eq!(out.dims(), &[2, 24, cfg.horizon]);
         let v: Vec<Vec<Vec<f32>>> = out.to_vec3().unwrap();
         assert!(
@@ -264,9 +264,35 @@ fn sampler_runs_with_one_and_ten_steps() {
         assert!(v.iter().flatten().flatten().all(|x| x.is_finite()));
     }
     // Same generator seed, same samples.
-    let x = model.sample(&mb, 3, &mut Rng::new(8)).unwrap();
-    let y = model.sample(&mb, 3, &mut Rng::new(8)).unwrap();
+    let x = model.sample(&mb, 3, 1.0, &mut Rng::new(8)).unwrap();
+    let y = model.sample(&mb, 3, 1.0, &mut Rng::new(8)).unwrap();
     assert_eq!(x.to_vec3::<f32>().unwrap(), y.to_vec3::<f32>().unwrap());
+    // Another seed, other samples; with the noise scaled to 0 the seed no longer matters, and the one-step
+    // sample is the velocity at (A_0 = 0, tau = 0).
+    let other = model.sample(&mb, 3, 1.0, &mut Rng::new(9)).unwrap();
+    assert_ne!(x.to_vec3::<f32>().unwrap(), other.to_vec3::<f32>().unwrap());
+    let zero = |seed: u64, k: usize| {
+        model
+            .sample(&mb, k, 0.0, &mut Rng::new(seed))
+            .unwrap()
+            .to_vec3::<f32>()
+            .unwrap()
+    };
+    assert_eq!(zero(8, 3), zero(9, 3));
+    let zeros = Tensor::zeros(mb.actions.dims(), candle_core::DType::F32, &dev).unwrap();
+    let v = model.velocity(&mb, &zeros, &[0.0, 0.0], None).unwrap();
+    let one_step = v
+        .broadcast_mul(&mb.token_mask.unsqueeze(2).unwrap())
+        .unwrap();
+    let diff = (one_step - model.sample(&mb, 1, 0.0, &mut Rng::new(3)).unwrap())
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    assert!(diff < 1e-6, "{diff}");
     let _ = Tensor::zeros(1, candle_core::DType::F32, &dev);
 }
 
@@ -312,12 +338,12 @@ fn relative_target_is_the_chunk_minus_the_anchor_position() {
         assert!((r - a).abs() < 1e-6, "{l_rel:?} vs {l_abs:?}");
     }
     let s_rel: Vec<Vec<Vec<f32>>> = rel
-        .sample(&mb, 2, &mut Rng::new(4))
+        .sample(&mb, 2, 1.0, &mut Rng::new(4))
         .unwrap()
         .to_vec3()
         .unwrap();
     let s_abs: Vec<Vec<Vec<f32>>> = abs
-        .sample(&mb, 2, &mut Rng::new(4))
+        .sample(&mb, 2, 1.0, &mut Rng::new(4))
         .unwrap()
         .to_vec3()
         .unwrap();

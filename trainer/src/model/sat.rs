@@ -268,18 +268,22 @@ impl Sat {
         Ok(FlowLoss { loss, per_sample })
     }
 
-    /// Euler integration of the velocity from tau = 0 (noise drawn from `rng`) to 1 in `steps` steps
-    /// (at least 1): the sampled normalized chunks [B, D_max, T] (with a relative target, the anchor
-    /// position added back), padded tokens zeroed.
+    /// Euler integration of the velocity from tau = 0 (noise drawn from `rng`, scaled by `noise`) to 1 in
+    /// `steps` steps (at least 1): the sampled normalized chunks [B, D_max, T] (with a relative target, the
+    /// anchor position added back), padded tokens zeroed. `noise` 1 starts from the training distribution
+    /// N(0, I); 0 starts every chunk at the noise mean, a deterministic sampler (the flow's image of 0).
     pub fn sample(
         &self,
         batch: &ModelBatch,
         steps: usize,
+        noise: f32,
         rng: &mut Rng,
     ) -> Result<Tensor, ModelError> {
         let (b, d, t) = batch.actions.dims3()?;
         let steps = steps.max(1);
-        let mut a = Tensor::from_vec(rng.normals(b * d * t), (b, d, t), &self.device)?;
+        let mut start = rng.normals(b * d * t);
+        start.iter_mut().for_each(|x| *x *= noise);
+        let mut a = Tensor::from_vec(start, (b, d, t), &self.device)?;
         let dt = 1.0 / steps as f64;
         let observation = self.observe(batch, None)?;
         for k in 0..steps {

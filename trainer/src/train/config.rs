@@ -36,6 +36,10 @@ pub struct TrainConfig {
     pub heldout: f64,
     /// Euler steps K of the sampler (the paper's default 10).
     pub sample_steps: usize,
+    /// Scale of the sampler's starting noise A_0: 1 (the default) draws it from N(0, I) as in training, 0
+    /// starts at the noise mean (a deterministic sampler; not in the paper).
+    #[serde(default = "unit_noise")]
+    pub sample_noise: f32,
     /// Distribution of the flow time tau in training and in `eval`'s flow loss (`uniform`, the default,
     /// or pi0's `beta`).
     #[serde(default)]
@@ -43,6 +47,10 @@ pub struct TrainConfig {
     /// AdamW settings.
     #[serde(default)]
     pub adamw: AdamWParams,
+}
+
+fn unit_noise() -> f32 {
+    1.0
 }
 
 impl Default for TrainConfig {
@@ -60,6 +68,7 @@ impl Default for TrainConfig {
             log_every: 10,
             heldout: 0.1,
             sample_steps: 10,
+            sample_noise: 1.0,
             tau_distribution: TauDistribution::Uniform,
             adamw: AdamWParams::default(),
         }

@@ -60,6 +60,8 @@ impl Acc {
 pub struct EvalReport {
     /// Euler steps used.
     pub sample_steps: usize,
+    /// Scale of the starting noise used.
+    pub sample_noise: f32,
     /// All held-out samples.
     pub overall: Metrics,
     /// By embodiment name.
@@ -124,22 +126,25 @@ pub fn sample_batch(
     model: &Sat,
     batch: &HostBatch,
     steps: usize,
+    noise: f32,
     rng: &mut Rng,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
     let mb = ModelBatch::from_host(batch, model.cfg.points, model.device())?;
-    let a = model.sample(&mb, steps, rng)?.to_vec3::<f32>()?;
+    let a = model.sample(&mb, steps, noise, rng)?.to_vec3::<f32>()?;
     Ok(a.into_iter()
         .map(|rows| rows.into_iter().flatten().collect())
         .collect())
 }
 
 /// Evaluates `model` on one epoch of `heldout`, with the mean-chunk baseline fitted on one epoch of
-/// `train` (both loaders normalize with the run's statistics).
+/// `train` (both loaders normalize with the run's statistics), sampling with `steps` Euler steps from
+/// noise scaled by `noise`.
 pub fn evaluate(
     model: &Sat,
     heldout: &mut Loader,
     train: &mut Loader,
     steps: usize,
+    noise: f32,
     seed: u64,
     tau_distribution: TauDistribution,
 ) -> Result<EvalReport, TrainError> {
@@ -157,7 +162,7 @@ pub fn evaluate(
         let host = host_batch(&b, table, heldout.normalizers())?;
         let mut raw = b.clone();
         heldout.denormalize(&mut raw)?;
-        let sampled = sample_batch(model, &host, steps, &mut sample_rng)?;
+        let sampled = sample_batch(model, &host, steps, noise, &mut sample_rng)?;
         let mb = ModelBatch::from_host(&host, model.cfg.points, model.device())?;
         let noise = flow_rng.normals(host.batch_size * host.d_max * host.horizon);
         let tau: Vec<f32> = (0..host.batch_size)
@@ -232,6 +237,7 @@ pub fn evaluate(
     }
     Ok(EvalReport {
         sample_steps: steps,
+        sample_noise: noise,
         overall: all.metrics(),
         per_embodiment: by_e.into_iter().map(|(k, v)| (k, v.metrics())).collect(),
         per_domain: by_d.into_iter().map(|(k, v)| (k, v.metrics())).collect(),

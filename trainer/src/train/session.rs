@@ -260,11 +260,13 @@ fn loader_for(
 }
 
 /// `eval`: the report on the held-out episodes of `datasets` (all of them when the datasets are not the
-/// run's own), sampling with `sample_steps` Euler steps (default: the run's `sample_steps`).
+/// run's own), sampling with `sample_steps` Euler steps from noise scaled by `sample_noise` (defaults: the
+/// run's `sample_steps` and `sample_noise`).
 pub fn eval_run(
     run_dir: &Path,
     datasets: &[PathBuf],
     sample_steps: Option<usize>,
+    sample_noise: Option<f32>,
     device: &Device,
 ) -> Result<EvalReport, TrainError> {
     let run = load_run(run_dir, device)?;
@@ -293,6 +295,7 @@ pub fn eval_run(
         &mut held,
         &mut train,
         steps,
+        sample_noise.unwrap_or(t.sample_noise),
         t.seed,
         t.tau_distribution,
     )
@@ -330,7 +333,7 @@ pub fn predict_run(
         }
         let host =
             host_batch(&b, run.cfg.model.instructions, loader.normalizers())?.select(&picked);
-        let sampled = sample_batch(&run.model, &host, t.sample_steps, &mut rng)?;
+        let sampled = sample_batch(&run.model, &host, t.sample_steps, t.sample_noise, &mut rng)?;
         let normalizers = loader.normalizers().unwrap_or_default();
         let d = b.max_joints;
         for (r, &i) in picked.iter().enumerate() {

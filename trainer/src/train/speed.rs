@@ -131,10 +131,10 @@ pub fn run(
     let mb = ModelBatch::from_host(&one, cfg.model.points, &dev)?;
     let mut latency = BTreeMap::new();
     for k in [10usize, 1] {
-        trainer.model.sample(&mb, k, &mut rng)?;
+        trainer.model.sample(&mb, k, 1.0, &mut rng)?;
         let t = Instant::now();
         for _ in 0..reps.max(1) {
-            trainer.model.sample(&mb, k, &mut rng)?;
+            trainer.model.sample(&mb, k, 1.0, &mut rng)?;
         }
         latency.insert(
             format!("K={k}"),
