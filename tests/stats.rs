@@ -352,6 +352,15 @@ fn cli_writes_normalization_tables_and_charts() {
     assert_eq!(v["stats"]["rows"], 90);
 }
 
+/// Replaces `path`'s contents through a new file renamed over it: the old file stays intact for any reader
+/// that still maps it (polars memory-maps the shards it scans, and a query that failed may still have
+/// tasks reading them; truncating the same file under such a mapping raises SIGBUS).
+fn replace(path: &Path, bytes: &[u8]) {
+    let tmp = path.with_extension("replacing");
+    std::fs::write(&tmp, bytes).unwrap();
+    std::fs::rename(&tmp, path).unwrap();
+}
+
 #[test]
 fn bad_input_names_the_file() {
     let tmp = tempfile::tempdir().unwrap();
@@ -399,10 +408,10 @@ fn bad_input_names_the_file() {
     .unwrap();
     assert_eq!(s.missing_shards.len(), 1);
     assert_eq!(s.rows, 135 - m.shards[1].rows);
-    std::fs::write(&gone, &saved).unwrap();
+    replace(&gone, &saved);
 
     // A truncated (corrupt) shard.
-    std::fs::write(&gone, &saved[..saved.len() / 2]).unwrap();
+    replace(&gone, &saved[..saved.len() / 2]);
     let err = compute(std::slice::from_ref(&ds), &opts)
         .unwrap_err()
         .to_string();
@@ -412,12 +421,12 @@ fn bad_input_names_the_file() {
     for b in &mut bad[200..1200] {
         *b ^= 0x5a;
     }
-    std::fs::write(&gone, &bad).unwrap();
+    replace(&gone, &bad);
     let err = compute(std::slice::from_ref(&ds), &opts)
         .unwrap_err()
         .to_string();
     assert!(err.contains("shard-00001.parquet"), "{err}");
-    std::fs::write(&gone, &saved).unwrap();
+    replace(&gone, &saved);
 
     // A shard written by another format version.
     let path = ds.join(&m.shards[0].file);
@@ -430,16 +439,13 @@ fn bad_input_names_the_file() {
     let mut meta = reader.schema().metadata().clone();
     meta.insert("satdata.version".to_string(), "2".to_string());
     let schema = std::sync::Arc::new(reader.schema().as_ref().clone().with_metadata(meta));
-    let mut w = parquet::arrow::ArrowWriter::try_new(
-        std::fs::File::create(&path).unwrap(),
-        schema.clone(),
-        None,
-    )
-    .unwrap();
+    let mut rewritten = Vec::new();
+    let mut w = parquet::arrow::ArrowWriter::try_new(&mut rewritten, schema.clone(), None).unwrap();
     for b in batches {
         w.write(&b.with_schema(schema.clone()).unwrap()).unwrap();
     }
     w.close().unwrap();
+    replace(&path, &rewritten);
     let err = compute(std::slice::from_ref(&ds), &opts)
         .unwrap_err()
         .to_string();

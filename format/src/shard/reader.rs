@@ -206,6 +206,15 @@ impl ShardReader {
                 message: format!("row group {g}: {} rows in the footer", group.num_rows()),
             })?;
             group_rows.push(rows);
+            if group.columns().len() != columns {
+                return Err(ShardError::Parquet {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "row group {g}: {} column chunks, the schema has {columns} columns",
+                        group.columns().len()
+                    ),
+                });
+            }
             for chunk in group.columns() {
                 let (start, len) = chunk.byte_range();
                 chunks.push(ChunkPlace {
@@ -264,7 +273,13 @@ impl ShardReader {
     fn group_chunks(&self, index: usize) -> Result<&[ChunkPlace], ShardError> {
         self.check_group(index)?;
         let columns = self.file.schema_descr().num_columns();
-        Ok(&self.chunks[index * columns..(index + 1) * columns])
+        // `open` checked that every row group has one chunk per column.
+        self.chunks
+            .get(index * columns..(index + 1) * columns)
+            .ok_or_else(|| ShardError::Parquet {
+                path: self.path.clone(),
+                message: format!("row group {index}: its column chunks are missing"),
+            })
     }
 
     /// Row group `index`'s footer, rebuilt from the index.
