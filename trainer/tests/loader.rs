@@ -1012,6 +1012,32 @@ fn row_groups_read_in_one_piece_equal_the_file_reads() {
         .unwrap()
         .unwrap();
         assert_eq!(direct, r.read_row_group(g, None).unwrap());
+        // And each column chunk keeps what readers use from the footer: byte range, value count (buffer
+        // sizes), codec and dictionary page.
+        let file =
+            parquet::file::reader::SerializedFileReader::new(std::fs::File::open(&shard).unwrap())
+                .unwrap();
+        let whole = parquet::file::reader::FileReader::metadata(&file).row_group(g);
+        let rebuilt = footer.parquet().row_group(0);
+        assert_eq!(rebuilt.num_columns(), whole.num_columns());
+        for (a, b) in rebuilt.columns().iter().zip(whole.columns()) {
+            assert_eq!(
+                (
+                    a.byte_range(),
+                    a.num_values(),
+                    a.compression(),
+                    a.dictionary_page_offset()
+                ),
+                (
+                    b.byte_range(),
+                    b.num_values(),
+                    b.compression(),
+                    b.dictionary_page_offset()
+                ),
+                "{}",
+                b.column_path()
+            );
+        }
         let all = r.row_group_bytes(g, None).unwrap();
         assert_eq!(
             r.read_row_group_from(&all, &footer, None).unwrap(),

@@ -65,9 +65,10 @@ impl Dataset {
 /// (handles cloned from one `File` share a seek position, which would interleave concurrent reads).
 ///
 /// It keeps a compact index of the footer rather than the parsed footer: per column chunk its byte range,
-/// codec and whether it starts with a dictionary page (24 bytes, where Parquet's `ColumnChunkMetaData` takes
-/// 424), and builds one row group's metadata when that row group is read. An open reader therefore costs
-/// about 0.6 KB per row group of 23 columns instead of 10 KB, so readers for terabytes of shards stay small.
+/// value count, codec and whether it starts with a dictionary page (32 bytes, where Parquet's
+/// `ColumnChunkMetaData` takes 424), and builds one row group's metadata when that row group is read. An
+/// open reader therefore costs under 1 KB per row group of 23 columns instead of 10 KB, so readers for
+/// terabytes of shards stay small.
 pub struct ShardReader {
     path: PathBuf,
     /// The footer's file-level part: version, writer, Parquet schema (no row groups, no key-value pairs).
@@ -87,6 +88,8 @@ struct ChunkPlace {
     start: u64,
     /// Its compressed length in bytes.
     len: u64,
+    /// Its value count (levels), saturated at `u32::MAX`: what readers size their buffers by.
+    values: u32,
     compression: Compression,
     /// Whether it starts with a dictionary page.
     dictionary: bool,
@@ -220,6 +223,7 @@ impl ShardReader {
                 chunks.push(ChunkPlace {
                     start,
                     len,
+                    values: u32::try_from(chunk.num_values().max(0)).unwrap_or(u32::MAX),
                     compression: chunk.compression(),
                     dictionary: chunk.dictionary_page_offset().is_some(),
                 });
@@ -301,6 +305,7 @@ impl ShardReader {
                     .set_data_page_offset(signed(place.start))
                     .set_dictionary_page_offset(place.dictionary.then(|| signed(place.start)))
                     .set_total_compressed_size(signed(place.len))
+                    .set_num_values(i64::from(place.values))
                     .build()
             })
             .collect::<Result<Vec<_>, _>>()
