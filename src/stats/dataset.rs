@@ -177,11 +177,11 @@ pub struct StatsOptions {
     pub allow_missing: bool,
     /// Values per stream (embodiment, joint, kind) up to which quantiles are exact; a longer stream is
     /// summarised by the streaming sketch. Bounds the memory of the value pass to about 4 bytes times
-    /// this per stream, plus 1 MiB per sketched stream.
+    /// this per stream, plus one sketch (at most 1 MiB) per sketched stream.
     pub exact_limit: u64,
     /// Values held exactly over all streams: streams are kept exact shortest first while they fit (see
     /// `stats::values::ExactPlan`), the rest are sketched. Bounds the value pass to 4 bytes times this
-    /// plus 1 MiB per sketched stream, whatever the size of the datasets.
+    /// plus one sketch (at most 1 MiB) per sketched stream, whatever the size of the datasets.
     pub exact_budget: u64,
 }
 

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use super::dataset::StatsError;
 use super::sketch::{EXPONENTS, SQUARE_EXPONENTS, Sketch, bucket};
-use super::values::{JointValues, ShardFile, Stream, Tally, exact_plan, row_group, row_groups};
+use super::values::{ExactPlan, JointValues, ShardFile, Stream, Tally, row_group, row_groups};
 
 const MAGIC: &[u8; 8] = b"SATSTAT3";
 /// Largest header read (a bound on hostile files).
@@ -424,7 +424,7 @@ pub(super) fn tally_part(
     let groups = row_groups(files);
     // The plan of the whole split (every part reads the lengths of all row groups), so that each stream is
     // exact or sketched in every part alike.
-    let plan = exact_plan(files, exact_limit, exact_budget)?;
+    let plan = ExactPlan::of(&groups, exact_limit, exact_budget)?;
     let (first, end) = group_range(groups.len(), index, count);
     let window = rayon::current_num_threads().max(1) * 2;
     let mut tally = Tally::default();
@@ -504,7 +504,7 @@ pub(super) fn merge_parts(
             "expected parts 0..{count} of one split once each, got {got:?}"
         )));
     }
-    let plan = exact_plan(files, exact_limit, exact_budget)?;
+    let plan = ExactPlan::of(&row_groups(files), exact_limit, exact_budget)?;
     let mut merged = Tally::default();
     for p in parts {
         let h = &p.header;

@@ -35,12 +35,12 @@ const COLUMNS: [&str; 7] = [
 /// streams are taken shortest first (then by embodiment, joint and kind) and kept exact while each holds at
 /// most `limit` values and all of them together at most `budget`. The plan depends only on the datasets,
 /// not on the order or the grouping of the row groups (a split run computes the same one in every part),
-/// and it bounds the value pass's memory to `4 budget` bytes plus 1 MiB per sketched stream, however large
-/// the datasets.
+/// and it bounds the value pass's memory to `4 budget` bytes plus one sketch (at most 1 MiB) per sketched
+/// stream, however large the datasets.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(super) struct ExactPlan {
-    sketched: BTreeSet<((u16, u16), u8)>,
-    /// The length bound of each exact stream: its values are reserved once, at that size.
+    /// The length bound of each exact stream (its values are reserved once, at that size); every other
+    /// stream is sketched.
     exact: BTreeMap<((u16, u16), u8), u64>,
 }
 
@@ -58,23 +58,27 @@ impl ExactPlan {
             .collect();
         streams.sort_unstable();
         let mut held = 0u64;
-        let (mut sketched, mut exact) = (BTreeSet::new(), BTreeMap::new());
+        let mut exact = BTreeMap::new();
         for (n, key, kind) in streams {
-            match held.checked_add(n) {
-                Some(total) if n <= limit && total <= budget => {
-                    held = total;
-                    exact.insert((key, kind), n);
-                }
-                _ => {
-                    sketched.insert((key, kind));
-                }
+            if let Some(total) = held.checked_add(n).filter(|&t| n <= limit && t <= budget) {
+                held = total;
+                exact.insert((key, kind), n);
             }
         }
-        ExactPlan { sketched, exact }
+        ExactPlan { exact }
+    }
+
+    /// The plan of row groups `groups` (all row groups of the datasets, also in a split run's part).
+    pub(super) fn of(
+        groups: &[(&ShardFile<'_>, usize)],
+        limit: u64,
+        budget: u64,
+    ) -> Result<ExactPlan, StatsError> {
+        Ok(ExactPlan::new(&stream_lengths(groups)?, limit, budget))
     }
 
     fn sketched(&self, key: (u16, u16), kind: u8) -> bool {
-        self.sketched.contains(&(key, kind))
+        !self.exact.contains_key(&(key, kind))
     }
 
     /// Values to reserve for stream (`key`, `kind`) when it is exact (at most the budget over all).
@@ -126,19 +130,6 @@ pub(super) fn stream_lengths(
         }
     }
     Ok(total)
-}
-
-/// The plan of every row group of `files`.
-pub(super) fn exact_plan(
-    files: &[ShardFile<'_>],
-    limit: u64,
-    budget: u64,
-) -> Result<ExactPlan, StatsError> {
-    Ok(ExactPlan::new(
-        &stream_lengths(&row_groups(files))?,
-        limit,
-        budget,
-    ))
 }
 
 /// Every (shard, row group) of `files`, in file order.
@@ -294,7 +285,7 @@ pub(super) struct ShardFile<'a> {
 /// [`ExactPlan`] with `limit` and `budget`, else sketched) and health counters.
 pub(super) fn tally(files: &[ShardFile<'_>], limit: u64, budget: u64) -> Result<Tally, StatsError> {
     let groups = row_groups(files);
-    let plan = ExactPlan::new(&stream_lengths(&groups)?, limit, budget);
+    let plan = ExactPlan::of(&groups, limit, budget)?;
     // Windows of row groups: decoded in parallel, merged in order, so that at most one window's values are
     // held twice.
     let window = rayon::current_num_threads().max(1) * 2;

@@ -420,16 +420,17 @@ impl ShardReader {
         })
     }
 
-    /// A reader of the footer's row group (of `columns`), from `input`, in batches of `batch_size` rows.
+    /// A reader of the footer's row group (the columns of `mask`), from `input`, in batches of `batch_size`
+    /// rows.
     fn group_reader<R: ChunkReader + 'static>(
         &self,
         input: R,
         footer: &RowGroupFooter,
-        columns: Option<&[&str]>,
+        mask: ProjectionMask,
         batch_size: usize,
     ) -> Result<ParquetRecordBatchReader, ShardError> {
         ParquetRecordBatchReaderBuilder::new_with_metadata(input, footer.metadata.clone())
-            .with_projection(self.mask(columns)?)
+            .with_projection(mask)
             .with_row_groups(vec![0])
             .with_batch_size(batch_size.max(1))
             .build()
@@ -444,7 +445,7 @@ impl ShardReader {
         columns: Option<&[&str]>,
     ) -> Result<RecordBatch, ShardError> {
         let rows = footer.rows().max(1) as usize;
-        let mut reader = self.group_reader(input, footer, columns, rows)?;
+        let mut reader = self.group_reader(input, footer, self.mask(columns)?, rows)?;
         let schema = reader.schema();
         match reader.next() {
             Some(batch) => batch.map_err(ShardError::arrow(&self.path)),
@@ -486,26 +487,23 @@ impl ShardReader {
         columns: Option<&[&str]>,
         batch_size: usize,
     ) -> Result<impl Iterator<Item = Result<RecordBatch, ShardError>> + use<'_>, ShardError> {
-        // Checked once here, so that a bad column name is an error before the first batch.
-        self.mask(columns)?;
-        let columns: Option<Vec<String>> =
-            columns.map(|c| c.iter().map(|s| s.to_string()).collect());
-        let groups = (0..self.num_row_groups()).map(move |g| {
-            let names: Option<Vec<&str>> = columns
-                .as_ref()
-                .map(|c| c.iter().map(String::as_str).collect());
-            let footer = self.row_group_footer(g)?;
-            let file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
-            self.group_reader(file, &footer, names.as_deref(), batch_size)
-        });
-        let path = self.path.clone();
-        Ok(groups.flat_map(move |reader| {
-            let path = path.clone();
-            let batches: Box<dyn Iterator<Item = Result<RecordBatch, ShardError>>> = match reader {
-                Ok(r) => Box::new(r.map(move |b| b.map_err(ShardError::arrow(&path)))),
-                Err(e) => Box::new(std::iter::once(Err(e))),
+        // Resolved once here, so that a bad column name is an error before the first batch.
+        let mask = self.mask(columns)?;
+        Ok((0..self.num_row_groups()).flat_map(move |g| {
+            let reader = self.row_group_footer(g).and_then(|footer| {
+                let file = File::open(&self.path).map_err(ShardError::io(&self.path))?;
+                self.group_reader(file, &footer, mask.clone(), batch_size)
+            });
+            // The group's batches, or the error that stopped it from being read.
+            let (batches, failed) = match reader {
+                Ok(r) => (Some(r), None),
+                Err(e) => (None, Some(Err(e))),
             };
             batches
+                .into_iter()
+                .flatten()
+                .map(|b| b.map_err(ShardError::arrow(&self.path)))
+                .chain(failed)
         }))
     }
 }

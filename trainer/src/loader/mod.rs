@@ -16,8 +16,9 @@
 //! Memory: the loader holds, per stream, the window being served plus `prefetch` windows being decoded, each
 //! at most `window_rows + (rows of one row group - 1)` decoded samples, plus the batch being assembled:
 //! `streams * (1 + prefetch) * (window_rows + row_group_rows) * decoded_row_bytes + batch bytes`, whatever
-//! the size of the datasets, plus what grows with them: the index (a few dozen bytes per row group) and the
-//! Parquet footers of the open shards (about 9.5 KB per row group of 256 rows).
+//! the size of the datasets, plus the index of the datasets, which grows with them by under a kilobyte per
+//! row group: the loader's own few dozen bytes, and the compact footer index of each open shard
+//! ([`satdata_format::shard::ShardReader`], 32 bytes per column chunk).
 
 pub mod batch;
 pub mod block;

@@ -164,12 +164,12 @@ pub fn evaluate(
         heldout.denormalize(&mut raw)?;
         let sampled = sample_batch(model, &host, steps, noise, &mut sample_rng)?;
         let mb = ModelBatch::from_host(&host, model.cfg.points, model.device())?;
-        let noise = flow_rng.normals(host.batch_size * host.d_max * host.horizon);
+        let flow_noise = flow_rng.normals(host.batch_size * host.d_max * host.horizon);
         let tau: Vec<f32> = (0..host.batch_size)
             .map(|_| tau_distribution.draw(&mut flow_rng))
             .collect();
         let flows = model
-            .flow_loss(&mb, &noise, &tau, None)?
+            .flow_loss(&mb, &flow_noise, &tau, None)?
             .per_sample
             .to_vec1::<f32>()?;
         let normalizers = heldout.normalizers().unwrap_or_default();
