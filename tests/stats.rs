@@ -1,5 +1,6 @@
 //! `satdata stats DATASET...` (feature `stats`): exact numbers on a small synthetic mixture, checked
-//! against a direct computation from satdata's own reader; charts; bad input.
+//! against a direct computation from satdata's own reader and against NumPy over pyarrow's reads; charts;
+//! bad input.
 #![cfg(feature = "stats")]
 
 mod common;
@@ -224,6 +225,82 @@ fn exact_numbers_on_a_synthetic_mixture() {
     close(h.instruction_coverage, 1.0, "instructions");
     assert_eq!(h.instructions, 2);
     assert_eq!(h.non_finite, 0);
+}
+
+/// NumPy over the shards as pyarrow reads them: every (embodiment, joint) block of positions, valid actions and
+/// their per-step deltas, computed by a tool satdata did not write (numpy's default linear quantiles, the
+/// sample standard deviation), equals satdata's exact statistics.
+const NUMPY_STATS: &str = r#"
+import json, sys, pathlib
+import numpy as np, pyarrow.parquet as pq
+blocks = {}
+for shard in sorted(pathlib.Path(sys.argv[1], "shards").glob("*.parquet")):
+    t = pq.read_table(shard, columns=["embodiment_id", "joint_index", "state", "actions", "action_mask"])
+    for e, idx, state, acts, mask in zip(*(t.column(c).to_pylist() for c in t.column_names)):
+        valid = sum(mask)
+        for k, j in enumerate(idx):
+            b = blocks.setdefault(f"{e}:{j}", ([], [], []))
+            b[0].append(state[k])
+            a = np.asarray(acts[k][:valid], dtype=np.float32)
+            b[1].extend(a.tolist())
+            b[2].extend((a[1:] - a[:-1]).tolist())
+def summary(v):
+    v = np.asarray(v, dtype=np.float64)
+    return [len(v), v.min(), v.max(), v.mean(), v.std(ddof=1), *np.quantile(v, [0.01, 0.5, 0.99])]
+print(json.dumps({k: [summary(x) for x in b] for k, b in blocks.items()}))
+"#;
+
+#[test]
+fn exact_statistics_match_numpy_over_pyarrow_reads() {
+    let Some(py) = common::python_with(&["numpy", "pyarrow"], "stats against NumPy") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a");
+    make(&a, &["xhand_right", "inspire_right"], 2, true);
+    let stats = compute(std::slice::from_ref(&a), &StatsOptions::default()).unwrap();
+    let out = std::process::Command::new(py)
+        .args(["-c", NUMPY_STATS, a.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let numpy: BTreeMap<String, Vec<Vec<f64>>> = serde_json::from_slice(&out.stdout).unwrap();
+    let mut checked = 0;
+    for e in &stats.normalization.embodiments {
+        for j in &e.joints {
+            let key = format!("{}:{}", e.id, j.index);
+            let want = &numpy[&key];
+            for (kind, (got, want)) in [Some(&j.position), j.action.as_ref(), j.delta.as_ref()]
+                .into_iter()
+                .zip(want)
+                .enumerate()
+            {
+                let got = got.unwrap_or_else(|| panic!("{key} kind {kind}: no block"));
+                assert!(!got.sketched, "{key} kind {kind} is sketched");
+                assert_eq!(got.count as f64, want[0], "{key} kind {kind} count");
+                let fields = [
+                    got.min, got.max, got.mean, got.std, got.q01, got.q50, got.q99,
+                ];
+                for (f, (g, w)) in fields.iter().zip(&want[1..]).enumerate() {
+                    assert!(
+                        (g - w).abs() <= 1e-9 * w.abs().max(1.0),
+                        "{key} kind {kind} field {f}: satdata {g}, numpy {w}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(
+        checked,
+        3 * numpy.len(),
+        "every block of NumPy's is in satdata's"
+    );
+    assert!(checked > 30, "{checked} blocks");
 }
 
 #[test]
