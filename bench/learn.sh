@@ -6,7 +6,8 @@
 #   - held-out sampled-action MSE against "predict the mean chunk" (target: < 0.5x) and "hold the state";
 #   - the training loss of every embodiment of the mixture, early vs late in the run (target: falls).
 # The held-out figures are printed twice: K = 1 Euler step (the flow's estimate of the mean chunk given the
-# observation, the point prediction compared with the two point baselines) and K = 10 (a sample).
+# observation, the point prediction compared with the two point baselines) and K = 10 (a sample), from the
+# weights' moving average (the default of eval), then from the raw weights.
 # Usage: bench/learn.sh [OUT]   (default OUT = out/learn; PROFILE = cargo profile, default fast; STEPS,
 # BATCH, LR, WARMUP, TAU (the flow-time distribution, default beta as in the shipped configs) and SEED
 # (initialisation, noise, batch order and the held-out split; the README figures are seed 0) override the
@@ -74,5 +75,10 @@ echo "training: $steps steps of batch $batch in $(( $(date +%s) - start )) s"
 "$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 1 > "$out/eval-k1.json"
 "$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 10 > "$out/eval-k10.json"
 "$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps 10 --sample-noise 0 > "$out/eval-k10-noise0.json"
+# The same samplers with the optimizer's raw weights: the moving average is passive, so these are what a run
+# without it gives.
+for k in 1 10; do
+  "$trainer" eval "$out/run" --data "${data[@]}" --json --sample-steps $k --raw-weights > "$out/eval-k$k-raw.json"
+done
 python3 bench/learn_report.py "$out/run" "$out/eval-k1.json" "$out/eval-k10.json" "$out/eval-k10-noise0.json" \
-  "${data[@]}"
+  "$out/eval-k1-raw.json" "$out/eval-k10-raw.json" "${data[@]}"

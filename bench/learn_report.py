@@ -20,8 +20,9 @@ for i, report in enumerate(reports):
     o = report["overall"]
     ratio = o["mse"] / o["mean_chunk_mse"]
     noise = report.get("sample_noise", 1.0)
-    print(f"held-out samples: {o['samples']}, K = {report['sample_steps']} Euler steps, starting noise x {noise:g}"
-          " (normalized units)" + ("" if i == 0 else ", printed beside the first, not checked"))
+    weights = {"ema": "moving-average", "raw": "raw"}.get(report.get("weights", "raw"), "?")
+    print(f"held-out samples: {o['samples']}, {weights} weights, K = {report['sample_steps']} Euler steps, "
+          f"starting noise x {noise:g} (normalized units)" + ("" if i == 0 else ", printed beside the first, not checked"))
     print(f"{'group':<22} {'samples':>7} {'mse':>8} {'hold-state':>10} {'mean-chunk':>10} {'mse/mean':>8}")
     for name, m in [("overall", o)] + sorted(report["per_embodiment"].items()):
         r = m["mse"] / m["mean_chunk_mse"] if m["mean_chunk_mse"] > 0 else float("nan")

@@ -8,7 +8,8 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use satdata_trainer::loader::{LoaderOptions, Mixture, NormalizationMode, Remainder, ShardCheck};
-use satdata_trainer::train::session::{TrainRequest, eval_run, predict_run, train};
+use satdata_trainer::train::Weights;
+use satdata_trainer::train::session::{SampleOptions, TrainRequest, eval_run, predict_run, train};
 use satdata_trainer::train::{StepStats, TrainObserver};
 
 /// Trains the Structural Action Transformer on satdata datasets.
@@ -88,13 +89,8 @@ enum Command {
         /// Dataset directories.
         #[arg(long = "data", required = true, num_args = 1..)]
         datasets: Vec<PathBuf>,
-        /// Euler steps K of the sampler (default: the run's `sample_steps`).
-        #[arg(long = "sample-steps")]
-        sample_steps: Option<usize>,
-        /// Scale of the sampler's starting noise (default: the run's `sample_noise`, 1; 0 samples
-        /// deterministically from the noise mean).
-        #[arg(long = "sample-noise")]
-        sample_noise: Option<f32>,
+        #[command(flatten)]
+        sampling: SampleArgs,
     },
     /// Sample action chunks for dataset rows and write them as Parquet.
     Predict {
@@ -109,7 +105,37 @@ enum Command {
         /// Output Parquet file.
         #[arg(long, default_value = "predictions.parquet")]
         out: PathBuf,
+        #[command(flatten)]
+        sampling: SampleArgs,
     },
+}
+
+/// How `eval` and `predict` sample.
+#[derive(Args, Debug)]
+struct SampleArgs {
+    /// Euler steps K of the sampler (default: the run's `sample_steps`).
+    #[arg(long = "sample-steps")]
+    sample_steps: Option<usize>,
+    /// Scale of the sampler's starting noise (default: the run's `sample_noise`, 1; 0 samples
+    /// deterministically from the noise mean).
+    #[arg(long = "sample-noise")]
+    sample_noise: Option<f32>,
+    /// Sample with the optimizer's raw weights instead of their moving average (`[train.ema]`).
+    #[arg(long = "raw-weights")]
+    raw_weights: bool,
+}
+
+impl SampleArgs {
+    fn options(&self) -> SampleOptions {
+        SampleOptions {
+            sample_steps: self.sample_steps,
+            sample_noise: self.sample_noise,
+            weights: match self.raw_weights {
+                true => Weights::Raw,
+                false => Weights::Ema,
+            },
+        }
+    }
 }
 
 /// Progress bar and Ctrl-C for a training run.
@@ -411,14 +437,21 @@ fn main() -> anyhow::Result<()> {
         Command::Eval {
             run,
             datasets,
-            sample_steps,
-            sample_noise,
+            sampling,
         } => {
-            let report = eval_run(&run, &datasets, sample_steps, sample_noise, &device)
+            let report = eval_run(&run, &datasets, sampling.options(), &device)
                 .with_context(|| format!("evaluating {}", run.display()))?;
             if cli.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
+                let weights = match report.weights {
+                    Weights::Ema => "moving average",
+                    Weights::Raw => "raw",
+                };
+                println!(
+                    "{weights} weights, K = {} Euler steps from noise x {}",
+                    report.sample_steps, report.sample_noise
+                );
                 println!(
                     "{:<24} {:>7} {:>9} {:>9} {:>10} {:>10} {:>12}",
                     "group", "samples", "flow", "mse", "hold-state", "mean-chunk", "mse (units)"
@@ -449,8 +482,9 @@ fn main() -> anyhow::Result<()> {
             datasets,
             rows,
             out,
+            sampling,
         } => {
-            let n = predict_run(&run, &datasets, &rows, &out, &device)
+            let n = predict_run(&run, &datasets, &rows, &out, sampling.options(), &device)
                 .with_context(|| format!("predicting with {}", run.display()))?;
             if cli.json {
                 println!("{}", serde_json::json!({"rows": n, "out": out}));

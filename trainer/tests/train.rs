@@ -11,9 +11,11 @@ use satdata::codebook::Codebook;
 use satdata::pipeline::{IngestOptions, ingest};
 use satdata::sources::synthetic::{SyntheticOptions, SyntheticSource};
 use satdata_trainer::model::Rng;
+use satdata_trainer::train::ema::{Ema, EmaParams};
 use satdata_trainer::train::optim::{AdamW, AdamWParams, learning_rate};
 use satdata_trainer::train::{
-    MemorySource, Quiet, RunConfig, StepStats, TrainObserver, Trainer, checkpoint, metrics, run,
+    MemorySource, Quiet, RunConfig, StepStats, TrainObserver, Trainer, Weights, checkpoint,
+    metrics, run,
 };
 
 #[test]
@@ -46,6 +48,62 @@ fn schedule_warms_up_then_decays_to_the_floor() {
     assert!((learning_rate(600, w, total, peak, min) - (peak + min) / 2.0).abs() < 1e-12);
     assert!((learning_rate(1100, w, total, peak, min) - min).abs() < 1e-15);
     assert!((learning_rate(5000, w, total, peak, min) - min).abs() < 1e-15);
+}
+
+#[test]
+fn ema_decay_follows_diffusion_policys_schedule() {
+    // Diffusion Policy's EMAModel.get_decay(optimization_step) with its defaults (update_after_step 0,
+    // inv_gamma 1, power 0.75, min_value 0, max_value 0.9999): step = max(0, optimization_step - 1);
+    // 0 when step <= 0, else clamp(1 - (1 + step)^-0.75). Values: 2^-0.75 = 0.59460355750,
+    // 9^-0.75 = 0.19245008973, 10000^-0.75 = 0.001.
+    let p = EmaParams::default();
+    assert_eq!((p.power, p.max_decay, p.enabled), (0.75, 0.9999, true));
+    assert_eq!(p.decay(0), 0.0);
+    assert_eq!(p.decay(1), 0.0);
+    assert!(
+        (p.decay(2) - 0.405_396_442_5).abs() < 1e-9,
+        "{}",
+        p.decay(2)
+    );
+    assert!(
+        (p.decay(9) - 0.807_549_910_3).abs() < 1e-9,
+        "{}",
+        p.decay(9)
+    );
+    assert!(
+        (p.decay(10_000) - 0.999).abs() < 1e-12,
+        "{}",
+        p.decay(10_000)
+    );
+    // Clamped to max_value once 1 - (1 + step)^-0.75 passes it (step + 1 > 10^(4 / 0.75) ~ 215,444).
+    assert_eq!(p.decay(10_000_000), 0.9999);
+}
+
+#[test]
+fn ema_moves_each_weight_towards_its_parameter() {
+    let dev = Device::Cpu;
+    let var = Var::from_tensor(&Tensor::new(&[1f32, -2.0], &dev).unwrap()).unwrap();
+    let mut ema = Ema::new(vec![("w".into(), var.clone())], EmaParams::default()).unwrap();
+    let shadow = |ema: &Ema| ema.tensors().unwrap()["w"].to_vec1::<f32>().unwrap();
+    assert_eq!(shadow(&ema), [1.0, -2.0]);
+    // The first two updates copy the parameter (decay 0), the third keeps 0.4054 of the average.
+    for (x, want) in [(3f32, [3f32, -6.0]), (5.0, [5.0, -10.0])] {
+        var.set(&Tensor::new(&[x, -2.0 * x], &dev).unwrap())
+            .unwrap();
+        ema.update().unwrap();
+        assert_eq!(shadow(&ema), want);
+    }
+    var.set(&Tensor::new(&[7f32, -14.0], &dev).unwrap())
+        .unwrap();
+    ema.update().unwrap();
+    let d = 0.405_396_442_5f64;
+    let want = 5.0 * d + 7.0 * (1.0 - d);
+    let got = shadow(&ema);
+    assert!((got[0] as f64 - want).abs() < 1e-5, "{got:?} vs {want}");
+    assert!((got[1] as f64 + 2.0 * want).abs() < 1e-5, "{got:?}");
+    assert_eq!(ema.updates, 3);
+    // The parameter itself is untouched.
+    assert_eq!(var.as_tensor().to_vec1::<f32>().unwrap(), [7.0, -14.0]);
 }
 
 fn tiny_run_config() -> RunConfig {
@@ -112,6 +170,60 @@ fn resume_continues_exactly() {
     assert!(a.join("loss.svg").exists());
     let svg = std::fs::read_to_string(a.join("loss.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.contains("flow loss"));
+
+    // The weights and their moving average end bit-identical too.
+    let (ca, cb) = (
+        checkpoint::load(&checkpoint::latest(&a).unwrap(), &dev).unwrap(),
+        checkpoint::load(&checkpoint::latest(&b).unwrap(), &dev).unwrap(),
+    );
+    assert_eq!(ca.state.ema_updates, Some(7));
+    assert_eq!(cb.state.ema_updates, Some(7));
+    let (ema_a, ema_b) = (ca.ema.as_ref().unwrap(), cb.ema.as_ref().unwrap());
+    let bits = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_eq!(ema_a.len(), ca.model.len());
+    let mut differs = false;
+    for (name, w) in &ca.model {
+        assert_eq!(bits(w), bits(&cb.model[name]), "weights {name}");
+        assert_eq!(bits(&ema_a[name]), bits(&ema_b[name]), "average {name}");
+        differs |= bits(w) != bits(&ema_a[name]);
+    }
+    assert!(
+        differs,
+        "after 7 steps the average differs from the weights"
+    );
+
+    // Loading picks the checkpoint's average or its raw weights.
+    let (name, _) = ca.model.iter().next().unwrap();
+    for (which, want) in [
+        (Weights::Ema, &ema_a[name]),
+        (Weights::Raw, &ca.model[name]),
+    ] {
+        let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
+        assert_eq!(t.load_weights_of(&ca, which).unwrap(), which);
+        let vars = t.weights().unwrap();
+        assert_eq!(bits(&vars[name]), bits(want), "{which:?}");
+    }
+}
+
+#[test]
+fn a_run_without_an_average_writes_and_evaluates_its_raw_weights() {
+    let mut cfg = tiny_run_config();
+    cfg.train.ema.enabled = false;
+    let dev = Device::Cpu;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("r");
+    let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
+    assert!(t.ema.is_none());
+    run(&mut t, &mut source(&cfg), &dir, 3, &mut Quiet).unwrap();
+    let latest = checkpoint::latest(&dir).unwrap();
+    assert!(!latest.join("ema.safetensors").exists());
+    let ck = checkpoint::load(&latest, &dev).unwrap();
+    assert!(ck.ema.is_none() && ck.state.ema_updates.is_none());
+    let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
+    assert_eq!(t.load_weights_of(&ck, Weights::Ema).unwrap(), Weights::Raw);
+    // The config file round-trips the table.
+    let back: RunConfig = toml::from_str(&cfg.to_toml()).unwrap();
+    assert!(!back.train.ema.enabled);
 }
 
 struct StopAfter(u64, u64);
@@ -275,6 +387,24 @@ fn train_eval_predict_commands() {
         String::from_utf8_lossy(&out.stderr)
     );
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["weights"], "ema");
+    let latest = std::fs::read_to_string(run_dir.join("latest")).unwrap();
+    assert!(run_dir.join(latest.trim()).join("ema.safetensors").exists());
+    let raw = trainer_cli(&[
+        "eval",
+        &s(&run_dir),
+        "--data",
+        &s(&ds),
+        "--json",
+        "--raw-weights",
+    ]);
+    assert!(raw.status.success());
+    let raw: serde_json::Value = serde_json::from_slice(&raw.stdout).unwrap();
+    assert_eq!(raw["weights"], "raw");
+    assert_ne!(
+        raw["overall"]["flow_loss"], report["overall"]["flow_loss"],
+        "the raw weights are another model than their average"
+    );
     for key in ["mse", "hold_state_mse", "mean_chunk_mse"] {
         assert!(
             report["overall"][key].as_f64().unwrap().is_finite(),

@@ -1,6 +1,7 @@
-//! Checkpoints: `RUN/checkpoints/step-NNNNNNNN/` with `model.safetensors`, `optimizer.safetensors` and
-//! `state.json` (step, random generator, loader state), written under a temporary name, fsynced and renamed;
-//! `RUN/latest` names the newest complete one and is replaced last.
+//! Checkpoints: `RUN/checkpoints/step-NNNNNNNN/` with `model.safetensors`, `optimizer.safetensors`,
+//! `ema.safetensors` (the moving average, when the run keeps one) and `state.json` (step, random generator,
+//! loader state), written under a temporary name, fsynced and renamed; `RUN/latest` names the newest
+//! complete one and is replaced last.
 
 use std::collections::HashMap;
 use std::fs;
@@ -28,6 +29,20 @@ pub struct CheckpointState {
     pub config_hash: String,
     /// Codebook hash of the data the run trains on.
     pub codebook_hash: String,
+    /// Updates of the moving average (none when the run keeps no average).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ema_updates: Option<u64>,
+}
+
+/// The tensors of a checkpoint.
+#[derive(Debug, Clone, Copy)]
+pub struct Tensors<'a> {
+    /// Model weights.
+    pub model: &'a HashMap<String, Tensor>,
+    /// Optimizer moments.
+    pub optimizer: &'a HashMap<String, Tensor>,
+    /// The moving average of the weights, when the run keeps one.
+    pub ema: Option<&'a HashMap<String, Tensor>>,
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same directory, fsync, rename.
@@ -63,12 +78,7 @@ pub fn safetensors_bytes(tensors: &HashMap<String, Tensor>) -> Result<Vec<u8>, T
 }
 
 /// Writes a checkpoint directory under `run/checkpoints/` and points `run/latest` at it.
-pub fn save(
-    run: &Path,
-    model: &HashMap<String, Tensor>,
-    optimizer: &HashMap<String, Tensor>,
-    state: &CheckpointState,
-) -> Result<PathBuf, TrainError> {
+pub fn save(run: &Path, tensors: &Tensors, state: &CheckpointState) -> Result<PathBuf, TrainError> {
     let root = run.join("checkpoints");
     fs::create_dir_all(&root).map_err(|e| TrainError::io(&root, e))?;
     let name = format!("step-{:08}", state.step);
@@ -77,11 +87,17 @@ pub fn save(
         fs::remove_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
     }
     fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
-    write_atomic(&tmp.join("model.safetensors"), &safetensors_bytes(model)?)?;
+    write_atomic(
+        &tmp.join("model.safetensors"),
+        &safetensors_bytes(tensors.model)?,
+    )?;
     write_atomic(
         &tmp.join("optimizer.safetensors"),
-        &safetensors_bytes(optimizer)?,
+        &safetensors_bytes(tensors.optimizer)?,
     )?;
+    if let Some(ema) = tensors.ema {
+        write_atomic(&tmp.join("ema.safetensors"), &safetensors_bytes(ema)?)?;
+    }
     let json = serde_json::to_vec_pretty(state).map_err(|e| TrainError::Checkpoint {
         path: tmp.clone(),
         message: e.to_string(),
@@ -111,6 +127,8 @@ pub struct Checkpoint {
     pub model: HashMap<String, Tensor>,
     /// Optimizer moments.
     pub optimizer: HashMap<String, Tensor>,
+    /// The moving average of the weights (none in a checkpoint of a run without one).
+    pub ema: Option<HashMap<String, Tensor>>,
     /// Step, generator, loader state, hashes.
     pub state: CheckpointState,
 }
@@ -137,14 +155,20 @@ pub fn load(dir: &Path, device: &Device) -> Result<Checkpoint, TrainError> {
     };
     let sp = dir.join("state.json");
     let text = fs::read(&sp).map_err(|e| TrainError::io(&sp, e))?;
-    let state = serde_json::from_slice(&text).map_err(|e| TrainError::Checkpoint {
-        path: sp.clone(),
-        message: e.to_string(),
-    })?;
+    let state: CheckpointState =
+        serde_json::from_slice(&text).map_err(|e| TrainError::Checkpoint {
+            path: sp.clone(),
+            message: e.to_string(),
+        })?;
+    let ema = match state.ema_updates {
+        Some(_) => Some(read("ema.safetensors")?),
+        None => None,
+    };
     Ok(Checkpoint {
         dir: dir.to_path_buf(),
         model: read("model.safetensors")?,
         optimizer: read("optimizer.safetensors")?,
+        ema,
         state,
     })
 }

@@ -5,6 +5,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::TrainError;
+use super::ema::EmaParams;
 use super::optim::AdamWParams;
 use crate::model::{SatConfig, TauDistribution};
 
@@ -47,6 +48,9 @@ pub struct TrainConfig {
     /// AdamW settings.
     #[serde(default)]
     pub adamw: AdamWParams,
+    /// The moving average of the weights that `eval` and `predict` use (`[train.ema]`).
+    #[serde(default)]
+    pub ema: EmaParams,
 }
 
 fn unit_noise() -> f32 {
@@ -71,6 +75,7 @@ impl Default for TrainConfig {
             sample_noise: 1.0,
             tau_distribution: TauDistribution::Uniform,
             adamw: AdamWParams::default(),
+            ema: EmaParams::default(),
         }
     }
 }

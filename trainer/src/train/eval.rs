@@ -62,6 +62,8 @@ pub struct EvalReport {
     pub sample_steps: usize,
     /// Scale of the starting noise used.
     pub sample_noise: f32,
+    /// The checkpoint's weights sampled with (`ema` or `raw`; [`super::session::eval_run`] sets it).
+    pub weights: super::Weights,
     /// All held-out samples.
     pub overall: Metrics,
     /// By embodiment name.
@@ -238,6 +240,7 @@ pub fn evaluate(
     Ok(EvalReport {
         sample_steps: steps,
         sample_noise: noise,
+        weights: super::Weights::Raw,
         overall: all.metrics(),
         per_embodiment: by_e.into_iter().map(|(k, v)| (k, v.metrics())).collect(),
         per_domain: by_d.into_iter().map(|(k, v)| (k, v.metrics())).collect(),

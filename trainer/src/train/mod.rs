@@ -2,6 +2,7 @@
 //!
 //! - [`config`]: [`RunConfig`] (`[model]` + `[train]`);
 //! - [`optim`]: AdamW, warm-up + cosine schedule, gradient clipping;
+//! - [`ema`]: the moving average of the weights that `eval` and `predict` use;
 //! - [`checkpoint`]: atomic checkpoints (weights, optimizer, generator, loader state);
 //! - [`metrics`]: `metrics.jsonl` and the SVG loss plot;
 //! - [`source`]: the [`BatchSource`] trait and an in-memory source (tests, benchmarks);
@@ -14,6 +15,7 @@
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod ema;
 pub mod eval;
 pub mod metrics;
 pub mod optim;
@@ -34,6 +36,7 @@ pub use source::{BatchSource, MemorySource};
 use crate::model::nn::sorted_vars;
 use crate::model::{HostBatch, ModelBatch, ModelError, Rng, Sat};
 use checkpoint::{Checkpoint, CheckpointState};
+use ema::Ema;
 use metrics::MetricsLine;
 use optim::{AdamW, learning_rate};
 
@@ -67,7 +70,7 @@ pub enum TrainError {
         /// What is wrong.
         message: String,
     },
-    /// A checkpoint's optimizer moments do not fit the model.
+    /// A checkpoint's optimizer moments or moving average do not fit the model.
     #[error("checkpoint {path}: {source}")]
     OptimizerState {
         /// The checkpoint.
@@ -168,6 +171,8 @@ pub struct Trainer {
     pub model: Sat,
     /// Its optimizer.
     pub optim: AdamW,
+    /// The moving average of the weights (`[train.ema]`; none when it is off).
+    pub ema: Option<Ema>,
     /// The run's configuration.
     pub cfg: RunConfig,
     /// Steps done.
@@ -195,10 +200,16 @@ impl Trainer {
         codebook_hash: &str,
     ) -> Result<Trainer, TrainError> {
         let model = Sat::new(&cfg.model, t5, device, cfg.train.seed)?;
-        let optim = AdamW::new(sorted_vars(&model.varmap)?, cfg.train.adamw.clone())?;
+        let vars = sorted_vars(&model.varmap)?;
+        let optim = AdamW::new(vars.clone(), cfg.train.adamw.clone())?;
+        let ema = match cfg.train.ema.enabled {
+            true => Some(Ema::new(vars, cfg.train.ema.clone())?),
+            false => None,
+        };
         Ok(Trainer {
             model,
             optim,
+            ema,
             peak_lr: cfg.train.lr,
             rng: Rng::derive(cfg.train.seed, 2),
             cfg,
@@ -218,7 +229,8 @@ impl Trainer {
         learning_rate(self.step, t.warmup, t.steps, self.peak_lr, t.min_lr)
     }
 
-    /// One optimizer step on a batch: fresh noise and flow times, flow loss, backward, clip, AdamW.
+    /// One optimizer step on a batch: fresh noise and flow times, flow loss, backward, clip, AdamW, and the
+    /// moving average.
     pub fn train_step(&mut self, batch: &HostBatch) -> Result<StepStats, TrainError> {
         let mb = ModelBatch::from_host(batch, self.cfg.model.points, self.model.device())?;
         let (b, d, t) = (batch.batch_size, batch.d_max, batch.horizon);
@@ -232,6 +244,9 @@ impl Trainer {
         let (norm, clipped) = self.optim.clip(&grads, self.cfg.train.grad_clip)?;
         let lr = self.lr();
         self.optim.step(&clipped, lr)?;
+        if let Some(ema) = &mut self.ema {
+            ema.update()?;
+        }
         self.step += 1;
         Ok(StepStats {
             step: self.step,
@@ -259,12 +274,29 @@ impl Trainer {
             loader,
             config_hash: self.config_hash(),
             codebook_hash: self.codebook_hash.clone(),
+            ema_updates: self.ema.as_ref().map(|e| e.updates),
         };
-        checkpoint::save(run, &self.weights()?, &self.optim.state_tensors(), &state)
+        let ema = self.ema.as_ref().map(Ema::tensors).transpose()?;
+        let tensors = checkpoint::Tensors {
+            model: &self.weights()?,
+            optimizer: &self.optim.state_tensors(),
+            ema: ema.as_ref(),
+        };
+        checkpoint::save(run, &tensors, &state)
     }
 
     /// Copies checkpoint weights into the model, refusing a different config or codebook.
     pub fn load_weights(&mut self, ck: &Checkpoint) -> Result<(), TrainError> {
+        self.load_weights_of(ck, Weights::Raw).map(|_| ())
+    }
+
+    /// Copies the checkpoint's `weights` into the model (its raw weights when it has no average),
+    /// refusing a different config or codebook; returns the weights copied.
+    pub fn load_weights_of(
+        &mut self,
+        ck: &Checkpoint,
+        weights: Weights,
+    ) -> Result<Weights, TrainError> {
         let refuse = |message: String| TrainError::Checkpoint {
             path: ck.dir.clone(),
             message,
@@ -282,25 +314,28 @@ impl Trainer {
                 ck.state.codebook_hash, self.codebook_hash
             )));
         }
+        let (tensors, used, file) = match (weights, &ck.ema) {
+            (Weights::Ema, Some(ema)) => (ema, Weights::Ema, "ema.safetensors"),
+            _ => (&ck.model, Weights::Raw, "model.safetensors"),
+        };
         for (name, var) in sorted_vars(&self.model.varmap)? {
-            let t = ck
-                .model
+            let t = tensors
                 .get(&name)
-                .ok_or_else(|| refuse(format!("has no weights `{name}`")))?;
+                .ok_or_else(|| refuse(format!("{file} has no weights `{name}`")))?;
             if t.shape() != var.shape() {
                 return Err(refuse(format!(
-                    "weights `{name}` have shape {:?}, the model {:?}",
+                    "{file}: weights `{name}` have shape {:?}, the model {:?}",
                     t.dims(),
                     var.dims()
                 )));
             }
             var.set(t)?;
         }
-        Ok(())
+        Ok(used)
     }
 
-    /// Restores everything for an exact resume: weights, optimizer moments, step, generator, and the
-    /// source's state.
+    /// Restores everything for an exact resume: weights, optimizer moments, the moving average (started
+    /// afresh at the weights when the checkpoint has none), step, generator, and the source's state.
     pub fn resume(
         &mut self,
         ck: &Checkpoint,
@@ -313,18 +348,50 @@ impl Trainer {
                 path: ck.dir.clone(),
                 source,
             })?;
+        self.restart_average()?;
+        if let (Some(ema), Some(saved)) = (&mut self.ema, &ck.ema) {
+            let updates = ck.state.ema_updates.unwrap_or(ck.state.optimizer_t);
+            ema.load(saved, updates)
+                .map_err(|source| TrainError::OptimizerState {
+                    path: ck.dir.clone(),
+                    source,
+                })?;
+        }
         self.step = ck.state.step;
         self.rng = ck.state.rng.clone();
         source.load_state(&ck.state.loader)?;
         Ok(())
     }
 
-    /// A fine-tune: weights from `ck`, a fresh optimizer and schedule at the config's `finetune_lr`.
+    /// Starts the moving average afresh at the model's current weights.
+    fn restart_average(&mut self) -> Result<(), TrainError> {
+        if let Some(ema) = &self.ema {
+            let params = ema.params().clone();
+            self.ema = Some(Ema::new(sorted_vars(&self.model.varmap)?, params)?);
+        }
+        Ok(())
+    }
+
+    /// A fine-tune: the weights `ck`'s run evaluates (its average, or its raw weights when it kept none),
+    /// a fresh optimizer, schedule at the config's `finetune_lr` and average.
     pub fn finetune_from(&mut self, ck: &Checkpoint) -> Result<(), TrainError> {
-        self.load_weights(ck)?;
+        self.load_weights_of(ck, Weights::Ema)?;
+        self.restart_average()?;
         self.peak_lr = self.cfg.train.finetune_lr;
         Ok(())
     }
+}
+
+/// Which weights of a checkpoint are loaded.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Weights {
+    /// The moving average (`ema.safetensors`), what `eval` and `predict` use by default; a checkpoint
+    /// without one gives its raw weights.
+    #[default]
+    Ema,
+    /// The optimizer's own weights (`model.safetensors`).
+    Raw,
 }
 
 /// Hooks of a training run (progress display, Ctrl-C).

@@ -152,17 +152,7 @@ impl AdamW {
         for (i, (name, var)) in self.vars.iter().enumerate() {
             for (kind, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
                 let key = format!("{kind}.{name}");
-                let x = tensors
-                    .get(&key)
-                    .ok_or_else(|| OptimStateError::Missing { key: key.clone() })?;
-                if x.shape() != var.shape() {
-                    return Err(OptimStateError::Shape {
-                        key,
-                        state: x.dims().to_vec(),
-                        model: var.dims().to_vec(),
-                    });
-                }
-                *slot = x.clone();
+                *slot = saved_tensor(tensors.get(&key), &key, var)?.clone();
             }
         }
         self.t = t;
@@ -170,17 +160,34 @@ impl AdamW {
     }
 }
 
-/// Why saved optimizer moments do not fit the model.
+/// The saved tensor `key` of `var` (`found` in the file), when it is there and of the variable's shape.
+pub(super) fn saved_tensor<'a>(
+    found: Option<&'a Tensor>,
+    key: &str,
+    var: &Var,
+) -> Result<&'a Tensor, OptimStateError> {
+    let x = found.ok_or_else(|| OptimStateError::Missing { key: key.into() })?;
+    if x.shape() != var.shape() {
+        return Err(OptimStateError::Shape {
+            key: key.into(),
+            state: x.dims().to_vec(),
+            model: var.dims().to_vec(),
+        });
+    }
+    Ok(x)
+}
+
+/// Why saved optimizer moments or a saved moving average do not fit the model.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum OptimStateError {
-    /// A moment tensor is missing.
-    #[error("optimizer state lacks `{key}`")]
+    /// A saved tensor is missing.
+    #[error("saved state lacks `{key}`")]
     Missing {
-        /// The tensor (`m.NAME` or `v.NAME`).
+        /// The tensor (`m.NAME` or `v.NAME` of the moments, `ema.NAME` of the average).
         key: String,
     },
-    /// A moment tensor's shape differs from its variable's.
-    #[error("optimizer state `{key}` has shape {state:?}, the model {model:?}")]
+    /// A saved tensor's shape differs from its variable's.
+    #[error("saved state `{key}` has shape {state:?}, the model {model:?}")]
     Shape {
         /// The tensor.
         key: String,
@@ -188,6 +195,14 @@ pub enum OptimStateError {
         state: Vec<usize>,
         /// The variable's dimensions.
         model: Vec<usize>,
+    },
+    /// A saved tensor could not be read back.
+    #[error("saved state `{key}`: {message}")]
+    Unreadable {
+        /// The tensor.
+        key: String,
+        /// Why.
+        message: String,
     },
 }
 

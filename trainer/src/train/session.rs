@@ -17,7 +17,7 @@ use super::data::{
     LoaderSource, LoaderSpec, Split, embodiment_names, host_batch, merge_normalization, open_loader,
 };
 use super::eval::{EvalReport, evaluate, sample_batch};
-use super::{RunConfig, RunSummary, TrainError, TrainObserver, Trainer, run};
+use super::{RunConfig, RunSummary, TrainError, TrainObserver, Trainer, Weights, run};
 use crate::loader::EpisodeFilter;
 use crate::model::{Rng, Sat};
 
@@ -200,6 +200,8 @@ pub fn train(
 pub struct LoadedRun {
     /// The model with the latest checkpoint's weights.
     pub model: Sat,
+    /// Which of the checkpoint's weights it holds.
+    pub weights: Weights,
     /// Its config.
     pub cfg: RunConfig,
     /// The run directory (its `normalization.json` normalizes every loader of the run).
@@ -210,15 +212,21 @@ pub struct LoadedRun {
     pub info: RunInfo,
 }
 
-/// Loads the latest checkpoint of `run` (refusing a config or codebook that does not match).
-pub fn load_run(run_dir: &Path, device: &Device) -> Result<LoadedRun, TrainError> {
+/// Loads the latest checkpoint of `run` with its `weights` (the raw ones when it has no average), refusing a
+/// config or codebook that does not match.
+pub fn load_run(
+    run_dir: &Path,
+    weights: Weights,
+    device: &Device,
+) -> Result<LoadedRun, TrainError> {
     let cfg = RunConfig::read(&run_dir.join("config.toml"))?;
     let info: RunInfo = read_json(&run_dir.join("run.json"))?;
     let mut trainer = Trainer::new(cfg.clone(), info.t5.as_deref(), device, &info.codebook_hash)?;
     let ck = checkpoint::load(&checkpoint::latest(run_dir)?, device)?;
-    trainer.load_weights(&ck)?;
+    let weights = trainer.load_weights_of(&ck, weights)?;
     Ok(LoadedRun {
         model: trainer.model,
+        weights,
         cfg,
         dir: run_dir.to_path_buf(),
         split: read_json(&run_dir.join("split.json"))?,
@@ -259,17 +267,26 @@ fn loader_for(
     Ok(loader)
 }
 
+/// How `eval` and `predict` sample.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SampleOptions {
+    /// Euler steps K (default: the run's `sample_steps`).
+    pub sample_steps: Option<usize>,
+    /// Scale of the starting noise (default: the run's `sample_noise`).
+    pub sample_noise: Option<f32>,
+    /// The checkpoint's weights to sample with (default: the moving average).
+    pub weights: Weights,
+}
+
 /// `eval`: the report on the held-out episodes of `datasets` (all of them when the datasets are not the
-/// run's own), sampling with `sample_steps` Euler steps from noise scaled by `sample_noise` (defaults: the
-/// run's `sample_steps` and `sample_noise`).
+/// run's own), sampling as `options` say.
 pub fn eval_run(
     run_dir: &Path,
     datasets: &[PathBuf],
-    sample_steps: Option<usize>,
-    sample_noise: Option<f32>,
+    options: SampleOptions,
     device: &Device,
 ) -> Result<EvalReport, TrainError> {
-    let run = load_run(run_dir, device)?;
+    let run = load_run(run_dir, options.weights, device)?;
     let own = datasets == run.info.datasets.as_slice();
     let no_heldout = || TrainError::Data {
         dataset: datasets.first().cloned().unwrap_or_default(),
@@ -289,20 +306,22 @@ pub fn eval_run(
     })?;
     let mut train = loader_for(&run, datasets, train)?;
     let t = &run.cfg.train;
-    let steps = sample_steps.unwrap_or(t.sample_steps);
-    evaluate(
+    let mut report = evaluate(
         &run.model,
         &mut held,
         &mut train,
-        steps,
-        sample_noise.unwrap_or(t.sample_noise),
+        options.sample_steps.unwrap_or(t.sample_steps),
+        options.sample_noise.unwrap_or(t.sample_noise),
         t.seed,
         t.tau_distribution,
-    )
+    )?;
+    report.weights = run.weights;
+    Ok(report)
 }
 
 /// `predict`: samples chunks for `rows` (sample ids of the first dataset; every row of every dataset when
-/// empty) and writes them as Parquet to `out`, one row per sample sorted by (dataset, sample_id): `dataset`
+/// empty) as `options` say and writes them as Parquet to `out`, one row per sample sorted by (dataset,
+/// sample_id): `dataset`
 /// (index in `datasets`), `sample_id`, `embodiment`, `joint_index` (list<uint16>) and `actions`
 /// (list<fixed_size_list<float32, T>>, joint units through the loader's inverse normalization, the
 /// dataset's joint order).
@@ -311,9 +330,10 @@ pub fn predict_run(
     datasets: &[PathBuf],
     rows: &[u64],
     out: &Path,
+    options: SampleOptions,
     device: &Device,
 ) -> Result<usize, TrainError> {
-    let run = load_run(run_dir, device)?;
+    let run = load_run(run_dir, options.weights, device)?;
     let mut loader = loader_for(&run, datasets, None)?;
     let names = embodiment_names(&loader);
     let t = &run.cfg.train;
@@ -333,7 +353,11 @@ pub fn predict_run(
         }
         let host =
             host_batch(&b, run.cfg.model.instructions, loader.normalizers())?.select(&picked);
-        let sampled = sample_batch(&run.model, &host, t.sample_steps, t.sample_noise, &mut rng)?;
+        let (steps, noise) = (
+            options.sample_steps.unwrap_or(t.sample_steps),
+            options.sample_noise.unwrap_or(t.sample_noise),
+        );
+        let sampled = sample_batch(&run.model, &host, steps, noise, &mut rng)?;
         let normalizers = loader.normalizers().unwrap_or_default();
         let d = b.max_joints;
         for (r, &i) in picked.iter().enumerate() {
