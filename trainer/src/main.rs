@@ -335,7 +335,8 @@ fn main() -> anyhow::Result<()> {
         _ => satdata_trainer::train::tune_allocator(),
     }
     // CPU in the default build; GPU 0 in the CUDA build (trainer/cuda), where candle has its CUDA backend.
-    let device = candle_core::Device::cuda_if_available(0).context("opening the CUDA device")?;
+    // Opened only by the commands that run the model, so `info` and `loader-bench` work without a GPU.
+    let device = || candle_core::Device::cuda_if_available(0).context("opening the CUDA device");
     match cli.command {
         Command::Info { datasets } => {
             for d in datasets {
@@ -399,7 +400,7 @@ fn main() -> anyhow::Result<()> {
                 b
             };
             let mut progress = Progress { bar, stop };
-            let summary = train(&req, &device, &mut progress)
+            let summary = train(&req, &device()?, &mut progress)
                 .with_context(|| format!("training into {}", req.out.display()))?;
             progress.bar.finish_and_clear();
             if cli.json {
@@ -439,7 +440,7 @@ fn main() -> anyhow::Result<()> {
             datasets,
             sampling,
         } => {
-            let report = eval_run(&run, &datasets, sampling.options(), &device)
+            let report = eval_run(&run, &datasets, sampling.options(), &device()?)
                 .with_context(|| format!("evaluating {}", run.display()))?;
             if cli.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
@@ -484,7 +485,7 @@ fn main() -> anyhow::Result<()> {
             out,
             sampling,
         } => {
-            let n = predict_run(&run, &datasets, &rows, &out, sampling.options(), &device)
+            let n = predict_run(&run, &datasets, &rows, &out, sampling.options(), &device()?)
                 .with_context(|| format!("predicting with {}", run.display()))?;
             if cli.json {
                 println!("{}", serde_json::json!({"rows": n, "out": out}));
