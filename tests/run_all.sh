@@ -9,7 +9,9 @@
 #     maturin and pytest for the Python package; ray for the Ray driver's tests) for the tests that read
 #     shards, recordings and sample stores with other tools.
 # After the Rust tests it builds the Python package (python/) into .venv and runs its pytest tests (the loader,
-# and the Ray driver on a local Ray cluster).
+# and the Ray driver on a local Ray cluster). Last it builds the trainer's CUDA workspace (trainer/cuda) with
+# trainer/cuda/build.sh, which installs a CUDA toolkit from NVIDIA's wheels into trainer/cuda/.toolkit when
+# nvcc is missing, and starts the binary against a stub driver (no GPU needed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -55,3 +57,5 @@ PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
 TARGET_DIR="$(cargo metadata --format-version 1 --no-deps | .venv/bin/python -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')"
 # pytest exits 5 when it collects no test, which fails this script like any other failure.
 SATDATA_BIN="$TARGET_DIR/debug/satdata" .venv/bin/python -m pytest -q -rs -p no:cacheprovider python/tests
+echo "== the CUDA build: trainer/cuda/build.sh --smoke --profile dev (candle's kernels through nvcc; started against a stub driver)"
+CARGO_TARGET_DIR="$TARGET_DIR" trainer/cuda/build.sh --smoke --profile dev
