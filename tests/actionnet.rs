@@ -10,8 +10,6 @@
 
 mod common;
 
-use std::process::Command;
-
 use satdata::shard::{Dataset, SampleView};
 
 const FIXTURE_PY: &str = r#"
@@ -85,15 +83,11 @@ fn actionnet_gr1_and_gr2_onto_the_fourier_embodiments() {
     let raw = tmp.path().join("raw");
     std::fs::create_dir_all(&raw).unwrap();
     let exp = tmp.path().join("expected.json");
-    let script = tmp.path().join("fixture.py");
-    std::fs::write(&script, FIXTURE_PY).unwrap();
-    let o = Command::new(&py)
-        .arg(&script)
-        .arg(&raw)
-        .arg(&exp)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::python_run(
+        &py,
+        FIXTURE_PY,
+        &[raw.to_str().unwrap(), exp.to_str().unwrap()],
+    );
     let expected: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&exp).unwrap()).unwrap();
 

@@ -9,7 +9,6 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::process::Command;
 
 use satdata::shard::{Dataset, SampleView};
 
@@ -71,15 +70,11 @@ fn dexcap_hdf5_onto_the_dexcap_embodiment() {
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("wipe.hdf5");
     let exp = tmp.path().join("expected.json");
-    let script = tmp.path().join("fixture.py");
-    std::fs::write(&script, FIXTURE_PY).unwrap();
-    let o = Command::new(&py)
-        .arg(&script)
-        .arg(&file)
-        .arg(&exp)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::python_run(
+        &py,
+        FIXTURE_PY,
+        &[file.to_str().unwrap(), exp.to_str().unwrap()],
+    );
     let expected: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&exp).unwrap()).unwrap();
 

@@ -6,7 +6,6 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use glam::{DMat3, DMat4, DQuat, DVec3};
 use satdata::codebook::Codebook;
@@ -1848,20 +1847,14 @@ for emb, (side, off, ori, pose, t) in hands.items():
     res[emb] = {"world": w.tolist(), "camera": c.tolist(), "u": u.tolist(), "v": v.tolist(), "near": near}
 json.dump(res, open(out, "w"))
 "#;
-        let run = Command::new(&py)
-            .args([
-                "-c",
-                script,
+        let run = common::python_run(
+            &py,
+            script,
+            &[
                 dir.join("frame_0").to_str().unwrap(),
                 cloud_npy.to_str().unwrap(),
                 out_json.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
+            ],
         );
         let res: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&out_json).unwrap()).unwrap();
@@ -2019,15 +2012,7 @@ for proto, fmt in ((2, "csc"), (5, "csr")):
         pickle.dump(model, f, protocol=proto)
 json.dump({"beta": beta.tolist(), "joints": joints.tolist(), "tips": tips.tolist()}, open(f"{d}/truth.json", "w"))
 "#;
-    let out = Command::new(&py)
-        .args(["-c", script, dir.path().to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::python_run(&py, script, &[dir.path().to_str().unwrap()]);
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("truth.json")).unwrap())
             .unwrap();
@@ -2073,15 +2058,7 @@ for proto in (2, 4, 5):
             pickle.dump({"poseCoeff": pose.astype(dt), "beta": np.zeros(10, dt),
                          "trans": np.array([0.1, -0.2, 0.5], dt), "kps2D": np.ones((21, 2), dt)}, f, protocol=proto)
 "#;
-    let out = Command::new(&py)
-        .args(["-c", script, dir.path().to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::python_run(&py, script, &[dir.path().to_str().unwrap()]);
     for proto in [2, 4, 5] {
         for dt in ["float32", "float64"] {
             let p = dir.path().join(format!("p{proto}_{dt}.pickle"));
@@ -2111,15 +2088,7 @@ k = np.load(f"{s}/keypoints/right_pinch.npy")
 assert k.shape == (40, 21, 3) and np.isnan(k[15:18]).all() and not np.isnan(k[:15]).any()
 print(float(d["poseCoeff"][3]), float(a["right"]["pose"][17, 4]))
 "#;
-    let out = Command::new(&py)
-        .args(["-c", check, samples_dir().to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::python_run(&py, check, &[samples_dir().to_str().unwrap()]);
     // The values numpy sees are the skeleton's MANO parameters.
     let text = String::from_utf8_lossy(&out.stdout);
     let vals: Vec<f64> = text

@@ -239,17 +239,14 @@ assert meta["sdk_joint_order"][0] == "right_hand_thumb_bend_joint", meta
 assert t.column_names[1:13] == meta["joints"][:12], t.column_names
 print("ok", t.num_rows)
 "#;
-    let o = std::process::Command::new(py)
-        .args([
-            "-c",
-            script,
-            out.join("xhand_right_keypoints.right.parquet")
-                .to_str()
-                .unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = common::python_run(
+        &py,
+        script,
+        &[out
+            .join("xhand_right_keypoints.right.parquet")
+            .to_str()
+            .unwrap()],
+    );
 }
 
 #[test]

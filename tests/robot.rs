@@ -516,11 +516,7 @@ print(json.dumps(out))
 "#;
     for file in ["example.bag", "example-lz4.bag", "example-bz2.bag"] {
         let path = c.join("ros1").join(file);
-        let o = Command::new(&py)
-            .args(["-c", script, path.to_str().unwrap()])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = common::python_run(&py, script, &[path.to_str().unwrap()]);
         let want: Vec<Value> = serde_json::from_slice(&o.stdout).unwrap();
         let rec = Recording::open(&path).unwrap();
         let read = rec

@@ -259,15 +259,7 @@ fn exact_statistics_match_numpy_over_pyarrow_reads() {
     let a = tmp.path().join("a");
     make(&a, &["xhand_right", "inspire_right"], 2, true);
     let stats = compute(std::slice::from_ref(&a), &StatsOptions::default()).unwrap();
-    let out = std::process::Command::new(py)
-        .args(["-c", NUMPY_STATS, a.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::python_run(&py, NUMPY_STATS, &[a.to_str().unwrap()]);
     let numpy: BTreeMap<String, Vec<Vec<f64>>> = serde_json::from_slice(&out.stdout).unwrap();
     let mut checked = 0;
     for e in &stats.normalization.embodiments {

@@ -69,6 +69,24 @@ pub fn python_with(modules: &[&str], what: &str) -> Option<PathBuf> {
     None
 }
 
+/// Runs the Python `script` with `py` (`python -c script args...`) and asserts that it succeeded (its stderr
+/// in the message); returns its output.
+pub fn python_run(py: &Path, script: &str, args: &[&str]) -> Output {
+    let out = Command::new(py)
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .output()
+        .expect("run python");
+    assert!(
+        out.status.success(),
+        "python script failed ({:?}):\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// Runs the satdata binary.
 pub fn satdata(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_satdata"))
