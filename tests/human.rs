@@ -1847,7 +1847,7 @@ for emb, (side, off, ori, pose, t) in hands.items():
     res[emb] = {"world": w.tolist(), "camera": c.tolist(), "u": u.tolist(), "v": v.tolist(), "near": near}
 json.dump(res, open(out, "w"))
 "#;
-        let run = common::python_run(
+        common::python_run(
             &py,
             script,
             &[
@@ -2012,7 +2012,7 @@ for proto, fmt in ((2, "csc"), (5, "csr")):
         pickle.dump(model, f, protocol=proto)
 json.dump({"beta": beta.tolist(), "joints": joints.tolist(), "tips": tips.tolist()}, open(f"{d}/truth.json", "w"))
 "#;
-    let out = common::python_run(&py, script, &[dir.path().to_str().unwrap()]);
+    common::python_run(&py, script, &[dir.path().to_str().unwrap()]);
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("truth.json")).unwrap())
             .unwrap();
@@ -2058,7 +2058,7 @@ for proto in (2, 4, 5):
             pickle.dump({"poseCoeff": pose.astype(dt), "beta": np.zeros(10, dt),
                          "trans": np.array([0.1, -0.2, 0.5], dt), "kps2D": np.ones((21, 2), dt)}, f, protocol=proto)
 "#;
-    let out = common::python_run(&py, script, &[dir.path().to_str().unwrap()]);
+    common::python_run(&py, script, &[dir.path().to_str().unwrap()]);
     for proto in [2, 4, 5] {
         for dt in ["float32", "float64"] {
             let p = dir.path().join(format!("p{proto}_{dt}.pickle"));
