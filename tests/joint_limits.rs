@@ -109,7 +109,7 @@ fn sim_wrj0_commands_below_the_joint_limit_are_counted_under_both_policies() {
         &store,
     );
     // adroit_door column 5 is A_WRJ0 (after ARTz, ARRx, ARRy, ARRz, WRJ1).
-    let o = common::python_run(&py, SET_COLUMN, &[store.to_str().unwrap(), "5", "-1.0"]);
+    common::python_run(&py, SET_COLUMN, &[store.to_str().unwrap(), "5", "-1.0"]);
     let src = SimSource::new(
         SimOptions {
             inputs: vec![store.clone()],

@@ -239,7 +239,7 @@ assert meta["sdk_joint_order"][0] == "right_hand_thumb_bend_joint", meta
 assert t.column_names[1:13] == meta["joints"][:12], t.column_names
 print("ok", t.num_rows)
 "#;
-    let o = common::python_run(
+    common::python_run(
         &py,
         script,
         &[out

@@ -515,7 +515,7 @@ json.dump(index, open(os.path.join(out, "index.json"), "w"))
         };
         let dir = tempfile::tempdir().unwrap();
         let file = sample("door-human-v2/data/main_data.hdf5");
-        let o = common::python_run(
+        common::python_run(
             &py,
             DUMP_H5,
             &[dir.path().to_str().unwrap(), file.to_str().unwrap()],
@@ -657,7 +657,7 @@ fn dp3_zero_padding_rows_are_dropped_by_default_and_kept_on_request() {
     let tmp = tempfile::tempdir().unwrap();
     let store = tmp.path().join("adroit_door_padded.zarr");
     copy_dir(&sample("adroit_door_expert.zarr"), &store);
-    let o = common::python_run(&py, PAD_LIKE_DP3, &[store.to_str().unwrap()]);
+    common::python_run(&py, PAD_LIKE_DP3, &[store.to_str().unwrap()]);
     let open = |keep: bool| {
         SimSource::new(
             SimOptions {
