@@ -363,7 +363,8 @@ fn relative_target_is_the_chunk_minus_the_anchor_position() {
 
 /// The fused CPU GELU and layer norm (`model::fused`) against candle's composed ops, values and gradients:
 /// the composed versions are candle's own `gelu` (tanh approximation) and the layer norm written with
-/// candle tensor ops, differentiated by candle's autograd.
+/// candle tensor ops, differentiated by candle's autograd. Two sizes: one the kernels run on the calling
+/// thread, one above their parallel threshold (72,000 values).
 #[test]
 fn fused_gelu_and_layer_norm_match_candles_composed_ops() {
     use candle_core::Var;
@@ -371,41 +372,45 @@ fn fused_gelu_and_layer_norm_match_candles_composed_ops() {
     use satdata_trainer::model::nn::layer_norm_composed;
     let dev = Device::Cpu;
     let mut rng = Rng::new(31);
-    let values: Vec<f32> = (0..6 * 40).map(|_| (rng.normal() * 2.0) as f32).collect();
-    let weights: Vec<f32> = (0..6 * 40).map(|_| rng.normal() as f32).collect();
-    let w = Tensor::from_vec(weights, (6, 40), &dev).unwrap();
-    type Op = fn(&Tensor) -> candle_core::Result<Tensor>;
-    let cases: [(&str, Op, Op); 3] = [
-        ("gelu", fused::gelu, |x| x.gelu()),
-        ("relu", fused::relu, |x| x.relu()),
-        (
-            "layer norm",
-            |x| fused::layer_norm(x, 1e-6),
-            |x| layer_norm_composed(x, 1e-6),
-        ),
-    ];
-    for (name, fast, reference) in cases {
-        let mut out = Vec::new();
-        for op in [fast, reference] {
-            let x = Var::from_vec(values.clone(), (6, 40), &dev).unwrap();
-            let y = op(x.as_tensor()).unwrap();
-            // A weighted sum, so every output's gradient differs.
-            let grads = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
-            let g = grads.get(x.as_tensor()).unwrap();
-            out.push((
-                y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
-                g.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
-            ));
-        }
-        for (what, a, b) in [
-            ("value", &out[0].0, &out[1].0),
-            ("gradient", &out[0].1, &out[1].1),
-        ] {
-            for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
-                assert!(
-                    (x - y).abs() < 1e-4 * (1.0 + y.abs()),
-                    "{name} {what} {i}: fused {x}, composed {y}"
-                );
+    for (rows, cols) in [(6, 40), (600, 120)] {
+        let values: Vec<f32> = (0..rows * cols)
+            .map(|_| (rng.normal() * 2.0) as f32)
+            .collect();
+        let weights: Vec<f32> = (0..rows * cols).map(|_| rng.normal() as f32).collect();
+        let w = Tensor::from_vec(weights, (rows, cols), &dev).unwrap();
+        type Op = fn(&Tensor) -> candle_core::Result<Tensor>;
+        let cases: [(&str, Op, Op); 3] = [
+            ("gelu", fused::gelu, |x| x.gelu()),
+            ("relu", fused::relu, |x| x.relu()),
+            (
+                "layer norm",
+                |x| fused::layer_norm(x, 1e-6),
+                |x| layer_norm_composed(x, 1e-6),
+            ),
+        ];
+        for (name, fast, reference) in cases {
+            let mut out = Vec::new();
+            for op in [fast, reference] {
+                let x = Var::from_vec(values.clone(), (rows, cols), &dev).unwrap();
+                let y = op(x.as_tensor()).unwrap();
+                // A weighted sum, so every output's gradient differs.
+                let grads = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+                let g = grads.get(x.as_tensor()).unwrap();
+                out.push((
+                    y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                    g.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                ));
+            }
+            for (what, a, b) in [
+                ("value", &out[0].0, &out[1].0),
+                ("gradient", &out[0].1, &out[1].1),
+            ] {
+                for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
+                    assert!(
+                        (x - y).abs() < 1e-4 * (1.0 + y.abs()),
+                        "{name} {what} {i} of {rows}x{cols}: fused {x}, composed {y}"
+                    );
+                }
             }
         }
     }

@@ -5,6 +5,11 @@
 
 use candle_core::backend::BackendStorage;
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, Layout, Shape, Tensor};
+use rayon::prelude::*;
+
+/// Elements below which an element-wise kernel stays on the calling thread; above, rayon splits it into
+/// pieces of at least this many (each element's result is the same either way).
+const PARALLEL_MIN: usize = 1 << 15;
 
 /// sqrt(2 / pi), the tanh-GELU's scale.
 const GELU_C: f32 = 0.797_884_6;
@@ -70,7 +75,15 @@ impl CustomOp1 for Activation {
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
         let x = f32_slice(s, l, self.forward_op)?;
-        let y: Vec<f32> = x.iter().map(|&v| (self.value)(v)).collect();
+        let f = self.value;
+        let y: Vec<f32> = if x.len() < PARALLEL_MIN {
+            x.iter().map(|&v| f(v)).collect()
+        } else {
+            x.par_iter()
+                .with_min_len(PARALLEL_MIN)
+                .map(|&v| f(v))
+                .collect()
+        };
         Ok((CpuStorage::F32(y), l.shape().clone()))
     }
 
@@ -107,11 +120,16 @@ impl CustomOp2 for ActivationGrad {
         if x.len() != g.len() {
             candle_core::bail!("{name}: {} values and {} gradients", x.len(), g.len());
         }
-        let out: Vec<f32> = x
-            .iter()
-            .zip(g)
-            .map(|(&x, &g)| (self.0.grad)(x, g))
-            .collect();
+        let grad = self.0.grad;
+        let out: Vec<f32> = if x.len() < PARALLEL_MIN {
+            x.iter().zip(g).map(|(&x, &g)| grad(x, g)).collect()
+        } else {
+            x.par_iter()
+                .zip(g)
+                .with_min_len(PARALLEL_MIN)
+                .map(|(&x, &g)| grad(x, g))
+                .collect()
+        };
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 }

@@ -31,7 +31,8 @@ pub struct SpeedReport {
     pub train_gflop_per_step: f64,
     /// Achieved GFLOP/s.
     pub achieved_gflop_s: f64,
-    /// candle's f32 matmul peak in the same run (best 1024 x 1024 product), GFLOP/s.
+    /// candle's f32 matmul peak in the same run (the best 512^2 or 1024^2 product over at least
+    /// [`PEAK_SECONDS`] at each size), GFLOP/s.
     pub matmul_peak_gflop_s: f64,
     /// achieved / peak.
     pub fraction_of_peak: f64,
@@ -62,19 +63,26 @@ pub fn process_cpu_s() -> f64 {
     0.0
 }
 
-/// f32 GEMM peak of candle's CPU matmul per CPU second: the best of `reps` runs of 4 n x n products (long
-/// enough for the kernel's CPU accounting), FLOPs per CPU second of the process.
+/// Shortest time each peak measurement runs: a best of a few products under-reads the peak (on these
+/// 2 vCPUs the best of 3 products at 1024^2 read 90-124 GFLOP/s, the best of 20 read 189).
+pub const PEAK_SECONDS: f64 = 2.0;
+
+/// f32 GEMM peak of candle's CPU matmul per CPU second: the best run of 4 n x n products (long enough for
+/// the kernel's CPU accounting) over at least `reps` runs and [`PEAK_SECONDS`], FLOPs per CPU second of the
+/// process.
 pub fn matmul_peak_cpu(n: usize, reps: usize) -> Result<f64, TrainError> {
     best_matmul_rate(n, reps, 4, process_cpu_s)
 }
 
-/// f32 GEMM peak of candle's CPU matmul: the best of `reps` n x n products, FLOP/s.
+/// f32 GEMM peak of candle's CPU matmul: the best n x n product over at least `reps` products and
+/// [`PEAK_SECONDS`], FLOP/s.
 pub fn matmul_peak(n: usize, reps: usize) -> Result<f64, TrainError> {
     let start = Instant::now();
     best_matmul_rate(n, reps, 1, || start.elapsed().as_secs_f64())
 }
 
-/// The best over `reps` runs of `products` n x n f32 products of FLOPs per unit of `clock` (seconds).
+/// The best over at least `reps` runs (and at least [`PEAK_SECONDS`] of wall time) of `products` n x n f32
+/// products, in FLOPs per unit of `clock` (seconds).
 fn best_matmul_rate(
     n: usize,
     reps: usize,
@@ -85,7 +93,9 @@ fn best_matmul_rate(
     let a = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
     let b = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
     let mut best = 0f64;
-    for _ in 0..reps {
+    let began = Instant::now();
+    let mut done = 0;
+    while done < reps || began.elapsed().as_secs_f64() < PEAK_SECONDS {
         let t = clock();
         for _ in 0..products {
             let c = a.matmul(&b)?;
@@ -93,6 +103,20 @@ fn best_matmul_rate(
         }
         let spent = (clock() - t).max(1e-9);
         best = best.max(products as f64 * 2.0 * (n * n * n) as f64 / spent);
+        done += 1;
+    }
+    Ok(best)
+}
+
+/// The best of [`matmul_peak`] (or, with `per_cpu_s`, [`matmul_peak_cpu`]) at 512^2 and 1024^2.
+fn peak_over_sizes(reps: usize, per_cpu_s: bool) -> Result<f64, TrainError> {
+    let mut best = 0f64;
+    for n in [512, 1024] {
+        let rate = match per_cpu_s {
+            true => matmul_peak_cpu(n, reps)?,
+            false => matmul_peak(n, reps)?,
+        };
+        best = best.max(rate);
     }
     Ok(best)
 }
@@ -106,8 +130,8 @@ pub fn run(
     reps: usize,
 ) -> Result<SpeedReport, TrainError> {
     let dev = Device::Cpu;
-    let peak = matmul_peak(1024, reps.max(3))?;
-    let peak_cpu = matmul_peak_cpu(1024, reps.max(3))?;
+    let peak = peak_over_sizes(reps.max(10), false)?;
+    let peak_cpu = peak_over_sizes(reps.max(10), true)?;
     let mut trainer = Trainer::new(cfg.clone(), None, &dev, "")?;
     let mut rng = Rng::new(0);
     // D_a of a heterogeneous mixture: xHand (12), Shadow (24), the SAT rig (38), bimanual hands (54).
