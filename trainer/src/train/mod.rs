@@ -348,14 +348,16 @@ impl Trainer {
                 path: ck.dir.clone(),
                 source,
             })?;
-        self.restart_average()?;
-        if let (Some(ema), Some(saved)) = (&mut self.ema, &ck.ema) {
-            let updates = ck.state.ema_updates.unwrap_or(ck.state.optimizer_t);
-            ema.load(saved, updates)
-                .map_err(|source| TrainError::OptimizerState {
-                    path: ck.dir.clone(),
-                    source,
-                })?;
+        match (&mut self.ema, &ck.ema, ck.state.ema_updates) {
+            (Some(ema), Some(saved), Some(updates)) => {
+                ema.load(saved, updates)
+                    .map_err(|source| TrainError::OptimizerState {
+                        path: ck.dir.clone(),
+                        source,
+                    })?
+            }
+            (Some(_), _, _) => self.restart_average()?,
+            (None, _, _) => {}
         }
         self.step = ck.state.step;
         self.rng = ck.state.rng.clone();

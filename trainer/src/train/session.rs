@@ -17,7 +17,7 @@ use super::data::{
     LoaderSource, LoaderSpec, Split, embodiment_names, host_batch, merge_normalization, open_loader,
 };
 use super::eval::{EvalReport, evaluate, sample_batch};
-use super::{RunConfig, RunSummary, TrainError, TrainObserver, Trainer, Weights, run};
+use super::{RunConfig, RunSummary, TrainConfig, TrainError, TrainObserver, Trainer, Weights, run};
 use crate::loader::EpisodeFilter;
 use crate::model::{Rng, Sat};
 
@@ -278,6 +278,16 @@ pub struct SampleOptions {
     pub weights: Weights,
 }
 
+impl SampleOptions {
+    /// Euler steps and noise scale: these options', else the run's `train` settings.
+    pub fn resolve(&self, train: &TrainConfig) -> (usize, f32) {
+        (
+            self.sample_steps.unwrap_or(train.sample_steps),
+            self.sample_noise.unwrap_or(train.sample_noise),
+        )
+    }
+}
+
 /// `eval`: the report on the held-out episodes of `datasets` (all of them when the datasets are not the
 /// run's own), sampling as `options` say.
 pub fn eval_run(
@@ -306,12 +316,13 @@ pub fn eval_run(
     })?;
     let mut train = loader_for(&run, datasets, train)?;
     let t = &run.cfg.train;
+    let (steps, noise) = options.resolve(t);
     let mut report = evaluate(
         &run.model,
         &mut held,
         &mut train,
-        options.sample_steps.unwrap_or(t.sample_steps),
-        options.sample_noise.unwrap_or(t.sample_noise),
+        steps,
+        noise,
         t.seed,
         t.tau_distribution,
     )?;
@@ -321,8 +332,7 @@ pub fn eval_run(
 
 /// `predict`: samples chunks for `rows` (sample ids of the first dataset; every row of every dataset when
 /// empty) as `options` say and writes them as Parquet to `out`, one row per sample sorted by (dataset,
-/// sample_id): `dataset`
-/// (index in `datasets`), `sample_id`, `embodiment`, `joint_index` (list<uint16>) and `actions`
+/// sample_id): `dataset` (index in `datasets`), `sample_id`, `embodiment`, `joint_index` (list<uint16>) and `actions`
 /// (list<fixed_size_list<float32, T>>, joint units through the loader's inverse normalization, the
 /// dataset's joint order).
 pub fn predict_run(
@@ -339,6 +349,7 @@ pub fn predict_run(
     let t = &run.cfg.train;
     let horizon = run.cfg.model.horizon;
     let mut rng = Rng::derive(t.seed, 3);
+    let (steps, noise) = options.resolve(t);
     // (dataset, sample_id) -> (embodiment name, joint indices, actions in joint units [D_a * T]).
     type Chunk = (String, Vec<u16>, Vec<f32>);
     let mut chosen: BTreeMap<(i64, i64), Chunk> = BTreeMap::new();
@@ -353,10 +364,6 @@ pub fn predict_run(
         }
         let host =
             host_batch(&b, run.cfg.model.instructions, loader.normalizers())?.select(&picked);
-        let (steps, noise) = (
-            options.sample_steps.unwrap_or(t.sample_steps),
-            options.sample_noise.unwrap_or(t.sample_noise),
-        );
         let sampled = sample_batch(&run.model, &host, steps, noise, &mut rng)?;
         let normalizers = loader.normalizers().unwrap_or_default();
         let d = b.max_joints;

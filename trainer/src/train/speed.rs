@@ -108,17 +108,12 @@ fn best_matmul_rate(
     Ok(best)
 }
 
-/// The best of [`matmul_peak`] (or, with `per_cpu_s`, [`matmul_peak_cpu`]) at 512^2 and 1024^2.
-fn peak_over_sizes(reps: usize, per_cpu_s: bool) -> Result<f64, TrainError> {
-    let mut best = 0f64;
-    for n in [512, 1024] {
-        let rate = match per_cpu_s {
-            true => matmul_peak_cpu(n, reps)?,
-            false => matmul_peak(n, reps)?,
-        };
-        best = best.max(rate);
-    }
-    Ok(best)
+/// The best of `peak` ([`matmul_peak`] or [`matmul_peak_cpu`]) at 512^2 and 1024^2.
+fn peak_over_sizes(
+    reps: usize,
+    peak: fn(usize, usize) -> Result<f64, TrainError>,
+) -> Result<f64, TrainError> {
+    Ok(peak(512, reps)?.max(peak(1024, reps)?))
 }
 
 /// Measures `cfg` at `batch_size` (D_a 12 / 24 / 38 / 54 mixed, as in a cross-embodiment mixture):
@@ -130,8 +125,8 @@ pub fn run(
     reps: usize,
 ) -> Result<SpeedReport, TrainError> {
     let dev = Device::Cpu;
-    let peak = peak_over_sizes(reps.max(10), false)?;
-    let peak_cpu = peak_over_sizes(reps.max(10), true)?;
+    let peak = peak_over_sizes(reps.max(10), matmul_peak)?;
+    let peak_cpu = peak_over_sizes(reps.max(10), matmul_peak_cpu)?;
     let mut trainer = Trainer::new(cfg.clone(), None, &dev, "")?;
     let mut rng = Rng::new(0);
     // D_a of a heterogeneous mixture: xHand (12), Shadow (24), the SAT rig (38), bimanual hands (54).
