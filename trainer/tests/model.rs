@@ -361,58 +361,316 @@ fn relative_target_is_the_chunk_minus_the_anchor_position() {
     assert!(s_abs[0][0][0] != s_rel[0][0][0]);
 }
 
-/// The fused CPU GELU and layer norm (`model::fused`) against candle's composed ops, values and gradients:
-/// the composed versions are candle's own `gelu` (tanh approximation) and the layer norm written with
-/// candle tensor ops, differentiated by candle's autograd. Two sizes: one the kernels run on the calling
-/// thread, one above their parallel threshold (72,000 values).
+/// Random inputs of `shapes` as variables of `dtype`, from `rng`.
+fn random_vars(
+    rng: &mut Rng,
+    shapes: &[&[usize]],
+    dtype: candle_core::DType,
+    dev: &Device,
+) -> Vec<candle_core::Var> {
+    shapes
+        .iter()
+        .map(|s| {
+            let n: usize = s.iter().product();
+            let v: Vec<f32> = (0..n).map(|_| (rng.normal() * 1.5) as f32).collect();
+            let t = Tensor::from_vec(v, *s, dev)
+                .unwrap()
+                .to_dtype(dtype)
+                .unwrap();
+            candle_core::Var::from_tensor(&t).unwrap()
+        })
+        .collect()
+}
+
+type Kernel = Box<dyn Fn(&[Tensor]) -> candle_core::Result<Tensor>>;
+
+/// Runs `fast` and `reference` on the same random inputs, and compares their values and the gradients of
+/// a random weighted sum of the output with respect to the inputs marked in `differentiable`. `fast` runs
+/// twice: on f32 inputs (the fused CPU kernel) and on f64 inputs, which take its composed path (the one
+/// other devices run).
+fn compare_kernels(
+    name: &str,
+    shapes: &[&[usize]],
+    differentiable: &[bool],
+    fast: Kernel,
+    reference: Kernel,
+    rng: &mut Rng,
+) {
+    use candle_core::DType;
+    let dev = Device::Cpu;
+    let seed = rng.next_u64();
+    let mut out = Vec::new();
+    for (op, dtype) in [
+        (&reference, DType::F32),
+        (&fast, DType::F32),
+        (&fast, DType::F64),
+    ] {
+        let mut r = Rng::new(seed);
+        let vars = random_vars(&mut r, shapes, dtype, &dev);
+        let inputs: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
+        let y = op(&inputs).unwrap();
+        assert_eq!(y.dtype(), dtype, "{name}");
+        let n = y.elem_count();
+        let weights: Vec<f32> = (0..n).map(|_| r.normal() as f32).collect();
+        let w = Tensor::from_vec(weights, y.shape(), &dev)
+            .unwrap()
+            .to_dtype(dtype)
+            .unwrap();
+        // A weighted sum, so every output's gradient differs.
+        let grads = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let flat = |t: &Tensor| {
+            t.flatten_all()
+                .unwrap()
+                .to_dtype(DType::F32)
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+        };
+        let mut values = vec![flat(&y)];
+        for (v, &d) in inputs.iter().zip(differentiable) {
+            if d {
+                let g = grads
+                    .get(v)
+                    .unwrap_or_else(|| panic!("{name}: no gradient"));
+                values.push(flat(g));
+            }
+        }
+        out.push(values);
+    }
+    for (path, fast) in [("fused", &out[1]), ("composed", &out[2])] {
+        for (k, (a, b)) in fast.iter().zip(&out[0]).enumerate() {
+            let what = if k == 0 {
+                "value".to_string()
+            } else {
+                format!("gradient {k}")
+            };
+            assert_eq!(a.len(), b.len(), "{name} {what}: sizes");
+            for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
+                assert!(
+                    (x - y).abs() < 1e-4 * (1.0 + y.abs()),
+                    "{name} {what} {i} of {shapes:?}: {path} {x}, reference {y}"
+                );
+            }
+        }
+    }
+}
+
+/// The fused CPU kernels (`model::fused`) against candle's composed ops, values and every input's
+/// gradient: the composed versions are candle's own `gelu`, `relu`, broadcast ops, reshapes, transposes,
+/// `max` and candle-nn's differentiable `softmax`, with the layer norm written in candle tensor ops, all
+/// differentiated by candle's autograd. Two sizes each: one the kernels run on the calling thread, one above their parallel
+/// threshold.
 #[test]
-fn fused_gelu_and_layer_norm_match_candles_composed_ops() {
-    use candle_core::Var;
+fn fused_kernels_match_candles_composed_ops() {
     use satdata_trainer::model::fused;
     use satdata_trainer::model::nn::layer_norm_composed;
-    let dev = Device::Cpu;
     let mut rng = Rng::new(31);
-    for (rows, cols) in [(6, 40), (600, 120)] {
-        let values: Vec<f32> = (0..rows * cols)
-            .map(|_| (rng.normal() * 2.0) as f32)
-            .collect();
-        let weights: Vec<f32> = (0..rows * cols).map(|_| rng.normal() as f32).collect();
-        let w = Tensor::from_vec(weights, (rows, cols), &dev).unwrap();
-        type Op = fn(&Tensor) -> candle_core::Result<Tensor>;
-        let cases: [(&str, Op, Op); 3] = [
-            ("gelu", fused::gelu, |x| x.gelu()),
-            ("relu", fused::relu, |x| x.relu()),
-            (
-                "layer norm",
-                |x| fused::layer_norm(x, 1e-6),
-                |x| layer_norm_composed(x, 1e-6),
-            ),
+    for big in [false, true] {
+        // (rows, cols) of element-wise inputs; (B, S, W) of modulated activations.
+        let (r, c) = if big { (600, 120) } else { (6, 40) };
+        let (b, s, w) = if big { (5, 70, 128) } else { (2, 3, 8) };
+        type Binary = fn(&Tensor, &Tensor) -> candle_core::Result<Tensor>;
+        let activations: [(&str, Binary, Binary); 2] = [
+            ("bias + gelu", fused::bias_gelu, |x, b| {
+                x.broadcast_add(b)?.gelu()
+            }),
+            ("bias + relu", fused::bias_relu, |x, b| {
+                x.broadcast_add(b)?.relu()
+            }),
         ];
-        for (name, fast, reference) in cases {
-            let mut out = Vec::new();
-            for op in [fast, reference] {
-                let x = Var::from_vec(values.clone(), (rows, cols), &dev).unwrap();
-                let y = op(x.as_tensor()).unwrap();
-                // A weighted sum, so every output's gradient differs.
-                let grads = (&y * &w).unwrap().sum_all().unwrap().backward().unwrap();
-                let g = grads.get(x.as_tensor()).unwrap();
-                out.push((
-                    y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
-                    g.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
-                ));
+        for (name, fast, reference) in activations {
+            compare_kernels(
+                name,
+                &[&[r, c], &[c]],
+                &[true, true],
+                Box::new(move |t| fast(&t[0], &t[1])),
+                Box::new(move |t| reference(&t[0], &t[1])),
+                &mut rng,
+            );
+        }
+        // The blocks' [B * S, W] rows with [B, W] conditioning, against the [B, S, W] composed ops.
+        compare_kernels(
+            "layer norm + modulate, rows",
+            &[&[b * s, w], &[b, w], &[b, w]],
+            &[true, true, true],
+            Box::new(|t| fused::layer_norm_modulate(&t[0], &t[1], &t[2], 1e-6)),
+            Box::new(move |t| {
+                layer_norm_composed(&t[0].reshape((b, s, w))?, 1e-6)?
+                    .broadcast_mul(&(&t[2] + 1.0)?.unsqueeze(1)?)?
+                    .broadcast_add(&t[1].unsqueeze(1)?)?
+                    .reshape((b * s, w))
+            }),
+            &mut rng,
+        );
+        compare_kernels(
+            "gated residual, rows",
+            &[&[b * s, w], &[b, w], &[b * s, w]],
+            &[true, true, true],
+            Box::new(|t| fused::gated_residual(&t[0], &t[1], &t[2])),
+            Box::new(move |t| {
+                let gated = t[1]
+                    .unsqueeze(1)?
+                    .broadcast_mul(&t[2].reshape((b, s, w))?)?;
+                &t[0] + gated.reshape((b * s, w))?
+            }),
+            &mut rng,
+        );
+        let heads = 4;
+        compare_kernels(
+            "split heads",
+            &[&[b * s, w], &[w]],
+            &[true, true],
+            Box::new(move |t| fused::split_heads(&t[0], &t[1], b, heads)),
+            Box::new(move |t| {
+                t[0].broadcast_add(&t[1])?
+                    .reshape((b, s, heads, w / heads))?
+                    .transpose(1, 2)?
+                    .contiguous()
+            }),
+            &mut rng,
+        );
+        compare_kernels(
+            "merge heads",
+            &[&[b, heads, s, w / heads]],
+            &[true],
+            Box::new(|t| fused::merge_heads(&t[0])),
+            Box::new(move |t| t[0].transpose(1, 2)?.reshape((b * s, w))),
+            &mut rng,
+        );
+        compare_kernels(
+            "layer norm + modulate",
+            &[&[b, s, w], &[b, 1, w], &[b, 1, w]],
+            &[true, true, true],
+            Box::new(|t| fused::layer_norm_modulate(&t[0], &t[1], &t[2], 1e-6)),
+            Box::new(|t| {
+                layer_norm_composed(&t[0], 1e-6)?
+                    .broadcast_mul(&(&t[2] + 1.0)?)?
+                    .broadcast_add(&t[1])
+            }),
+            &mut rng,
+        );
+        compare_kernels(
+            "gated residual",
+            &[&[b, s, w], &[b, 1, w], &[b, s, w]],
+            &[true, true, true],
+            Box::new(|t| fused::gated_residual(&t[0], &t[1], &t[2])),
+            Box::new(|t| &t[0] + t[1].broadcast_mul(&t[2])?),
+            &mut rng,
+        );
+        compare_kernels(
+            "bias",
+            &[&[b, s, w], &[w]],
+            &[true, true],
+            Box::new(|t| fused::add_bias(&t[0], &t[1])),
+            Box::new(|t| t[0].broadcast_add(&t[1])),
+            &mut rng,
+        );
+        let groups = if big { [350, 16, 128] } else { [2, 3, 8] };
+        compare_kernels(
+            "max-pool",
+            &[&groups],
+            &[true],
+            Box::new(|t| fused::max_pool(&t[0])),
+            Box::new(|t| t[0].max(1)),
+            &mut rng,
+        );
+        // Scores [B, H, Q, K] with a mask that leaves each query a random, non-empty set of keys.
+        let (h, q, k) = if big { (4, 60, 60) } else { (2, 3, 5) };
+        let mut mask = vec![0f32; b * q * k];
+        for (i, m) in mask.iter_mut().enumerate() {
+            if i % k != 0 && rng.uniform() < 0.4 {
+                *m = -1e9;
             }
-            for (what, a, b) in [
-                ("value", &out[0].0, &out[1].0),
-                ("gradient", &out[0].1, &out[1].1),
-            ] {
-                for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
-                    assert!(
-                        (x - y).abs() < 1e-4 * (1.0 + y.abs()),
-                        "{name} {what} {i} of {rows}x{cols}: fused {x}, composed {y}"
-                    );
+        }
+        let mask = Tensor::from_vec(mask, (b, 1, q, k), &Device::Cpu).unwrap();
+        let m2 = mask.clone();
+        let scale = 0.3;
+        compare_kernels(
+            "masked softmax",
+            &[&[b, h, q, k]],
+            &[true],
+            Box::new(move |t| fused::masked_softmax(&t[0], &mask.to_dtype(t[0].dtype())?, scale)),
+            Box::new(move |t| {
+                candle_nn::ops::softmax(
+                    &(&t[0] * scale)?.broadcast_add(&m2)?,
+                    candle_core::D::Minus1,
+                )
+            }),
+            &mut rng,
+        );
+    }
+}
+
+/// The gradient of the flow loss with respect to the attention's query and key weights against central
+/// finite differences of the loss itself (no autograd), on a model whose weights are all random (so the
+/// adaLN-Zero gates are open). candle-nn's forward-only `softmax_last_dim` once gave these weights a zero
+/// gradient, so they never learned.
+#[test]
+fn attention_query_and_key_weights_get_the_finite_difference_gradient() {
+    let cfg = common::tiny_config();
+    let dev = Device::Cpu;
+    let model = Sat::new(&cfg, None, &dev, 5).unwrap();
+    let mut rng = Rng::new(17);
+    {
+        let data = model.varmap.data().lock().unwrap();
+        let mut names: Vec<&String> = data.keys().collect();
+        names.sort();
+        for name in names {
+            let var = &data[name];
+            let n = var.elem_count();
+            let v: Vec<f32> = (0..n).map(|_| (rng.normal() * 0.2) as f32).collect();
+            var.set(&Tensor::from_vec(v, var.shape(), &dev).unwrap())
+                .unwrap();
+        }
+    }
+    let samples: Vec<_> = [12usize, 24]
+        .iter()
+        .map(|&d| common::sample(&mut rng, &cfg, d, None))
+        .collect();
+    let refs: Vec<_> = samples.iter().collect();
+    let batch = stack(&refs).unwrap();
+    let mb = ModelBatch::from_host(&batch, cfg.points, &dev).unwrap();
+    let noise = rng.normals(batch.batch_size * batch.d_max * cfg.horizon);
+    let tau = [0.3f32, 0.7];
+    let loss = |m: &Sat| -> f64 {
+        let l = m.flow_loss(&mb, &noise, &tau, None).unwrap().loss;
+        l.to_scalar::<f32>().unwrap() as f64
+    };
+    let fl = model.flow_loss(&mb, &noise, &tau, None).unwrap();
+    let grads = fl.loss.backward().unwrap();
+    let var = model.varmap.data().lock().unwrap()["blocks.00.qkv.weight"].clone();
+    let grad = grads
+        .get(var.as_tensor())
+        .unwrap()
+        .to_vec2::<f32>()
+        .unwrap();
+    let w = cfg.width();
+    // Rows 0..w are the queries, w..2w the keys, 2w..3w the values.
+    for (part, rows) in [("query", 0..w), ("key", w..2 * w)] {
+        let (mut best, mut at) = (0f32, (0, 0));
+        for i in rows.clone() {
+            for (j, &g) in grad[i].iter().enumerate() {
+                if g.abs() > best {
+                    (best, at) = (g.abs(), (i, j));
                 }
             }
         }
+        assert!(best > 1e-4, "the {part} weights have no gradient ({best})");
+        let original = var.as_tensor().to_vec2::<f32>().unwrap();
+        let step = 1e-2f32;
+        let shifted = |delta: f32| {
+            let mut m = original.clone();
+            m[at.0][at.1] += delta;
+            var.set(&Tensor::new(m, &dev).unwrap()).unwrap();
+            loss(&model)
+        };
+        let fd = (shifted(step) - shifted(-step)) / (2.0 * step as f64);
+        var.set(&Tensor::new(original, &dev).unwrap()).unwrap();
+        let g = grad[at.0][at.1] as f64;
+        assert!(
+            (fd - g).abs() < 0.05 * g.abs() + 1e-4,
+            "{part} weight {at:?}: autograd {g}, finite difference {fd}"
+        );
     }
 }
 

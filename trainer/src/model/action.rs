@@ -2,11 +2,11 @@
 //! sum of the three codebook tables indexed by (e, f, r), plus an embedding of the joint's current state.
 
 use candle_core::Tensor;
-use candle_nn::{Embedding, Linear, Module, VarBuilder};
+use candle_nn::{Embedding, Module, VarBuilder};
 
 use super::ModelError;
 use super::config::SatConfig;
-use super::nn::{Mlp, embedding, linear};
+use super::nn::{Linear, Mlp, embedding, linear};
 
 /// Action tokens of width d_feat.
 #[derive(Debug, Clone)]

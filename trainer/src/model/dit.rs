@@ -2,11 +2,12 @@
 //! tokens with the structural attention mask.
 
 use candle_core::{D, Tensor};
-use candle_nn::{Linear, Module, VarBuilder};
+use candle_nn::{Module, VarBuilder};
 
 use super::ModelError;
 use super::config::SatConfig;
-use super::nn::{Mlp, layer_norm, linear};
+use super::fused::{gated_residual, layer_norm_modulate, masked_softmax, merge_heads, split_heads};
+use super::nn::{Linear, Mlp, linear};
 
 const EPS: f64 = 1e-6;
 
@@ -33,43 +34,36 @@ impl Block {
         })
     }
 
-    /// `x` [B, S, w], `c` = SiLU(cond) [B, C], `bias` [B, 1, S, S] additive attention mask.
+    /// `x` [B * S, w] (the tokens of each sample in turn), `c` = SiLU(cond) [B, C], `bias` [B, 1, S, S]
+    /// additive attention mask.
     pub fn forward(&self, x: &Tensor, c: &Tensor, bias: &Tensor) -> Result<Tensor, ModelError> {
-        let (b, s, w) = x.dims3()?;
-        let m = self.ada.forward(c)?.unsqueeze(1)?.chunk(6, D::Minus1)?;
-        let h = modulate(&layer_norm(x, EPS)?, &m[0], &m[1])?;
-        let x = (x + m[2].broadcast_mul(&self.attention(&h, bias, b, s, w)?)?)?;
-        let h = modulate(&layer_norm(&x, EPS)?, &m[3], &m[4])?;
-        Ok((&x + m[5].broadcast_mul(&self.mlp.forward(&h)?)?)?)
+        let m = self.ada.forward(c)?.chunk(6, D::Minus1)?;
+        let h = layer_norm_modulate(x, &m[0], &m[1], EPS)?;
+        let x = gated_residual(x, &m[2], &self.attention(&h, bias, c.dims()[0])?)?;
+        let h = layer_norm_modulate(&x, &m[3], &m[4], EPS)?;
+        Ok(gated_residual(&x, &m[5], &self.mlp.forward(&h)?)?)
     }
 
-    fn attention(
-        &self,
-        h: &Tensor,
-        bias: &Tensor,
-        b: usize,
-        s: usize,
-        w: usize,
-    ) -> Result<Tensor, ModelError> {
+    /// Multi-head attention over the rows `h` [B * S, w] of `samples` = B samples.
+    fn attention(&self, h: &Tensor, bias: &Tensor, samples: usize) -> Result<Tensor, ModelError> {
+        let w = h.dims()[1];
         let hd = w / self.heads;
-        let qkv = self
-            .qkv
-            .forward(h)?
-            .reshape((b, s, 3, self.heads, hd))?
-            .permute((2, 0, 3, 1, 4))?; // [3, B, H, S, hd]
-        let q = qkv.get(0)?.contiguous()?;
-        let k = qkv.get(1)?.contiguous()?;
-        let v = qkv.get(2)?.contiguous()?;
-        let scores = (q.matmul(&k.t()?)? * (1.0 / (hd as f64).sqrt()))?.broadcast_add(bias)?;
-        let p = candle_nn::ops::softmax_last_dim(&scores)?;
-        let o = p.matmul(&v)?.transpose(1, 2)?.reshape((b, s, w))?;
-        Ok(self.out.forward(&o)?)
+        // Queries, keys and values each from their rows of the qkv layer, as [B, H, S, hd]. Slicing the
+        // weights rather than the [B * S, 3w] product keeps the backward pass from padding each slice's
+        // gradient back to the product's size.
+        let project = |part: usize| -> Result<Tensor, ModelError> {
+            let layer = self.qkv.rows(part * w, w)?;
+            Ok(split_heads(
+                &layer.product(h)?,
+                layer.bias(),
+                samples,
+                self.heads,
+            )?)
+        };
+        let (q, k, v) = (project(0)?, project(1)?, project(2)?);
+        let p = masked_softmax(&q.matmul(&k.t()?)?, bias, 1.0 / (hd as f64).sqrt())?;
+        Ok(self.out.forward(&merge_heads(&p.matmul(&v)?)?)?)
     }
-}
-
-/// `x * (1 + scale) + shift`.
-pub fn modulate(x: &Tensor, shift: &Tensor, scale: &Tensor) -> candle_core::Result<Tensor> {
-    x.broadcast_mul(&(scale + 1.0)?)?.broadcast_add(shift)
 }
 
 /// The attention mask as an additive bias [B, 1, S, S]: 0 where allowed, -1e9 elsewhere.

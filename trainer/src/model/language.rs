@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use candle_core::{DType, Device, Tensor};
-use candle_nn::{Embedding, Linear, Module, VarBuilder};
+use candle_nn::{Embedding, Module, VarBuilder};
 use candle_transformers::models::t5;
 
 use super::ModelError;
 use super::config::SatConfig;
-use super::nn::{embedding, linear};
+use super::nn::{Linear, embedding, linear};
 
 /// The encoder of instructions.
 pub enum Language {

@@ -1,18 +1,81 @@
 //! Building blocks: MLPs, parameter-free layer norm, deterministic initialisation of a `VarMap`.
 
 use candle_core::{D, Tensor};
-use candle_nn::{Linear, Module, VarBuilder, VarMap};
+use candle_nn::{Module, VarBuilder, VarMap};
 
 use super::ModelError;
 use super::config::Activation;
 use super::rng::Rng;
 
-/// A linear layer `in -> out` (weight `[out, in]`, bias `[out]`) created as zeros: [`init_vars`] sets every
-/// value afterwards (cheaper than drawing candle's default initialisation first).
+/// A linear layer `y = x W^T + b` over the last dimension (weight `[out, in]`, bias `[out]`, named as
+/// candle-nn's). The input's leading dimensions are flattened into one product, and the bias is added by
+/// [`fused::add_bias`](super::fused::add_bias).
+#[derive(Debug, Clone)]
+pub struct Linear {
+    weight: Tensor,
+    bias: Tensor,
+}
+
+impl Module for Linear {
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        super::fused::add_bias(&self.product(x)?, &self.bias)
+    }
+}
+
+impl Linear {
+    /// `x W^T` without the bias: [..., in] -> [..., out], the leading dimensions flattened into one
+    /// matrix product.
+    pub fn product(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let dims = x.dims();
+        match dims {
+            [.., inp] if dims.len() > 2 => {
+                let mut out = dims.to_vec();
+                if let Some(last) = out.last_mut() {
+                    *last = self.weight.dims()[0];
+                }
+                x.contiguous()?
+                    .reshape((x.elem_count() / inp.max(&1), *inp))?
+                    .matmul(&self.weight.t()?)?
+                    .reshape(out)
+            }
+            _ => x.matmul(&self.weight.t()?),
+        }
+    }
+
+    /// The bias [out].
+    pub fn bias(&self) -> &Tensor {
+        &self.bias
+    }
+
+    /// `activation(x W^T + b)`, the bias and the activation fused in one pass.
+    pub fn forward_activated(
+        &self,
+        x: &Tensor,
+        activation: Activation,
+    ) -> candle_core::Result<Tensor> {
+        let y = self.product(x)?;
+        match activation {
+            Activation::Gelu => super::fused::bias_gelu(&y, &self.bias),
+            Activation::Relu => super::fused::bias_relu(&y, &self.bias),
+        }
+    }
+
+    /// The layer restricted to outputs `start..start + len` (views of the same weights, so gradients
+    /// reach them).
+    pub fn rows(&self, start: usize, len: usize) -> candle_core::Result<Linear> {
+        Ok(Linear {
+            weight: self.weight.narrow(0, start, len)?,
+            bias: self.bias.narrow(0, start, len)?,
+        })
+    }
+}
+
+/// A [`Linear`] layer `in -> out` created as zeros: [`init_vars`] sets every value afterwards (cheaper
+/// than drawing candle's default initialisation first).
 pub fn linear(inp: usize, out: usize, vb: VarBuilder) -> candle_core::Result<Linear> {
-    let w = vb.get_with_hints((out, inp), "weight", candle_nn::Init::Const(0.0))?;
-    let b = vb.get_with_hints(out, "bias", candle_nn::Init::Const(0.0))?;
-    Ok(Linear::new(w, Some(b)))
+    let weight = vb.get_with_hints((out, inp), "weight", candle_nn::Init::Const(0.0))?;
+    let bias = vb.get_with_hints(out, "bias", candle_nn::Init::Const(0.0))?;
+    Ok(Linear { weight, bias })
 }
 
 /// An embedding table `[n, d]` created as zeros (see [`linear`]).
@@ -53,25 +116,19 @@ impl Module for Mlp {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h)?;
-            if i + 1 < self.layers.len() {
-                h = match self.activation {
-                    Activation::Gelu => super::fused::gelu(&h)?,
-                    Activation::Relu => super::fused::relu(&h)?,
-                };
-            }
+            h = if i + 1 < self.layers.len() {
+                l.forward_activated(&h, self.activation)?
+            } else {
+                l.forward(&h)?
+            };
         }
         Ok(h)
     }
 }
 
-/// Layer norm over the last dimension without learned scale or shift (adaLN supplies them): the fused
-/// CPU kernel of [`super::fused`], or [`layer_norm_composed`] on other devices.
-pub fn layer_norm(x: &Tensor, eps: f64) -> candle_core::Result<Tensor> {
-    super::fused::layer_norm(x, eps)
-}
-
-/// The same layer norm composed from candle tensor ops (other devices; the fused kernel's reference).
+/// Layer norm over the last dimension without learned scale or shift (adaLN supplies them), composed from
+/// candle tensor ops: other devices use it, and it is the fused kernel's reference
+/// ([`fused::layer_norm_modulate`](super::fused::layer_norm_modulate)).
 pub fn layer_norm_composed(x: &Tensor, eps: f64) -> candle_core::Result<Tensor> {
     let mean = x.mean_keepdim(D::Minus1)?;
     let xc = x.broadcast_sub(&mean)?;

@@ -2,10 +2,11 @@
 //! embedding and a global PointNet token per frame; the T_o frames concatenated along the features.
 
 use candle_core::{D, DType, Tensor};
-use candle_nn::{Linear, Module, VarBuilder};
+use candle_nn::{Module, VarBuilder};
 
 use super::config::SatConfig;
-use super::nn::{Mlp, linear};
+use super::fused::max_pool;
+use super::nn::{Linear, Mlp, linear};
 use super::rng::Rng;
 use super::{ModelBatch, ModelError};
 
@@ -88,11 +89,11 @@ impl PointTokenizer {
             .reshape((bt, g, k, 3))?;
         let rel = grouped.broadcast_sub(&centres.unsqueeze(2)?)?;
         // Shared PointNet on each group (relative coordinates), max-pooled over its K points.
-        let local = self.local.forward(&rel)?.max(2)?; // [bt, g, last]
+        let local = max_pool(&self.local.forward(&rel)?)?; // [bt, g, last]
         let local = self.local_out.forward(&local)?; // [bt, g, ff]
         let local = (local + self.centre.forward(&centres)?)?;
         // Global token: the same kind of PointNet over the whole cloud, no positional embedding.
-        let global = self.global.forward(&pts)?.max(1)?;
+        let global = max_pool(&self.global.forward(&pts)?)?;
         let global = self.global_out.forward(&global)?; // [bt, ff]
 
         // Empty frames are zeroed; a sample whose frames are all empty has its point tokens masked.

@@ -4,13 +4,14 @@
 use std::path::Path;
 
 use candle_core::{D, DType, Device, Tensor};
-use candle_nn::{Linear, Module, VarBuilder, VarMap};
+use candle_nn::{Module, VarBuilder, VarMap};
 
 use super::action::ActionTokenizer;
-use super::config::{ActionTarget, Prediction, SAMPLE_MIN_1_MINUS_TAU, SatConfig};
-use super::dit::{Block, attention_bias, modulate};
+use super::config::{ActionTarget, Activation, Prediction, SAMPLE_MIN_1_MINUS_TAU, SatConfig};
+use super::dit::{Block, attention_bias};
+use super::fused::layer_norm_modulate;
 use super::language::Language;
-use super::nn::{Mlp, init_vars, layer_norm, linear};
+use super::nn::{Linear, Mlp, init_vars, linear};
 use super::point::PointTokenizer;
 use super::rng::Rng;
 use super::{ModelBatch, ModelError};
@@ -199,19 +200,19 @@ impl Sat {
             self.act_proj
                 .forward(&self.actions.forward(a_tau, &batch.ids, &batch.state)?)?;
         let c = self.time.forward(&self.time_embedding(tau)?)?.silu()?;
-        let mut x = Tensor::cat(&[&observation.tokens, &act], 1)?;
+        let x = Tensor::cat(&[&observation.tokens, &act], 1)?;
+        let (b, s, w) = x.dims3()?;
+        // The blocks work on the rows [B * S, w].
+        let mut x = x.reshape((b * s, w))?;
         for block in &self.blocks {
             x = block.forward(&x, &c, bias)?;
         }
-        let m = self
-            .final_ada
-            .forward(&c)?
-            .unsqueeze(1)?
-            .chunk(2, D::Minus1)?;
-        let h = modulate(&layer_norm(&x.narrow(1, n_obs, dm)?, 1e-6)?, &m[0], &m[1])?;
+        let x = x.reshape((b, s, w))?;
+        let m = self.final_ada.forward(&c)?.chunk(2, D::Minus1)?;
+        let h = layer_norm_modulate(&x.narrow(1, n_obs, dm)?, &m[0], &m[1], 1e-6)?;
         let out = self
             .final_out
-            .forward(&super::fused::gelu(&self.final_hidden.forward(&h)?)?)?;
+            .forward(&self.final_hidden.forward_activated(&h, Activation::Gelu)?)?;
         Ok(match self.cfg.prediction {
             Prediction::Velocity => out,
             Prediction::Skip => (out - a_tau)?,
