@@ -601,27 +601,28 @@ fn fused_kernels_match_candles_composed_ops() {
     }
 }
 
-/// The gradient of the flow loss with respect to the attention's query and key weights against central
-/// finite differences of the loss itself (no autograd), on a model whose weights are all random (so the
-/// adaLN-Zero gates are open). candle-nn's forward-only `softmax_last_dim` once gave these weights a zero
-/// gradient, so they never learned.
+/// Every parameter's gradient against central finite differences of the flow loss itself (no autograd), on
+/// a model whose weights are all random (so the adaLN-Zero gates are open): for each variable, the element
+/// with the largest gradient, and for the attention's query and key rows theirs too. candle-nn's
+/// forward-only `softmax_last_dim` once gave the query and key weights a zero gradient, so they never
+/// learned; any other op that cuts or bends the gradient fails here.
 #[test]
-fn attention_query_and_key_weights_get_the_finite_difference_gradient() {
+fn every_parameter_gets_the_finite_difference_gradient() {
     let cfg = common::tiny_config();
     let dev = Device::Cpu;
     let model = Sat::new(&cfg, None, &dev, 5).unwrap();
     let mut rng = Rng::new(17);
-    {
+    let vars: Vec<(String, candle_core::Var)> = {
         let data = model.varmap.data().lock().unwrap();
-        let mut names: Vec<&String> = data.keys().collect();
-        names.sort();
-        for name in names {
-            let var = &data[name];
-            let n = var.elem_count();
-            let v: Vec<f32> = (0..n).map(|_| (rng.normal() * 0.2) as f32).collect();
-            var.set(&Tensor::from_vec(v, var.shape(), &dev).unwrap())
-                .unwrap();
-        }
+        let mut v: Vec<_> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    };
+    for (_, var) in &vars {
+        let n = var.elem_count();
+        let v: Vec<f32> = (0..n).map(|_| (rng.normal() * 0.2) as f32).collect();
+        var.set(&Tensor::from_vec(v, var.shape(), &dev).unwrap())
+            .unwrap();
     }
     let samples: Vec<_> = [12usize, 24]
         .iter()
@@ -632,46 +633,59 @@ fn attention_query_and_key_weights_get_the_finite_difference_gradient() {
     let mb = ModelBatch::from_host(&batch, cfg.points, &dev).unwrap();
     let noise = rng.normals(batch.batch_size * batch.d_max * cfg.horizon);
     let tau = [0.3f32, 0.7];
-    let loss = |m: &Sat| -> f64 {
-        let l = m.flow_loss(&mb, &noise, &tau, None).unwrap().loss;
+    let loss = || -> f64 {
+        let l = model.flow_loss(&mb, &noise, &tau, None).unwrap().loss;
         l.to_scalar::<f32>().unwrap() as f64
     };
-    let fl = model.flow_loss(&mb, &noise, &tau, None).unwrap();
-    let grads = fl.loss.backward().unwrap();
-    let var = model.varmap.data().lock().unwrap()["blocks.00.qkv.weight"].clone();
-    let grad = grads
-        .get(var.as_tensor())
+    let grads = model
+        .flow_loss(&mb, &noise, &tau, None)
         .unwrap()
-        .to_vec2::<f32>()
+        .loss
+        .backward()
         .unwrap();
     let w = cfg.width();
-    // Rows 0..w are the queries, w..2w the keys, 2w..3w the values.
-    for (part, rows) in [("query", 0..w), ("key", w..2 * w)] {
-        let (mut best, mut at) = (0f32, (0, 0));
-        for i in rows.clone() {
-            for (j, &g) in grad[i].iter().enumerate() {
-                if g.abs() > best {
-                    (best, at) = (g.abs(), (i, j));
-                }
-            }
-        }
-        assert!(best > 1e-4, "the {part} weights have no gradient ({best})");
-        let original = var.as_tensor().to_vec2::<f32>().unwrap();
-        let step = 1e-2f32;
-        let shifted = |delta: f32| {
-            let mut m = original.clone();
-            m[at.0][at.1] += delta;
-            var.set(&Tensor::new(m, &dev).unwrap()).unwrap();
-            loss(&model)
+    let mut checked = 0;
+    for (name, var) in &vars {
+        let grad: Vec<f32> = grads
+            .get(var.as_tensor())
+            .unwrap_or_else(|| panic!("{name}: no gradient"))
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        // Which flat ranges to take the largest gradient from: the whole variable, and for the attention's
+        // qkv weights [3w, w] the query rows and the key rows on their own.
+        let ranges = if name.ends_with("qkv.weight") {
+            vec![(0, w * w), (w * w, 2 * w * w)]
+        } else {
+            vec![(0, grad.len())]
         };
-        let fd = (shifted(step) - shifted(-step)) / (2.0 * step as f64);
-        var.set(&Tensor::new(original, &dev).unwrap()).unwrap();
-        let g = grad[at.0][at.1] as f64;
-        assert!(
-            (fd - g).abs() < 0.05 * g.abs() + 1e-4,
-            "{part} weight {at:?}: autograd {g}, finite difference {fd}"
-        );
+        for range in ranges {
+            let at = (range.0..range.1)
+                .max_by(|&a, &b| grad[a].abs().total_cmp(&grad[b].abs()))
+                .unwrap_or(0);
+            let g = grad[at] as f64;
+            assert!(g.abs() > 1e-5, "{name} {range:?}: no gradient ({g})");
+            let original: Vec<f32> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+            let shifted = |delta: f32| {
+                let mut v = original.clone();
+                v[at] += delta;
+                var.set(&Tensor::from_vec(v, var.shape(), &dev).unwrap())
+                    .unwrap();
+                loss()
+            };
+            let step = 3e-3f32;
+            let fd = (shifted(step) - shifted(-step)) / (2.0 * step as f64);
+            var.set(&Tensor::from_vec(original, var.shape(), &dev).unwrap())
+                .unwrap();
+            assert!(
+                (fd - g).abs() < 0.05 * g.abs() + 3e-4,
+                "{name} element {at}: autograd {g}, finite difference {fd}"
+            );
+            checked += 1;
+        }
     }
+    assert!(checked > 40, "{checked} checks");
 }
 
 /// pi0's flow-time distribution (`tau_distribution = "beta"`): tau = 0.999 (1 - u) with u ~ Beta(1.5, 1),
