@@ -40,50 +40,84 @@ fn tanh_approx(u: f32) -> f32 {
     1.0 - 2.0 / (exp_approx(2.0 * u) + 1.0)
 }
 
+#[inline(always)]
 fn gelu_value(x: f32) -> f32 {
     0.5 * x * (1.0 + tanh_approx(GELU_C * (x + GELU_A * x * x * x)))
 }
 
+#[inline(always)]
 fn gelu_derivative(x: f32) -> f32 {
     let t = tanh_approx(GELU_C * (x + GELU_A * x * x * x));
     0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * GELU_C * (1.0 + 3.0 * GELU_A * x * x)
 }
 
-/// An element-wise f32 activation and its gradient.
+/// An element-wise f32 activation after a bias.
 #[derive(Clone, Copy)]
-struct Activation {
-    /// The forward op's name.
-    forward_op: &'static str,
-    /// The backward op's name.
-    backward_op: &'static str,
-    /// f(x).
-    value: fn(f32) -> f32,
-    /// The gradient with respect to x, given x and the output's gradient.
-    grad: fn(f32, f32) -> f32,
+enum Activation {
+    /// The tanh-approximated GELU.
+    Gelu,
+    /// ReLU, with gradient 1 at 0 as candle's.
+    Relu,
 }
 
-/// The tanh-approximated GELU.
-const GELU: Activation = Activation {
-    forward_op: "fused-gelu",
-    backward_op: "fused-gelu-grad",
-    value: gelu_value,
-    grad: |x, g| g * gelu_derivative(x),
-};
+impl Activation {
+    fn forward_op(self) -> &'static str {
+        match self {
+            Activation::Gelu => "fused-bias-gelu",
+            Activation::Relu => "fused-bias-relu",
+        }
+    }
 
-/// ReLU, with gradient 1 at 0 as candle's.
-const RELU: Activation = Activation {
-    forward_op: "fused-relu",
-    backward_op: "fused-relu-grad",
-    value: |x| x.max(0.0),
-    grad: |x, g| if x >= 0.0 { g } else { 0.0 },
-};
+    fn backward_op(self) -> &'static str {
+        match self {
+            Activation::Gelu => "fused-bias-gelu-grad",
+            Activation::Relu => "fused-bias-relu-grad",
+        }
+    }
+}
+
+/// `out[i] = f(x[i] + bias[i % cols])` over rows of `cols` values. Generic over `f`, so each activation's
+/// loop is compiled on its own, inlined and vectorized.
+fn map_rows(
+    x: &[f32],
+    bias: &[f32],
+    cols: usize,
+    f: impl Fn(f32) -> f32 + Sync + Send,
+) -> Vec<f32> {
+    let mut y = vec![0f32; x.len()];
+    for_each_piece(&mut y, cols, |i, row| {
+        let xs = &x[i * cols..(i + 1) * cols];
+        for ((o, &v), &b) in row.iter_mut().zip(xs).zip(bias) {
+            *o = f(v + b);
+        }
+    });
+    y
+}
+
+/// `out[i] = d(x[i] + bias[i % cols], g[i])` over rows of `cols` values (see [`map_rows`]).
+fn map_rows_grad(
+    x: &[f32],
+    bias: &[f32],
+    g: &[f32],
+    cols: usize,
+    d: impl Fn(f32, f32) -> f32 + Sync + Send,
+) -> Vec<f32> {
+    let mut dz = vec![0f32; x.len()];
+    for_each_piece(&mut dz, cols, |i, row| {
+        let (xs, gs) = (&x[i * cols..(i + 1) * cols], &g[i * cols..(i + 1) * cols]);
+        for (((o, &v), &b), &gv) in row.iter_mut().zip(xs).zip(bias).zip(gs) {
+            *o = d(v + b, gv);
+        }
+    });
+    dz
+}
 
 /// `f(x + bias)`, the bias broadcast over the rows of the last dimension.
 struct BiasActivation(Activation);
 
 impl CustomOp2 for BiasActivation {
     fn name(&self) -> &'static str {
-        self.0.forward_op
+        self.0.forward_op()
     }
 
     fn cpu_fwd(
@@ -93,18 +127,14 @@ impl CustomOp2 for BiasActivation {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let op = self.0.forward_op;
+        let op = self.name();
         let (x, bias) = (f32_slice(s1, l1, op)?, f32_slice(s2, l2, op)?);
         let cols = l1.dims().last().copied().unwrap_or(1);
         check_len(op, "the bias", bias.len(), cols)?;
-        let f = self.0.value;
-        let mut y = vec![0f32; x.len()];
-        for_each_piece(&mut y, cols, |i, row| {
-            let xs = &x[i * cols..(i + 1) * cols];
-            for ((o, &v), &b) in row.iter_mut().zip(xs).zip(bias) {
-                *o = f(v + b);
-            }
-        });
+        let y = match self.0 {
+            Activation::Gelu => map_rows(x, bias, cols, gelu_value),
+            Activation::Relu => map_rows(x, bias, cols, |v| v.max(0.0)),
+        };
         Ok((CpuStorage::F32(y), l1.shape().clone()))
     }
 
@@ -127,7 +157,7 @@ struct BiasActivationGrad(Activation);
 
 impl CustomOp3 for BiasActivationGrad {
     fn name(&self) -> &'static str {
-        self.0.backward_op
+        self.0.backward_op()
     }
 
     fn cpu_fwd(
@@ -139,7 +169,7 @@ impl CustomOp3 for BiasActivationGrad {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let op = self.0.backward_op;
+        let op = self.name();
         let (x, bias, g) = (
             f32_slice(s1, l1, op)?,
             f32_slice(s2, l2, op)?,
@@ -148,14 +178,12 @@ impl CustomOp3 for BiasActivationGrad {
         let cols = l1.dims().last().copied().unwrap_or(1);
         check_len(op, "the bias", bias.len(), cols)?;
         check_len(op, "the gradient", g.len(), x.len())?;
-        let grad = self.0.grad;
-        let mut dz = vec![0f32; x.len()];
-        for_each_piece(&mut dz, cols, |i, row| {
-            let (xs, gs) = (&x[i * cols..(i + 1) * cols], &g[i * cols..(i + 1) * cols]);
-            for (((o, &v), &b), &gv) in row.iter_mut().zip(xs).zip(bias).zip(gs) {
-                *o = grad(v + b, gv);
+        let dz = match self.0 {
+            Activation::Gelu => map_rows_grad(x, bias, g, cols, |z, g| g * gelu_derivative(z)),
+            Activation::Relu => {
+                map_rows_grad(x, bias, g, cols, |z, g| if z >= 0.0 { g } else { 0.0 })
             }
-        });
+        };
         Ok((CpuStorage::F32(dz), l1.shape().clone()))
     }
 }
@@ -177,10 +205,10 @@ fn bias_activation(
 /// `gelu(x + bias)` (candle's tanh-approximated `gelu`) with `bias` [C] broadcast over the rows of `x`
 /// [..., C], fused on CPU for f32 tensors.
 pub fn bias_gelu(x: &Tensor, bias: &Tensor) -> candle_core::Result<Tensor> {
-    bias_activation(x, bias, GELU, Tensor::gelu)
+    bias_activation(x, bias, Activation::Gelu, Tensor::gelu)
 }
 
 /// `relu(x + bias)` (gradient 1 at 0, as candle's), fused on CPU for f32 tensors.
 pub fn bias_relu(x: &Tensor, bias: &Tensor) -> candle_core::Result<Tensor> {
-    bias_activation(x, bias, RELU, Tensor::relu)
+    bias_activation(x, bias, Activation::Relu, Tensor::relu)
 }
