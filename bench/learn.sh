@@ -12,6 +12,7 @@
 # BATCH, LR, WARMUP, TAU (the flow-time distribution, default beta as in the shipped configs) and SEED
 # (initialisation, noise, batch order and the held-out split; the README figures are seed 0) override the
 # run's settings; MODEL = a config whose [model] is used instead of sat-d16's;
+# VALIDATE_EVERY = steps between validations on the first 10 held-out batches (default 50; 0 = none);
 # SKIP_INGEST=1 reuses OUT/samples; CANDLE_NUM_THREADS = the threads of candle's spinning barrier pool,
 # which runs its element-wise kernels, default 1 here: on a machine shared with other jobs that barrier
 # costs twice the CPU time for no gain at d16; the matmuls follow RAYON_NUM_THREADS).
@@ -65,6 +66,10 @@ log_every = 1
 heldout = 0.15
 sample_steps = 10
 tau_distribution = "$tau"
+
+[train.validation]
+every = ${VALIDATE_EVERY:-50}
+batches = 10
 TOML
 rm -rf "$out/run"
 start=$(date +%s)

@@ -50,4 +50,11 @@ for e in sorted({e for line in lines for e in line["per_embodiment"]}, key=lambd
     print(f"  {names.get(e, e):<22} {a:.4f} -> {b:.4f} ({len(early)}/{len(late)} batches) "
           f"{'falls' if b < a else 'DOES NOT FALL'}")
     ok &= b < a
+held = [(line["step"], line["heldout"]) for line in lines if line.get("heldout")]
+if held:
+    print("validation during training ([train.validation]: moving-average weights, the first held-out batches,"
+          " the same draws each time)")
+    print(f"  {'step':>6} {'samples':>8} {'flow loss':>10} {'K=1 mse':>8}")
+    for step, h in held:
+        print(f"  {step:>6} {h['samples']:>8} {h['flow_loss']:>10.4f} {h['mse']:>8.4f}")
 print("all targets met" if ok else "some targets missed")

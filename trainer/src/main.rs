@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use satdata_trainer::loader::{LoaderOptions, Mixture, NormalizationMode, Remainder, ShardCheck};
 use satdata_trainer::train::Weights;
 use satdata_trainer::train::session::{SampleOptions, TrainRequest, eval_run, predict_run, train};
+use satdata_trainer::train::validate::HeldoutScore;
 use satdata_trainer::train::{StepStats, TrainObserver};
 
 /// Trains the Structural Action Transformer on satdata datasets.
@@ -155,6 +156,12 @@ impl TrainObserver for Progress {
         self.bar.set_message(format!(
             "loss {:.4}  lr {:.2e}  {:.0} samples/s",
             s.loss, s.lr, samples_per_s
+        ));
+    }
+    fn on_validation(&mut self, step: u64, score: &HeldoutScore) {
+        self.bar.println(format!(
+            "step {step}: held-out flow loss {:.4}, one-step sampled MSE {:.4} ({} samples)",
+            score.flow_loss, score.mse, score.samples
         ));
     }
     fn should_stop(&self) -> bool {
@@ -423,6 +430,12 @@ fn main() -> anyhow::Result<()> {
                         .as_ref()
                         .map_or("none".into(), |p| p.display().to_string())
                 );
+                if let Some(h) = summary.heldout {
+                    println!(
+                        "last validation: held-out flow loss {:.4}, one-step sampled MSE {:.4} ({} samples)",
+                        h.flow_loss, h.mse, h.samples
+                    );
+                }
             }
         }
         Command::PolicyBench {

@@ -147,11 +147,11 @@ fn resume_continues_exactly() {
 
     let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
     let mut src = source(&cfg);
-    run(&mut t, &mut src, &a, 7, &mut Quiet).unwrap();
+    run(&mut t, &mut src, None, &a, 7, &mut Quiet).unwrap();
 
     let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
     let mut src = source(&cfg);
-    let s = run(&mut t, &mut src, &b, 4, &mut Quiet).unwrap();
+    let s = run(&mut t, &mut src, None, &b, 4, &mut Quiet).unwrap();
     assert_eq!(s.step, 4);
     // A fresh process: new trainer and source, restored from the checkpoint alone.
     let ck = checkpoint::load(&checkpoint::latest(&b).unwrap(), &dev).unwrap();
@@ -159,7 +159,7 @@ fn resume_continues_exactly() {
     let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
     let mut src = source(&cfg);
     t.resume(&ck, &mut src).unwrap();
-    run(&mut t, &mut src, &b, 7, &mut Quiet).unwrap();
+    run(&mut t, &mut src, None, &b, 7, &mut Quiet).unwrap();
 
     let (la, lb) = (losses(&a), losses(&b));
     assert_eq!(la.len(), 7);
@@ -205,6 +205,78 @@ fn resume_continues_exactly() {
     }
 }
 
+/// Validation during training (`[train.validation]`): it scores the moving average, repeats its draws, and
+/// trains exactly as a run without it.
+#[test]
+fn validation_scores_the_average_and_leaves_training_unchanged() {
+    use satdata_trainer::train::validate::Validation;
+    let mut cfg = tiny_run_config();
+    cfg.train.validation.every = 2;
+    let dev = Device::Cpu;
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    // Held-out batches from other samples than the training source's.
+    let mut rng = Rng::new(99);
+    let held: Vec<_> = [10usize, 30, 14, 22]
+        .iter()
+        .map(|&d| common::sample(&mut rng, &cfg.model, d, None))
+        .collect();
+    let mut held_src = MemorySource::new(held, 2, 1).unwrap();
+    use satdata_trainer::train::BatchSource;
+    let batches = vec![
+        held_src.next_batch().unwrap(),
+        held_src.next_batch().unwrap(),
+    ];
+    let validation = Validation::new(batches, cfg.train.seed, cfg.train.tau_distribution);
+
+    let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
+    let s = run(
+        &mut t,
+        &mut source(&cfg),
+        Some(&validation),
+        &a,
+        6,
+        &mut Quiet,
+    )
+    .unwrap();
+    let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
+    let s_without = run(&mut t, &mut source(&cfg), None, &b, 6, &mut Quiet).unwrap();
+    assert_eq!(
+        losses(&a),
+        losses(&b),
+        "validation changes no training step"
+    );
+    assert!(s_without.heldout.is_none());
+    let lines = metrics::read(&a.join("metrics.jsonl"));
+    let validated: Vec<u64> = lines
+        .iter()
+        .filter(|l| l.heldout.is_some())
+        .map(|l| l.step)
+        .collect();
+    assert_eq!(validated, [2, 4, 6]);
+    let last = lines.last().unwrap().heldout.unwrap();
+    assert_eq!(s.heldout, Some(last));
+    assert_eq!(last.samples, 4);
+    assert!(last.flow_loss.is_finite() && last.mse.is_finite() && last.mse > 0.0);
+
+    let (ca, cb) = (
+        checkpoint::load(&checkpoint::latest(&a).unwrap(), &dev).unwrap(),
+        checkpoint::load(&checkpoint::latest(&b).unwrap(), &dev).unwrap(),
+    );
+    let bits = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    for (name, w) in &ca.model {
+        assert_eq!(bits(w), bits(&cb.model[name]), "weights {name}");
+    }
+    // The score is the checkpoint's average's, measured again from scratch; the raw weights score otherwise.
+    let score_of = |which| {
+        let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
+        t.load_weights_of(&ca, which).unwrap();
+        validation.measure(&t.model).unwrap()
+    };
+    assert_eq!(score_of(Weights::Ema), last);
+    assert_ne!(score_of(Weights::Raw), last);
+}
+
 #[test]
 fn a_run_without_an_average_writes_and_evaluates_its_raw_weights() {
     let mut cfg = tiny_run_config();
@@ -214,7 +286,7 @@ fn a_run_without_an_average_writes_and_evaluates_its_raw_weights() {
     let dir = tmp.path().join("r");
     let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
     assert!(t.ema.is_none());
-    run(&mut t, &mut source(&cfg), &dir, 3, &mut Quiet).unwrap();
+    run(&mut t, &mut source(&cfg), None, &dir, 3, &mut Quiet).unwrap();
     let latest = checkpoint::latest(&dir).unwrap();
     assert!(!latest.join("ema.safetensors").exists());
     let ck = checkpoint::load(&latest, &dev).unwrap();
@@ -244,7 +316,7 @@ fn a_stopped_run_leaves_a_complete_checkpoint_and_others_are_refused() {
     let dir = tmp.path().join("r");
     let mut t = Trainer::new(cfg.clone(), None, &dev, "cb").unwrap();
     let mut src = source(&cfg);
-    let s = run(&mut t, &mut src, &dir, 40, &mut StopAfter(2, 0)).unwrap();
+    let s = run(&mut t, &mut src, None, &dir, 40, &mut StopAfter(2, 0)).unwrap();
     assert!(s.interrupted);
     assert_eq!(s.step, 2);
     let ck = checkpoint::load(&checkpoint::latest(&dir).unwrap(), &dev).unwrap();
@@ -324,6 +396,7 @@ fn train_eval_predict_commands() {
     cfg.train.checkpoint_every = 5;
     cfg.train.heldout = 0.3;
     cfg.train.sample_steps = 2;
+    cfg.train.validation.every = 3;
     let cfg_path = tmp.path().join("tiny.toml");
     std::fs::write(&cfg_path, cfg.to_toml()).unwrap();
     let run_dir = tmp.path().join("run");
@@ -359,6 +432,13 @@ fn train_eval_predict_commands() {
     let split: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run_dir.join("split.json")).unwrap()).unwrap();
     assert!(!split["heldout"].as_array().unwrap().is_empty());
+    // Validations on the held-out episodes at steps 3 and 6.
+    let validated: Vec<(u64, f64)> = metrics::read(&run_dir.join("metrics.jsonl"))
+        .iter()
+        .filter_map(|l| l.heldout.map(|h| (l.step, h.mse)))
+        .collect();
+    assert_eq!(validated.iter().map(|v| v.0).collect::<Vec<_>>(), [3, 6]);
+    assert!(validated.iter().all(|v| v.1.is_finite() && v.1 > 0.0));
 
     // Resume to step 8.
     let out = trainer_cli(&[

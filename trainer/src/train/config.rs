@@ -51,6 +51,30 @@ pub struct TrainConfig {
     /// The moving average of the weights that `eval` and `predict` use (`[train.ema]`).
     #[serde(default)]
     pub ema: EmaParams,
+    /// Validation during training (`[train.validation]`).
+    #[serde(default)]
+    pub validation: ValidationParams,
+}
+
+/// Validation during training: the held-out flow loss and one-step sampled error on a fixed set of
+/// held-out batches, written to `metrics.jsonl` beside the training loss.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValidationParams {
+    /// Steps between validations (0: none).
+    pub every: u64,
+    /// Held-out batches each validation reads: the first ones of the held-out episodes, the same at
+    /// every validation.
+    pub batches: usize,
+}
+
+impl Default for ValidationParams {
+    fn default() -> Self {
+        ValidationParams {
+            every: 0,
+            batches: 4,
+        }
+    }
 }
 
 fn unit_noise() -> f32 {
@@ -76,6 +100,7 @@ impl Default for TrainConfig {
             tau_distribution: TauDistribution::Uniform,
             adamw: AdamWParams::default(),
             ema: EmaParams::default(),
+            validation: ValidationParams::default(),
         }
     }
 }

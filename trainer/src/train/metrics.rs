@@ -25,6 +25,9 @@ pub struct MetricsLine {
     pub samples_per_s: f64,
     /// Mean per-sample flow loss by embodiment in the step's batch.
     pub per_embodiment: BTreeMap<String, f64>,
+    /// The validation of this step, when one ran (`[train.validation]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heldout: Option<super::validate::HeldoutScore>,
 }
 
 /// Reads `metrics.jsonl` (lines that fail to parse are skipped: a line cut by a crash).
@@ -66,13 +69,19 @@ pub fn append(path: &Path, line: &MetricsLine) -> Result<(), TrainError> {
     writeln!(f, "{text}").map_err(|e| TrainError::io(path, e))
 }
 
-/// Draws the loss curve (plotters, SVG) of `lines` to `path`; axis ranges are written as plain SVG text, so
-/// no font is needed.
+/// Draws the loss curve (plotters, SVG) of `lines` to `path`, the training loss in blue and the held-out
+/// flow loss of the validations in red; the caption is written as plain SVG text, so no font is needed.
 pub fn plot_loss(path: &Path, lines: &[MetricsLine]) -> Result<(), TrainError> {
     let pts: Vec<(f64, f64)> = lines
         .iter()
         .filter(|l| l.loss.is_finite() && l.loss > 0.0)
         .map(|l| (l.step as f64, l.loss.log10()))
+        .collect();
+    let heldout: Vec<(f64, f64)> = lines
+        .iter()
+        .filter_map(|l| l.heldout.map(|h| (l.step, h.flow_loss)))
+        .filter(|(_, v)| v.is_finite() && *v > 0.0)
+        .map(|(s, v)| (s as f64, v.log10()))
         .collect();
     let (w, h) = (720u32, 420u32);
     let mut svg = String::new();
@@ -83,6 +92,7 @@ pub fn plot_loss(path: &Path, lines: &[MetricsLine]) -> Result<(), TrainError> {
         let x1 = pts.last().map_or(1.0, |p| p.0.max(1.0));
         let (lo, hi) = pts
             .iter()
+            .chain(&heldout)
             .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
         let (lo, hi) = if lo <= hi {
             (lo - 0.05, hi + 0.05)
@@ -103,11 +113,18 @@ pub fn plot_loss(path: &Path, lines: &[MetricsLine]) -> Result<(), TrainError> {
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), &BLUE))
             .map_err(|e| err(e.to_string()))?;
+        chart
+            .draw_series(LineSeries::new(heldout.iter().copied(), &RED))
+            .map_err(|e| err(e.to_string()))?;
         root.present().map_err(|e| err(e.to_string()))?;
     }
     let (first, last) = (lines.first(), lines.last());
+    let held = match heldout.last() {
+        Some(&(_, v)) => format!(", held-out (red) {:.4}", 10f64.powf(v)),
+        None => String::new(),
+    };
     let caption = format!(
-        "<text x=\"60\" y=\"24\" font-family=\"sans-serif\" font-size=\"15\">flow loss (log scale), steps {}..{}: {:.4} -> {:.4}</text></svg>",
+        "<text x=\"60\" y=\"24\" font-family=\"sans-serif\" font-size=\"15\">flow loss (log scale), steps {}..{}: {:.4} -> {:.4}{held}</text></svg>",
         first.map_or(0, |l| l.step),
         last.map_or(0, |l| l.step),
         first.map_or(0.0, |l| l.loss),

@@ -22,6 +22,7 @@ pub mod optim;
 pub mod session;
 pub mod source;
 pub mod speed;
+pub mod validate;
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -39,6 +40,7 @@ use checkpoint::{Checkpoint, CheckpointState};
 use ema::Ema;
 use metrics::MetricsLine;
 use optim::{AdamW, learning_rate};
+use validate::{HeldoutScore, Validation};
 
 /// Errors of training, evaluation and prediction.
 #[derive(Debug, thiserror::Error)]
@@ -257,6 +259,32 @@ impl Trainer {
         })
     }
 
+    /// Runs `f` on the model holding the weights `eval` samples with: the moving average when the run
+    /// keeps one (copied in, and the optimizer's own weights copied back afterwards, bit for bit), else its
+    /// own.
+    pub fn with_eval_weights<T>(
+        &self,
+        f: impl FnOnce(&Sat) -> Result<T, TrainError>,
+    ) -> Result<T, TrainError> {
+        let Some(ema) = &self.ema else {
+            return f(&self.model);
+        };
+        let average = ema.tensors()?;
+        let vars = sorted_vars(&self.model.varmap)?;
+        let mut own = Vec::with_capacity(vars.len());
+        for (name, var) in &vars {
+            own.push(var.as_tensor().copy()?);
+            if let Some(a) = average.get(name) {
+                var.set(a)?;
+            }
+        }
+        let out = f(&self.model);
+        for ((_, var), t) in vars.iter().zip(&own) {
+            var.set(t)?;
+        }
+        out
+    }
+
     /// Model weights as named tensors.
     pub fn weights(&self) -> Result<HashMap<String, Tensor>, TrainError> {
         Ok(sorted_vars(&self.model.varmap)?
@@ -404,6 +432,8 @@ pub trait TrainObserver {
     fn on_step(&mut self, _stats: &StepStats, _samples_per_s: f64) {}
     /// After every checkpoint.
     fn on_checkpoint(&mut self, _dir: &Path) {}
+    /// After every validation.
+    fn on_validation(&mut self, _step: u64, _score: &HeldoutScore) {}
     /// Checked after every step; true ends the run with a checkpoint.
     fn should_stop(&self) -> bool {
         false
@@ -432,13 +462,17 @@ pub struct RunSummary {
     pub interrupted: bool,
     /// The last checkpoint.
     pub checkpoint: Option<PathBuf>,
+    /// The last validation of this call, if any.
+    pub heldout: Option<HeldoutScore>,
 }
 
 /// Trains until `until` steps are done (or the observer stops it), logging to `run/metrics.jsonl`,
-/// checkpointing every `checkpoint_every` steps and at the end, and drawing `run/loss.svg`.
+/// validating on `validation` every `[train.validation] every` steps, checkpointing every
+/// `checkpoint_every` steps and at the end, and drawing `run/loss.svg`.
 pub fn run(
     trainer: &mut Trainer,
     source: &mut dyn BatchSource,
+    validation: Option<&Validation>,
     run_dir: &Path,
     until: u64,
     observer: &mut dyn TrainObserver,
@@ -453,6 +487,7 @@ pub fn run(
     let (mut first, mut last) = (f32::NAN, f32::NAN);
     let mut checkpoint = None;
     let mut interrupted = false;
+    let mut last_heldout = None;
     observer.on_start(start, until);
     while trainer.step < until {
         let batch = source.next_batch()?;
@@ -464,7 +499,17 @@ pub fn run(
         last = stats.loss;
         let sps = window_samples as f64 / window.elapsed().as_secs_f64().max(1e-9);
         observer.on_step(&stats, sps);
-        if t.log_every > 0 && stats.step % t.log_every == 0 {
+        let every = t.validation.every;
+        let heldout = match validation {
+            Some(v) if every > 0 && stats.step % every == 0 => {
+                let score = trainer.with_eval_weights(|model| v.measure(model))?;
+                observer.on_validation(stats.step, &score);
+                last_heldout = Some(score);
+                Some(score)
+            }
+            _ => None,
+        };
+        if heldout.is_some() || (t.log_every > 0 && stats.step % t.log_every == 0) {
             let mut groups: BTreeMap<String, (f64, usize)> = BTreeMap::new();
             for (i, l) in stats.per_sample.iter().enumerate() {
                 let name = batch
@@ -487,6 +532,7 @@ pub fn run(
                         .into_iter()
                         .map(|(k, (s, n))| (k, s / n as f64))
                         .collect(),
+                    heldout,
                 },
             )?;
             window = Instant::now();
@@ -517,5 +563,6 @@ pub fn run(
             / started.elapsed().as_secs_f64().max(1e-9),
         interrupted,
         checkpoint,
+        heldout: last_heldout,
     })
 }

@@ -17,6 +17,7 @@ use super::data::{
     LoaderSource, LoaderSpec, Split, embodiment_names, host_batch, merge_normalization, open_loader,
 };
 use super::eval::{EvalReport, evaluate, sample_batch};
+use super::validate::Validation;
 use super::{RunConfig, RunSummary, TrainConfig, TrainError, TrainObserver, Trainer, Weights, run};
 use crate::loader::EpisodeFilter;
 use crate::model::{Rng, Sat};
@@ -192,8 +193,48 @@ pub fn train(
             },
         )?;
     }
+    let validation = validation_of(req, &cfg, &split, out)?;
     let until = req.steps.unwrap_or(cfg.train.steps);
-    run(&mut trainer, &mut source, out, until, observer)
+    run(
+        &mut trainer,
+        &mut source,
+        validation.as_ref(),
+        out,
+        until,
+        observer,
+    )
+}
+
+/// The run's validation batches (`[train.validation]`): the first batches of its held-out episodes; none
+/// when validation is off or nothing is held out.
+fn validation_of(
+    req: &TrainRequest,
+    cfg: &RunConfig,
+    split: &Split,
+    out: &Path,
+) -> Result<Option<Validation>, TrainError> {
+    let t = &cfg.train;
+    if t.validation.every == 0 || t.validation.batches == 0 || split.heldout.is_empty() {
+        return Ok(None);
+    }
+    let mut held = match run_loader(
+        &req.datasets,
+        cfg,
+        Some(&normalization_path(out)),
+        Some(split.heldout()),
+        true,
+    ) {
+        Ok(loader) => loader,
+        Err(TrainError::Loader(crate::loader::LoaderError::Empty { .. })) => return Ok(None),
+        Err(e) => return Err(e),
+    };
+    Validation::from_loader(
+        &mut held,
+        cfg.model.instructions,
+        t.validation.batches,
+        t.seed,
+        t.tau_distribution,
+    )
 }
 
 /// A trained model read back from a run directory.
