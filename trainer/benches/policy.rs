@@ -14,7 +14,8 @@ fn main() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs/sat-d64.toml");
     let cfg = RunConfig::read(&path).unwrap_or_else(|e| panic!("{e}"));
     let (steps, reps) = if quick { (2, 2) } else { (5, 10) };
-    let report = speed::run(&cfg, 64, steps, reps).unwrap_or_else(|e| panic!("{e}"));
+    let dev = candle_core::Device::cuda_if_available(0).unwrap_or_else(|e| panic!("{e}"));
+    let report = speed::run(&cfg, 64, steps, reps, &dev).unwrap_or_else(|e| panic!("{e}"));
     let mut v = serde_json::to_value(&report).unwrap_or_default();
     v["config"] = "sat-d64".into();
     println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());

@@ -82,6 +82,9 @@ enum Command {
         /// Timed samplings per K.
         #[arg(long, default_value_t = 10)]
         reps: usize,
+        /// Measure on the CPU even in a CUDA build (which otherwise measures its GPU).
+        #[arg(long)]
+        cpu: bool,
     },
     /// Evaluate a run on held-out episodes: flow loss and sampled-action MSE against two baselines.
     Eval {
@@ -443,9 +446,15 @@ fn main() -> anyhow::Result<()> {
             batch_size,
             steps,
             reps,
+            cpu,
         } => {
             let cfg = satdata_trainer::train::RunConfig::read(&config)?;
-            let report = satdata_trainer::train::speed::run(&cfg, batch_size, steps, reps)?;
+            let dev = if cpu {
+                candle_core::Device::Cpu
+            } else {
+                device()?
+            };
+            let report = satdata_trainer::train::speed::run(&cfg, batch_size, steps, reps, &dev)?;
             println!("{}", serde_json::to_string_pretty(&report)?);
         }
         Command::Eval {

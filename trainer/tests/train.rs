@@ -386,6 +386,38 @@ fn trainer_cli(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// `policy-bench` on the tests' tiny model: a report of the CPU with a FLOP rate below the matmul peak it
+/// measured.
+#[test]
+fn policy_bench_reports_the_device_and_a_fraction_of_the_peak() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg_path = tmp.path().join("tiny.toml");
+    std::fs::write(&cfg_path, tiny_run_config().to_toml()).unwrap();
+    let out = trainer_cli(&[
+        "policy-bench",
+        "--config",
+        cfg_path.to_str().unwrap(),
+        "--batch-size",
+        "4",
+        "--steps",
+        "1",
+        "--reps",
+        "1",
+        "--cpu",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["device"], "cpu");
+    assert_eq!(r["batch_size"], 4);
+    let fraction = r["fraction_of_peak"].as_f64().unwrap();
+    assert!(fraction > 0.0 && fraction < 1.0, "{fraction}");
+    assert!(r["sample_latency_ms"]["K=1"].as_f64().unwrap() > 0.0);
+}
+
 #[test]
 fn train_eval_predict_commands() {
     let tmp = tempfile::tempdir().unwrap();

@@ -17,6 +17,8 @@ use crate::model::{HostBatch, ModelBatch, Rng};
 /// What [`run`] measured.
 #[derive(Debug, Clone, Serialize)]
 pub struct SpeedReport {
+    /// The device measured: `cpu` or `cuda`.
+    pub device: String,
     /// Parameters of the model (T5 excluded).
     pub parameters: usize,
     /// Samples per training batch.
@@ -70,28 +72,28 @@ pub const PEAK_SECONDS: f64 = 2.0;
 /// f32 GEMM peak of candle's CPU matmul per CPU second: the best run of 4 n x n products (long enough for
 /// the kernel's CPU accounting) over at least `reps` runs and [`PEAK_SECONDS`], FLOPs per CPU second of the
 /// process.
-pub fn matmul_peak_cpu(n: usize, reps: usize) -> Result<f64, TrainError> {
-    best_matmul_rate(n, reps, 4, process_cpu_s)
+pub fn matmul_peak_cpu(dev: &Device, n: usize, reps: usize) -> Result<f64, TrainError> {
+    best_matmul_rate(dev, n, reps, 4, process_cpu_s)
 }
 
 /// f32 GEMM peak of candle's CPU matmul: the best n x n product over at least `reps` products and
 /// [`PEAK_SECONDS`], FLOP/s.
-pub fn matmul_peak(n: usize, reps: usize) -> Result<f64, TrainError> {
+pub fn matmul_peak(dev: &Device, n: usize, reps: usize) -> Result<f64, TrainError> {
     let start = Instant::now();
-    best_matmul_rate(n, reps, 1, || start.elapsed().as_secs_f64())
+    best_matmul_rate(dev, n, reps, 1, || start.elapsed().as_secs_f64())
 }
 
 /// The best over at least `reps` runs (and at least [`PEAK_SECONDS`] of wall time) of `products` n x n f32
 /// products, in FLOPs per unit of `clock` (seconds).
 fn best_matmul_rate(
+    dev: &Device,
     n: usize,
     reps: usize,
     products: usize,
     clock: impl Fn() -> f64,
 ) -> Result<f64, TrainError> {
-    let dev = Device::Cpu;
-    let a = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
-    let b = Tensor::randn(0f32, 1.0, (n, n), &dev)?;
+    let a = Tensor::randn(0f32, 1.0, (n, n), dev)?;
+    let b = Tensor::randn(0f32, 1.0, (n, n), dev)?;
     let mut best = 0f64;
     let began = Instant::now();
     let mut done = 0;
@@ -110,24 +112,27 @@ fn best_matmul_rate(
 
 /// The best of `peak` ([`matmul_peak`] or [`matmul_peak_cpu`]) at 512^2 and 1024^2.
 fn peak_over_sizes(
+    dev: &Device,
     reps: usize,
-    peak: fn(usize, usize) -> Result<f64, TrainError>,
+    peak: fn(&Device, usize, usize) -> Result<f64, TrainError>,
 ) -> Result<f64, TrainError> {
-    Ok(peak(512, reps)?.max(peak(1024, reps)?))
+    Ok(peak(dev, 512, reps)?.max(peak(dev, 1024, reps)?))
 }
 
-/// Measures `cfg` at `batch_size` (D_a 12 / 24 / 38 / 54 mixed, as in a cross-embodiment mixture):
-/// `steps` timed training steps after one warm-up step, `reps` timed samplings per K.
+/// Measures `cfg` at `batch_size` (D_a 12 / 24 / 38 / 54 mixed, as in a cross-embodiment mixture) on
+/// `dev`: `steps` timed training steps after one warm-up step, `reps` timed samplings per K, and candle's
+/// matmul peak on the same device. Every timed region ends by reading a value back, so a GPU's queue is
+/// drained inside it.
 pub fn run(
     cfg: &RunConfig,
     batch_size: usize,
     steps: usize,
     reps: usize,
+    dev: &Device,
 ) -> Result<SpeedReport, TrainError> {
-    let dev = Device::Cpu;
-    let peak = peak_over_sizes(reps.max(10), matmul_peak)?;
-    let peak_cpu = peak_over_sizes(reps.max(10), matmul_peak_cpu)?;
-    let mut trainer = Trainer::new(cfg.clone(), None, &dev, "")?;
+    let peak = peak_over_sizes(dev, reps.max(10), matmul_peak)?;
+    let peak_cpu = peak_over_sizes(dev, reps.max(10), matmul_peak_cpu)?;
+    let mut trainer = Trainer::new(cfg.clone(), None, dev, "")?;
     let mut rng = Rng::new(0);
     // D_a of a heterogeneous mixture: xHand (12), Shadow (24), the SAT rig (38), bimanual hands (54).
     let sizes = [12usize, 24, 38, 54];
@@ -147,13 +152,17 @@ pub fn run(
     let flops = 3.0 * forward_flops(&cfg.model, batch_size, batch.d_max, 1);
     let achieved = flops / step_s;
     let one = sample(&mut rng, &cfg.model, 24, None);
-    let mb = ModelBatch::from_host(&one, cfg.model.points, &dev)?;
+    let mb = ModelBatch::from_host(&one, cfg.model.points, dev)?;
     let mut latency = BTreeMap::new();
     for k in [10usize, 1] {
         trainer.model.sample(&mb, k, 1.0, &mut rng)?;
         let t = Instant::now();
         for _ in 0..reps.max(1) {
-            trainer.model.sample(&mb, k, 1.0, &mut rng)?;
+            trainer
+                .model
+                .sample(&mb, k, 1.0, &mut rng)?
+                .sum_all()?
+                .to_scalar::<f32>()?;
         }
         latency.insert(
             format!("K={k}"),
@@ -161,6 +170,7 @@ pub fn run(
         );
     }
     Ok(SpeedReport {
+        device: if dev.is_cuda() { "cuda" } else { "cpu" }.to_string(),
         parameters: trainer.model.parameter_count(),
         batch_size,
         d_max: batch.d_max,
