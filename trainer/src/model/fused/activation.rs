@@ -4,7 +4,7 @@
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
 
 use super::bias::column_sum;
-use super::{check_len, f32_slice, for_each_piece, fused_here};
+use super::{check_len, f32_slices, for_each_piece, fused_here};
 
 /// sqrt(2 / pi), the tanh-GELU's scale.
 const GELU_C: f32 = 0.797_884_6;
@@ -128,7 +128,7 @@ impl CustomOp2 for BiasActivation {
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (x, bias) = (f32_slice(s1, l1, op)?, f32_slice(s2, l2, op)?);
+        let [x, bias] = f32_slices(op, [(s1, l1), (s2, l2)])?;
         let cols = l1.dims().last().copied().unwrap_or(1);
         check_len(op, "the bias", bias.len(), cols)?;
         let y = match self.0 {
@@ -170,11 +170,7 @@ impl CustomOp3 for BiasActivationGrad {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (x, bias, g) = (
-            f32_slice(s1, l1, op)?,
-            f32_slice(s2, l2, op)?,
-            f32_slice(s3, l3, op)?,
-        );
+        let [x, bias, g] = f32_slices(op, [(s1, l1), (s2, l2), (s3, l3)])?;
         let cols = l1.dims().last().copied().unwrap_or(1);
         check_len(op, "the bias", bias.len(), cols)?;
         check_len(op, "the gradient", g.len(), x.len())?;

@@ -4,7 +4,7 @@
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::{PARALLEL_MIN, check_len, f32_slice, for_each_piece, fused_here};
+use super::{PARALLEL_MIN, check_len, f32_slice, f32_slices, for_each_piece, fused_here};
 
 /// Rows summed in one piece of the bias gradient. The pieces' sums are added in order, so the total does
 /// not depend on how rayon splits the pieces.
@@ -25,10 +25,7 @@ impl CustomOp2 for AddBias {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (x, bias) = (
-            f32_slice(s1, l1, self.name())?,
-            f32_slice(s2, l2, self.name())?,
-        );
+        let [x, bias] = f32_slices(self.name(), [(s1, l1), (s2, l2)])?;
         let cols = l1.dims().last().copied().unwrap_or(1);
         check_len(self.name(), "the bias", bias.len(), cols)?;
         let mut y = vec![0f32; x.len()];

@@ -5,7 +5,7 @@
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, Layout, Shape, Tensor};
 
 use super::bias::column_sum;
-use super::{check_len, f32_slice, for_each_piece, fused_here};
+use super::{check_len, f32_slice, f32_slices, for_each_piece, fused_here};
 
 /// Sizes of a [B * S, W] <-> [B, H, S, hd] change of layout.
 #[derive(Clone, Copy)]
@@ -120,7 +120,7 @@ impl CustomOp2 for SplitHeads {
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (rows, bias) = (f32_slice(s1, l1, op)?, f32_slice(s2, l2, op)?);
+        let [rows, bias] = f32_slices(op, [(s1, l1), (s2, l2)])?;
         let heads = Heads::of_rows(op, l1, self.samples, self.heads)?;
         check_len(op, "the bias", bias.len(), heads.width())?;
         Ok((

@@ -56,6 +56,18 @@ fn f32_slice<'a>(
     }
 }
 
+/// The f32 values of several contiguous CPU tensors, each as [`f32_slice`] reads it.
+fn f32_slices<'a, const N: usize>(
+    op: &'static str,
+    inputs: [(&'a CpuStorage, &Layout); N],
+) -> candle_core::Result<[&'a [f32]; N]> {
+    let mut out: [&[f32]; N] = [&[]; N];
+    for (o, (s, l)) in out.iter_mut().zip(inputs) {
+        *o = f32_slice(s, l, op)?;
+    }
+    Ok(out)
+}
+
 /// Fails unless `got` values were passed where `expected` were needed.
 fn check_len(op: &'static str, what: &str, got: usize, expected: usize) -> candle_core::Result<()> {
     if got != expected {

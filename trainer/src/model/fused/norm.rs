@@ -4,7 +4,9 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
 
-use super::{Modulated, check_len, f32_slice, for_each_piece, for_each_sample, fused_here, unpack};
+use super::{
+    Modulated, check_len, f32_slices, for_each_piece, for_each_sample, fused_here, unpack,
+};
 
 /// Mean and 1 / sqrt(var + eps) of one row.
 fn row_stats(row: &[f32], eps: f32) -> (f32, f32) {
@@ -34,11 +36,7 @@ impl CustomOp3 for LayerNormModulate {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (x, shift, scale) = (
-            f32_slice(s1, l1, op)?,
-            f32_slice(s2, l2, op)?,
-            f32_slice(s3, l3, op)?,
-        );
+        let [x, shift, scale] = f32_slices(op, [(s1, l1), (s2, l2), (s3, l3)])?;
         let m = Modulated::of(op, l1, l2)?;
         check_len(op, "scale", scale.len(), shift.len())?;
         let w = m.width;
@@ -100,11 +98,7 @@ impl CustomOp3 for LayerNormModulateGrad {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (x, scale, g) = (
-            f32_slice(s1, l1, op)?,
-            f32_slice(s2, l2, op)?,
-            f32_slice(s3, l3, op)?,
-        );
+        let [x, scale, g] = f32_slices(op, [(s1, l1), (s2, l2), (s3, l3)])?;
         let m = Modulated::of(op, l1, l2)?;
         check_len(op, "the gradient", g.len(), x.len())?;
         let w = m.width;
@@ -186,11 +180,7 @@ impl CustomOp3 for GatedResidual {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (x, gate, h) = (
-            f32_slice(s1, l1, op)?,
-            f32_slice(s2, l2, op)?,
-            f32_slice(s3, l3, op)?,
-        );
+        let [x, gate, h] = f32_slices(op, [(s1, l1), (s2, l2), (s3, l3)])?;
         let m = Modulated::of(op, l1, l2)?;
         check_len(op, "h", h.len(), x.len())?;
         let w = m.width;
@@ -242,11 +232,7 @@ impl CustomOp3 for GatedResidualGrad {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (h, gate, g) = (
-            f32_slice(s1, l1, op)?,
-            f32_slice(s2, l2, op)?,
-            f32_slice(s3, l3, op)?,
-        );
+        let [h, gate, g] = f32_slices(op, [(s1, l1), (s2, l2), (s3, l3)])?;
         let m = Modulated::of(op, l1, l2)?;
         check_len(op, "the gradient", g.len(), h.len())?;
         let w = m.width;

@@ -2,7 +2,7 @@
 
 use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Shape, Tensor};
 
-use super::{check_len, f32_slice, for_each_piece, fused_here};
+use super::{check_len, f32_slice, f32_slices, for_each_piece, fused_here};
 
 /// [..., K, C] -> [..., C], the maximum over K.
 struct MaxPool;
@@ -77,11 +77,7 @@ impl CustomOp3 for MaxPoolGrad {
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (x, max, g) = (
-            f32_slice(s1, l1, op)?,
-            f32_slice(s2, l2, op)?,
-            f32_slice(s3, l3, op)?,
-        );
+        let [x, max, g] = f32_slices(op, [(s1, l1), (s2, l2), (s3, l3)])?;
         let (n, k, c, _) = pool_dims(op, l1)?;
         check_len(op, "the maxima", max.len(), n * c)?;
         check_len(op, "the gradient", g.len(), n * c)?;

@@ -6,7 +6,7 @@
 
 use candle_core::{CpuStorage, CustomOp2, D, Layout, Shape, Tensor};
 
-use super::{check_len, f32_slice, for_each_piece, fused_here};
+use super::{check_len, f32_slices, for_each_piece, fused_here};
 
 /// `softmax(scale * scores + bias)` over the last dimension: scores [B, H, Q, K], bias [B, 1, Q, K].
 struct MaskedSoftmax {
@@ -39,7 +39,7 @@ impl CustomOp2 for MaskedSoftmax {
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (x, bias) = (f32_slice(s1, l1, op)?, f32_slice(s2, l2, op)?);
+        let [x, bias] = f32_slices(op, [(s1, l1), (s2, l2)])?;
         let [_, h, q, k] = score_dims(op, l1, l2)?;
         let mut y = vec![0f32; x.len()];
         for_each_piece(&mut y, k, |r, out| {
@@ -95,7 +95,7 @@ impl CustomOp2 for SoftmaxGrad {
         l2: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let op = self.name();
-        let (y, g) = (f32_slice(s1, l1, op)?, f32_slice(s2, l2, op)?);
+        let [y, g] = f32_slices(op, [(s1, l1), (s2, l2)])?;
         check_len(op, "the gradient", g.len(), y.len())?;
         let k = l1.dims().last().copied().unwrap_or(1).max(1);
         let mut dx = vec![0f32; y.len()];
