@@ -34,7 +34,7 @@ fn exp_approx(x: f32) -> f32 {
     p * f32::from_bits(((n as i32 + 127) << 23) as u32)
 }
 
-/// tanh(u) = 1 - 2 / (e^(2u) + 1), within about 1e-7 of libm's.
+/// tanh(u) = 1 - 2 / (e^(2u) + 1), within 2e-7 of the exact tanh (1.8e-7 over [-10, 10] in f32).
 #[inline(always)]
 fn tanh_approx(u: f32) -> f32 {
     1.0 - 2.0 / (exp_approx(2.0 * u) + 1.0)
@@ -207,4 +207,27 @@ pub fn bias_gelu(x: &Tensor, bias: &Tensor) -> candle_core::Result<Tensor> {
 /// `relu(x + bias)` (gradient 1 at 0, as candle's), fused on CPU for f32 tensors.
 pub fn bias_relu(x: &Tensor, bias: &Tensor) -> candle_core::Result<Tensor> {
     bias_activation(x, bias, Activation::Relu, Tensor::relu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{exp_approx, tanh_approx};
+
+    /// The approximations against f64's `exp` and `tanh` over a dense grid of their ranges.
+    #[test]
+    fn exp_and_tanh_approximations_are_within_their_stated_error() {
+        for i in 0..=350_000 {
+            let x = (-87.0 + i as f64 * 0.0005).min(88.0) as f32;
+            let want = (x as f64).exp();
+            let ulp = (want as f32).to_bits();
+            let step = (f32::from_bits(ulp + 1) - want as f32) as f64;
+            let err = (exp_approx(x) as f64 - want).abs() / step;
+            assert!(err <= 2.0, "e^{x}: {} ulp", err);
+        }
+        for i in 0..=200_000 {
+            let u = (-10.0 + i as f64 * 1e-4) as f32;
+            let err = (tanh_approx(u) as f64 - (u as f64).tanh()).abs();
+            assert!(err < 2e-7, "tanh({u}): error {err}");
+        }
+    }
 }
