@@ -26,20 +26,15 @@ impl Linear {
     /// `x W^T` without the bias: [..., in] -> [..., out], the leading dimensions flattened into one
     /// matrix product.
     pub fn product(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let dims = x.dims();
-        match dims {
-            [.., inp] if dims.len() > 2 => {
-                let mut out = dims.to_vec();
-                if let Some(last) = out.last_mut() {
-                    *last = self.weight.dims()[0];
-                }
-                x.contiguous()?
-                    .reshape((x.elem_count() / inp.max(&1), *inp))?
-                    .matmul(&self.weight.t()?)?
-                    .reshape(out)
-            }
-            _ => x.matmul(&self.weight.t()?),
+        let rank = x.rank();
+        if rank <= 2 {
+            return x.matmul(&self.weight.t()?);
         }
+        let mut out = x.dims().to_vec();
+        out[rank - 1] = self.weight.dims()[0];
+        x.flatten_to(rank - 2)?
+            .matmul(&self.weight.t()?)?
+            .reshape(out)
     }
 
     /// The bias [out].

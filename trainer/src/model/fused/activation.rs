@@ -3,8 +3,8 @@
 
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
 
-use super::bias::column_sum;
-use super::{check_len, f32_slices, for_each_piece, fused_here};
+use super::bias::{column_sum, map_rows, map_rows_grad};
+use super::{check_len, f32_slices, fused_here};
 
 /// sqrt(2 / pi), the tanh-GELU's scale.
 const GELU_C: f32 = 0.797_884_6;
@@ -74,42 +74,6 @@ impl Activation {
             Activation::Relu => "fused-bias-relu-grad",
         }
     }
-}
-
-/// `out[i] = f(x[i] + bias[i % cols])` over rows of `cols` values. Generic over `f`, so each activation's
-/// loop is compiled on its own, inlined and vectorized.
-fn map_rows(
-    x: &[f32],
-    bias: &[f32],
-    cols: usize,
-    f: impl Fn(f32) -> f32 + Sync + Send,
-) -> Vec<f32> {
-    let mut y = vec![0f32; x.len()];
-    for_each_piece(&mut y, cols, |i, row| {
-        let xs = &x[i * cols..(i + 1) * cols];
-        for ((o, &v), &b) in row.iter_mut().zip(xs).zip(bias) {
-            *o = f(v + b);
-        }
-    });
-    y
-}
-
-/// `out[i] = d(x[i] + bias[i % cols], g[i])` over rows of `cols` values (see [`map_rows`]).
-fn map_rows_grad(
-    x: &[f32],
-    bias: &[f32],
-    g: &[f32],
-    cols: usize,
-    d: impl Fn(f32, f32) -> f32 + Sync + Send,
-) -> Vec<f32> {
-    let mut dz = vec![0f32; x.len()];
-    for_each_piece(&mut dz, cols, |i, row| {
-        let (xs, gs) = (&x[i * cols..(i + 1) * cols], &g[i * cols..(i + 1) * cols]);
-        for (((o, &v), &b), &gv) in row.iter_mut().zip(xs).zip(bias).zip(gs) {
-            *o = d(v + b, gv);
-        }
-    });
-    dz
 }
 
 /// `f(x + bias)`, the bias broadcast over the rows of the last dimension.

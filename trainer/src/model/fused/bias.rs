@@ -10,6 +10,42 @@ use super::{PARALLEL_MIN, check_len, f32_slice, f32_slices, for_each_piece, fuse
 /// not depend on how rayon splits the pieces.
 const ROWS_PER_PIECE: usize = 64;
 
+/// `out[i] = f(x[i] + bias[i % cols])` over rows of `cols` values. Generic over `f`, so each caller's loop
+/// (the bias alone, or an activation after it) is compiled on its own, inlined and vectorized.
+pub(super) fn map_rows(
+    x: &[f32],
+    bias: &[f32],
+    cols: usize,
+    f: impl Fn(f32) -> f32 + Sync + Send,
+) -> Vec<f32> {
+    let mut y = vec![0f32; x.len()];
+    for_each_piece(&mut y, cols, |i, row| {
+        let xs = &x[i * cols..(i + 1) * cols];
+        for ((o, &v), &b) in row.iter_mut().zip(xs).zip(bias) {
+            *o = f(v + b);
+        }
+    });
+    y
+}
+
+/// `out[i] = d(x[i] + bias[i % cols], g[i])` over rows of `cols` values (see [`map_rows`]).
+pub(super) fn map_rows_grad(
+    x: &[f32],
+    bias: &[f32],
+    g: &[f32],
+    cols: usize,
+    d: impl Fn(f32, f32) -> f32 + Sync + Send,
+) -> Vec<f32> {
+    let mut dz = vec![0f32; x.len()];
+    for_each_piece(&mut dz, cols, |i, row| {
+        let (xs, gs) = (&x[i * cols..(i + 1) * cols], &g[i * cols..(i + 1) * cols]);
+        for (((o, &v), &b), &gv) in row.iter_mut().zip(xs).zip(bias).zip(gs) {
+            *o = d(v + b, gv);
+        }
+    });
+    dz
+}
+
 /// `x + bias`, the bias broadcast over every row of the last dimension.
 struct AddBias;
 
@@ -28,14 +64,10 @@ impl CustomOp2 for AddBias {
         let [x, bias] = f32_slices(self.name(), [(s1, l1), (s2, l2)])?;
         let cols = l1.dims().last().copied().unwrap_or(1);
         check_len(self.name(), "the bias", bias.len(), cols)?;
-        let mut y = vec![0f32; x.len()];
-        for_each_piece(&mut y, cols, |i, row| {
-            let xs = &x[i * cols..(i + 1) * cols];
-            for ((o, &v), &b) in row.iter_mut().zip(xs).zip(bias) {
-                *o = v + b;
-            }
-        });
-        Ok((CpuStorage::F32(y), l1.shape().clone()))
+        Ok((
+            CpuStorage::F32(map_rows(x, bias, cols, |v| v)),
+            l1.shape().clone(),
+        ))
     }
 
     fn bwd(

@@ -91,17 +91,20 @@ fn for_each_piece(out: &mut [f32], width: usize, f: impl Fn(usize, &mut [f32]) +
 }
 
 /// Splits a packed result (one flat tensor, as a no-backward op returns it) into tensors of `shapes`.
-fn unpack(packed: &Tensor, shapes: &[&Shape]) -> candle_core::Result<Vec<Tensor>> {
+fn unpack<const N: usize>(
+    packed: &Tensor,
+    shapes: [&Shape; N],
+) -> candle_core::Result<[Tensor; N]> {
     let mut start = 0;
-    shapes
-        .iter()
-        .map(|shape| {
-            let n = shape.elem_count();
-            let part = packed.narrow(0, start, n)?.reshape(*shape)?;
-            start += n;
-            Ok(part)
-        })
-        .collect()
+    let mut parts = Vec::with_capacity(N);
+    for shape in shapes {
+        let n = shape.elem_count();
+        parts.push(packed.narrow(0, start, n)?.reshape(shape)?);
+        start += n;
+    }
+    parts
+        .try_into()
+        .map_err(|_| candle_core::Error::Msg("unpack: one tensor per shape".into()))
 }
 
 /// The layout of a [B, S, W] activation (or the same as [B * S, W]) with its per-sample [B, 1, W] (or
@@ -146,6 +149,16 @@ impl Modulated {
 
     fn len(&self) -> usize {
         self.samples * self.sample_len
+    }
+
+    /// The sample that the W-long row `r` of the activation belongs to.
+    fn sample_of_row(&self, r: usize) -> usize {
+        r * self.width / self.sample_len.max(1)
+    }
+
+    /// Sample `b`'s W-long piece of a per-sample conditioning vector.
+    fn piece<'a>(&self, v: &'a [f32], b: usize) -> &'a [f32] {
+        &v[b * self.width..(b + 1) * self.width]
     }
 }
 

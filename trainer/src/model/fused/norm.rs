@@ -42,9 +42,9 @@ impl CustomOp3 for LayerNormModulate {
         let w = m.width;
         let mut y = vec![0f32; x.len()];
         for_each_piece(&mut y, w, |r, out| {
-            let b = r * w / m.sample_len.max(1);
+            let b = m.sample_of_row(r);
             let row = &x[r * w..(r + 1) * w];
-            let (sh, sc) = (&shift[b * w..(b + 1) * w], &scale[b * w..(b + 1) * w]);
+            let (sh, sc) = (m.piece(shift, b), m.piece(scale, b));
             let (mean, inv) = row_stats(row, self.eps);
             for j in 0..w {
                 out[j] = (row[j] - mean) * inv * (1.0 + sc[j]) + sh[j];
@@ -66,10 +66,7 @@ impl CustomOp3 for LayerNormModulate {
             &grad.contiguous()?,
             &LayerNormModulateGrad { eps: self.eps },
         )?;
-        let parts = unpack(&packed, &[x.shape(), shift.shape(), scale.shape()])?;
-        let [dx, dshift, dscale] = <[Tensor; 3]>::try_from(parts).map_err(|_| {
-            candle_core::Error::Msg("fused-layer-norm-modulate: three gradients".into())
-        })?;
+        let [dx, dshift, dscale] = unpack(&packed, [x.shape(), shift.shape(), scale.shape()])?;
         Ok((Some(dx), Some(dshift), Some(dscale)))
     }
 }
@@ -104,7 +101,7 @@ impl CustomOp3 for LayerNormModulateGrad {
         let w = m.width;
         let mut packed = vec![0f32; m.len() + 2 * m.samples * w];
         for_each_sample(&mut packed, m, 2, |b, dx, pieces| {
-            let sc = &scale[b * w..(b + 1) * w];
+            let sc = m.piece(scale, b);
             let base = b * m.sample_len;
             let mut gh = vec![0f32; w];
             for (t, out) in dx.chunks_mut(w).enumerate() {
@@ -186,8 +183,7 @@ impl CustomOp3 for GatedResidual {
         let w = m.width;
         let mut y = vec![0f32; x.len()];
         for_each_piece(&mut y, w, |r, out| {
-            let b = r * w / m.sample_len.max(1);
-            let gt = &gate[b * w..(b + 1) * w];
+            let gt = m.piece(gate, m.sample_of_row(r));
             let (xr, hr) = (&x[r * w..(r + 1) * w], &h[r * w..(r + 1) * w]);
             for j in 0..w {
                 out[j] = xr[j] + gt[j] * hr[j];
@@ -206,9 +202,7 @@ impl CustomOp3 for GatedResidual {
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let grad = grad.contiguous()?;
         let packed = h.apply_op3_no_bwd(gate, &grad, &GatedResidualGrad)?;
-        let parts = unpack(&packed, &[h.shape(), gate.shape()])?;
-        let [dh, dgate] = <[Tensor; 2]>::try_from(parts)
-            .map_err(|_| candle_core::Error::Msg("fused-gated-residual: two gradients".into()))?;
+        let [dh, dgate] = unpack(&packed, [h.shape(), gate.shape()])?;
         Ok((Some(grad), Some(dgate), Some(dh)))
     }
 }
@@ -238,7 +232,7 @@ impl CustomOp3 for GatedResidualGrad {
         let w = m.width;
         let mut packed = vec![0f32; m.len() + m.samples * w];
         for_each_sample(&mut packed, m, 1, |b, dh, pieces| {
-            let gt = &gate[b * w..(b + 1) * w];
+            let gt = m.piece(gate, b);
             let base = b * m.sample_len;
             for (t, out) in dh.chunks_mut(w).enumerate() {
                 let (hr, gr) = (
